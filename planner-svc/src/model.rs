@@ -1,0 +1,257 @@
+//! The robot model the planner needs, read from the URDF.
+//!
+//! The planner plans the torso (x, y, z, yaw) and arm J1..J3; J4..J6 are held at a configured
+//! posture. From the URDF it takes the kinematic chain from the torso (`base_link`) to the tool
+//! centre point (`tcp`), the arm's joint ranges and the wheel radius. Nothing here is a second
+//! copy of the URDF's numbers.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, UnitVector3, Vector3};
+use shared_types::model::{ARM_JOINTS, TCP_LINK, TORSO_LINK};
+use shared_types::N_ARM;
+
+/// Errors building the model from a URDF.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error("URDF does not parse: {0}")]
+    Parse(String),
+    #[error("URDF has no link named {0:?}")]
+    MissingLink(String),
+    #[error("URDF chain from {TORSO_LINK:?} to {TCP_LINK:?} is broken at link {0:?}")]
+    BrokenChain(String),
+    #[error(
+        "URDF chain from {TORSO_LINK:?} to {TCP_LINK:?} must hold the revolute joints \
+         joint1..joint6 in order, found {0:?}"
+    )]
+    UnexpectedArmJoints(Vec<String>),
+    #[error("URDF joint {joint:?}: {reason}")]
+    BadJoint { joint: String, reason: &'static str },
+    #[error("URDF wheel link {0:?} needs a sphere or cylinder collision shape for its radius")]
+    NoWheelRadius(String),
+}
+
+/// One element of the torso-to-tool chain: a fixed transform, then (for an arm joint) a rotation
+/// about `axis` by the joint angle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChainLink {
+    /// The URDF joint's name.
+    pub joint: String,
+    /// Joint origin in the parent link's frame.
+    pub origin: Isometry3<f64>,
+    /// Rotation axis in the joint frame, and the arm joint's index (0 = J1), for revolute
+    /// joints; `None` for fixed joints.
+    pub revolute: Option<(UnitVector3<f64>, usize)>,
+}
+
+/// Position range of a joint, rad.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointRange {
+    pub lower_rad: f64,
+    pub upper_rad: f64,
+}
+
+impl JointRange {
+    /// Whether `q` lies inside the range (inclusive).
+    pub fn contains(&self, q: f64) -> bool {
+        (self.lower_rad..=self.upper_rad).contains(&q)
+    }
+}
+
+/// What the planner knows of the robot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotModel {
+    /// Chain from the torso frame to the tool centre point.
+    pub chain: Vec<ChainLink>,
+    /// Arm joint ranges J1..J6 (URDF `<limit>`).
+    pub arm_ranges: [JointRange; N_ARM],
+    /// Wheel radius (from the left wheel's collision shape), m.
+    pub wheel_radius_m: f64,
+}
+
+/// Rigid transform of a URDF `<origin>`: translation, then fixed-axis roll-pitch-yaw.
+fn urdf_pose(pose: &urdf_rs::Pose) -> Isometry3<f64> {
+    let [x, y, z] = *pose.xyz;
+    let [roll, pitch, yaw] = *pose.rpy;
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_euler_angles(roll, pitch, yaw),
+    )
+}
+
+impl RobotModel {
+    /// Builds the model from URDF text.
+    pub fn from_urdf_str(urdf: &str) -> Result<Self, ModelError> {
+        let robot =
+            urdf_rs::read_from_string(urdf).map_err(|e| ModelError::Parse(e.to_string()))?;
+        for name in [TORSO_LINK, TCP_LINK] {
+            if !robot.links.iter().any(|l| l.name == name) {
+                return Err(ModelError::MissingLink(name.to_owned()));
+            }
+        }
+
+        // Walk from the tool up to the torso through each link's parent joint.
+        let mut joints_rev = Vec::new();
+        let mut link = TCP_LINK.to_owned();
+        while link != TORSO_LINK {
+            let joint = robot
+                .joints
+                .iter()
+                .find(|j| j.child.link == link)
+                .ok_or_else(|| ModelError::BrokenChain(link.clone()))?;
+            if joints_rev.len() > robot.joints.len() {
+                return Err(ModelError::BrokenChain(link));
+            }
+            joints_rev.push(joint);
+            link = joint.parent.link.clone();
+        }
+        joints_rev.reverse();
+
+        let revolute_names: Vec<String> = joints_rev
+            .iter()
+            .filter(|j| j.joint_type != urdf_rs::JointType::Fixed)
+            .map(|j| j.name.clone())
+            .collect();
+        if revolute_names != ARM_JOINTS {
+            return Err(ModelError::UnexpectedArmJoints(revolute_names));
+        }
+
+        let mut chain = Vec::with_capacity(joints_rev.len());
+        let mut arm_ranges = [JointRange {
+            lower_rad: 0.0,
+            upper_rad: 0.0,
+        }; N_ARM];
+        let mut arm_index = 0;
+        for j in joints_rev {
+            let revolute = match j.joint_type {
+                urdf_rs::JointType::Fixed => None,
+                urdf_rs::JointType::Revolute => {
+                    let axis = Vector3::from(*j.axis.xyz);
+                    let axis = UnitVector3::try_new(axis, 1e-9).ok_or(ModelError::BadJoint {
+                        joint: j.name.clone(),
+                        reason: "axis has zero length",
+                    })?;
+                    if !(j.limit.lower < j.limit.upper) {
+                        return Err(ModelError::BadJoint {
+                            joint: j.name.clone(),
+                            reason: "limit lower must be below upper",
+                        });
+                    }
+                    arm_ranges[arm_index] = JointRange {
+                        lower_rad: j.limit.lower,
+                        upper_rad: j.limit.upper,
+                    };
+                    arm_index += 1;
+                    Some((axis, arm_index - 1))
+                }
+                _ => {
+                    return Err(ModelError::BadJoint {
+                        joint: j.name.clone(),
+                        reason: "arm chain joints must be revolute or fixed",
+                    })
+                }
+            };
+            chain.push(ChainLink {
+                joint: j.name.clone(),
+                origin: urdf_pose(&j.origin),
+                revolute,
+            });
+        }
+
+        let wheel_link = "left_wheel";
+        let wheel = robot
+            .links
+            .iter()
+            .find(|l| l.name == wheel_link)
+            .ok_or_else(|| ModelError::MissingLink(wheel_link.to_owned()))?;
+        let wheel_radius_m = wheel
+            .collision
+            .iter()
+            .find_map(|c| match c.geometry {
+                urdf_rs::Geometry::Sphere { radius } => Some(radius),
+                urdf_rs::Geometry::Cylinder { radius, .. } => Some(radius),
+                _ => None,
+            })
+            .filter(|r| *r > 0.0)
+            .ok_or_else(|| ModelError::NoWheelRadius(wheel_link.to_owned()))?;
+
+        Ok(Self {
+            chain,
+            arm_ranges,
+            wheel_radius_m,
+        })
+    }
+
+    /// The built-in model (`models/tita_piper.urdf`).
+    pub fn builtin() -> Result<Self, ModelError> {
+        Self::from_urdf_str(shared_types::model::BUILTIN_URDF)
+    }
+
+    /// Pose of the chain link after `joint_name` (its child link frame) relative to the torso
+    /// frame, for the arm angles `arm_q` (J1..J6). `None` if there is no such joint.
+    pub fn link_pose_in_torso(
+        &self,
+        arm_q: &[f64; N_ARM],
+        joint_name: &str,
+    ) -> Option<Isometry3<f64>> {
+        let mut pose = Isometry3::identity();
+        for link in &self.chain {
+            pose *= link.origin;
+            if let Some((axis, i)) = link.revolute {
+                pose *= UnitQuaternion::from_axis_angle(&axis, arm_q[i]);
+            }
+            if link.joint == joint_name {
+                return Some(pose);
+            }
+        }
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtin_model_has_the_arm_chain() {
+        let m = RobotModel::builtin().expect("built-in URDF");
+        let revolute = m.chain.iter().filter(|l| l.revolute.is_some()).count();
+        assert_eq!(revolute, 6);
+        assert_eq!(m.chain.first().map(|l| l.joint.as_str()), Some("arm_mount"));
+        assert_eq!(m.chain.last().map(|l| l.joint.as_str()), Some("tcp_joint"));
+        assert!((m.wheel_radius_m - 0.0925).abs() < 1e-12);
+        // Vendor limits (tighter than the paper's) are the ones in the URDF.
+        assert!((m.arm_ranges[0].upper_rad - 2.6179939).abs() < 1e-9);
+        assert!((m.arm_ranges[2].lower_rad + 2.9670597).abs() < 1e-9);
+    }
+
+    /// The PiPER flange (link6 origin) at q = 0 is at (56.13, 0, 213.27) mm in the arm base
+    /// frame according to the vendor's forward kinematics.
+    #[test]
+    fn flange_at_zero_matches_vendor() {
+        let m = RobotModel::builtin().expect("built-in URDF");
+        let q = [0.0; N_ARM];
+        let mount = m.link_pose_in_torso(&q, "arm_mount").expect("mount");
+        let flange = m.link_pose_in_torso(&q, "joint6").expect("flange");
+        let p = (mount.inverse() * flange).translation.vector * 1000.0;
+        assert!((p.x - 56.13).abs() < 0.1, "x = {} mm", p.x);
+        assert!(p.y.abs() < 0.1, "y = {} mm", p.y);
+        assert!((p.z - 213.27).abs() < 0.1, "z = {} mm", p.z);
+    }
+
+    #[test]
+    fn broken_urdfs_are_reported() {
+        assert!(matches!(
+            RobotModel::from_urdf_str("<robot"),
+            Err(ModelError::Parse(_))
+        ));
+        let no_tcp = shared_types::model::BUILTIN_URDF.replace("\"tcp\"", "\"tool\"");
+        assert!(matches!(
+            RobotModel::from_urdf_str(&no_tcp),
+            Err(ModelError::MissingLink(_))
+        ));
+        let renamed = shared_types::model::BUILTIN_URDF.replace("\"joint3\"", "\"elbow\"");
+        assert!(matches!(
+            RobotModel::from_urdf_str(&renamed),
+            Err(ModelError::UnexpectedArmJoints(_))
+        ));
+    }
+}

@@ -1,0 +1,485 @@
+//! The shared-memory payloads.
+//!
+//! Every payload is `#[repr(C)]`, made of fixed-size fields only (no pointers, no heap), and
+//! starts with a [`Header`]: a sequence number and a `CLOCK_MONOTONIC` timestamp, so latency is
+//! measurable and stale data detectable across processes. A [`WholeBodyCommand`] and a
+//! [`PlannerStatus`] name the [`RobotState`] sequence they answer.
+//!
+//! Units are SI and radians; the world frame is Z up, x forward. Vectors are `[x, y, z]`.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+use crate::{NQ, N_ARM, N_LEG, PROTOCOL_VERSION};
+
+/// Common header of every payload.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct Header {
+    /// Sequence number, incremented by the publisher for every sample it sends.
+    pub seq: u64,
+    /// Send time, `CLOCK_MONOTONIC` in nanoseconds (comparable across processes of one host).
+    pub stamp_ns: u64,
+    /// [`PROTOCOL_VERSION`] of the publisher.
+    pub protocol: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+}
+
+impl Header {
+    /// A header of this protocol version.
+    pub fn new(seq: u64, stamp_ns: u64) -> Self {
+        Self {
+            seq,
+            stamp_ns,
+            protocol: PROTOCOL_VERSION,
+            reserved: 0,
+        }
+    }
+}
+
+/// Bits of [`RobotState::flags`].
+pub mod robot_flags {
+    /// The watchdog holds the robot: no fresh command arrived within the timeout.
+    pub const WATCHDOG_HOLD: u32 = 1 << 0;
+    /// The torso tilted beyond recovery or touched the ground.
+    pub const FALLEN: u32 = 1 << 1;
+    /// The left wheel touches the ground.
+    pub const LEFT_WHEEL_CONTACT: u32 = 1 << 2;
+    /// The right wheel touches the ground.
+    pub const RIGHT_WHEEL_CONTACT: u32 = 1 << 3;
+}
+
+/// What the robot side (simulator or hardware bridge) reports every control period.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tita::RobotState.v1")]
+pub struct RobotState {
+    pub header: Header,
+    /// Robot clock (simulation time or the robot's own clock), s.
+    pub time_s: f64,
+    /// Leg joint positions in the order of `model::LEG_JOINTS`, rad.
+    pub leg_q_rad: [f64; N_LEG],
+    /// Leg joint velocities, rad/s.
+    pub leg_qd_radps: [f64; N_LEG],
+    /// Arm joint positions J1..J6, rad.
+    pub arm_q_rad: [f64; N_ARM],
+    /// Arm joint velocities J1..J6, rad/s.
+    pub arm_qd_radps: [f64; N_ARM],
+    /// Torso frame origin in the world, m.
+    pub torso_position_m: [f64; 3],
+    /// Torso orientation as roll, pitch, yaw (Z-Y-X intrinsic), rad.
+    pub torso_rpy_rad: [f64; 3],
+    /// Torso origin velocity in the world frame, m/s.
+    pub torso_velocity_mps: [f64; 3],
+    /// Torso angular velocity in the world frame, rad/s.
+    pub torso_angular_velocity_radps: [f64; 3],
+    /// IMU angular velocity in the torso frame, rad/s.
+    pub imu_angular_velocity_radps: [f64; 3],
+    /// IMU specific force (acceleration minus gravity) in the torso frame, m/s².
+    pub imu_linear_acceleration_mps2: [f64; 3],
+    /// Tool centre point in the world (ground truth of the simulator), m.
+    pub tcp_position_m: [f64; 3],
+    /// Sequence number of the last command accepted.
+    pub last_command_seq: u64,
+    /// Commands accepted since start.
+    pub commands_accepted: u64,
+    /// Commands rejected (non-finite or out of range) since start.
+    pub commands_rejected: u64,
+    /// Times the watchdog engaged the safe hold since start.
+    pub watchdog_trips: u64,
+    /// [`robot_flags`] bits.
+    pub flags: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+}
+
+impl Default for RobotState {
+    fn default() -> Self {
+        Self {
+            header: Header::new(0, 0),
+            time_s: 0.0,
+            leg_q_rad: [0.0; N_LEG],
+            leg_qd_radps: [0.0; N_LEG],
+            arm_q_rad: [0.0; N_ARM],
+            arm_qd_radps: [0.0; N_ARM],
+            torso_position_m: [0.0; 3],
+            torso_rpy_rad: [0.0; 3],
+            torso_velocity_mps: [0.0; 3],
+            torso_angular_velocity_radps: [0.0; 3],
+            imu_angular_velocity_radps: [0.0; 3],
+            imu_linear_acceleration_mps2: [0.0; 3],
+            tcp_position_m: [0.0; 3],
+            last_command_seq: 0,
+            commands_accepted: 0,
+            commands_rejected: 0,
+            watchdog_trips: 0,
+            flags: 0,
+            reserved: 0,
+        }
+    }
+}
+
+/// How the planner solved a cycle. Stored as `u32` in the payloads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(u32)]
+pub enum CycleMode {
+    /// No cycle has run yet.
+    #[default]
+    Idle = 0,
+    /// The EE task held as an equality (paper section 4.2).
+    Hard = 1,
+    /// The EE task as a weighted cost (paper section 4.1).
+    Soft = 2,
+    /// `auto`: the hard problem was infeasible; the EE rows were relaxed (degraded).
+    Relaxed = 3,
+    /// The solve failed: a braking command with bounded deceleration was sent instead.
+    Fallback = 4,
+}
+
+impl CycleMode {
+    /// Decodes the `u32` wire value; unknown values are `None`.
+    pub fn from_u32(v: u32) -> Option<Self> {
+        Some(match v {
+            0 => Self::Idle,
+            1 => Self::Hard,
+            2 => Self::Soft,
+            3 => Self::Relaxed,
+            4 => Self::Fallback,
+            _ => return None,
+        })
+    }
+}
+
+/// Which EE-task formulation the planner uses. Stored as `u32` in [`Task::mode`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(u32)]
+pub enum TaskMode {
+    /// Hard while feasible, relaxed through weighted slacks when not (reported as degraded).
+    #[default]
+    Auto = 0,
+    /// The EE task as an equality; an infeasible cycle falls back to braking.
+    Hard = 1,
+    /// The EE task as a weighted cost.
+    Soft = 2,
+}
+
+impl TaskMode {
+    /// Decodes the `u32` wire value; unknown values are `None`.
+    pub fn from_u32(v: u32) -> Option<Self> {
+        Some(match v {
+            0 => Self::Auto,
+            1 => Self::Hard,
+            2 => Self::Soft,
+            _ => return None,
+        })
+    }
+}
+
+/// What the planner publishes to the robot side every cycle.
+///
+/// It carries the integrated whole-body references (q, q̇, q̈ of the 7 planned coordinates) and
+/// what the robot's own controllers accept: forward speed, yaw rate and body height with their
+/// rates for the TITA base (its `LocomotionCmd`), joint targets for the PiPER arm.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tita::WholeBodyCommand.v1")]
+pub struct WholeBodyCommand {
+    pub header: Header,
+    /// `header.seq` of the [`RobotState`] this command answers.
+    pub answers_state_seq: u64,
+    /// Planned coordinates [x, y, z, yaw, J1, J2, J3], m and rad.
+    pub q: [f64; NQ],
+    /// Their velocities.
+    pub qd: [f64; NQ],
+    /// Their accelerations (the QP's solution).
+    pub qdd: [f64; NQ],
+    /// Forward speed along the torso heading, m/s.
+    pub forward_speed_mps: f64,
+    /// Forward acceleration, m/s².
+    pub forward_accel_mps2: f64,
+    /// Yaw rate, rad/s.
+    pub yaw_rate_radps: f64,
+    /// Yaw acceleration, rad/s².
+    pub yaw_accel_radps2: f64,
+    /// Body height: wheel axle to torso centre, m.
+    pub body_height_m: f64,
+    /// Body height rate, m/s.
+    pub body_height_rate_mps: f64,
+    /// Arm joint targets J1..J6, rad.
+    pub arm_q_rad: [f64; N_ARM],
+    /// Arm joint velocity feed-forward, rad/s.
+    pub arm_qd_radps: [f64; N_ARM],
+    /// Arm joint acceleration feed-forward, rad/s².
+    pub arm_qdd_radps2: [f64; N_ARM],
+    /// [`CycleMode`] of the cycle that produced this command.
+    pub mode: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+}
+
+impl Default for WholeBodyCommand {
+    fn default() -> Self {
+        Self {
+            header: Header::new(0, 0),
+            answers_state_seq: 0,
+            q: [0.0; NQ],
+            qd: [0.0; NQ],
+            qdd: [0.0; NQ],
+            forward_speed_mps: 0.0,
+            forward_accel_mps2: 0.0,
+            yaw_rate_radps: 0.0,
+            yaw_accel_radps2: 0.0,
+            body_height_m: 0.0,
+            body_height_rate_mps: 0.0,
+            arm_q_rad: [0.0; N_ARM],
+            arm_qd_radps: [0.0; N_ARM],
+            arm_qdd_radps2: [0.0; N_ARM],
+            mode: CycleMode::Idle as u32,
+            reserved: 0,
+        }
+    }
+}
+
+/// Kind of [`Task`]. Stored as `u32`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(u32)]
+pub enum TaskKind {
+    /// Hold the current pose.
+    #[default]
+    Stand = 0,
+    /// Drive the end effector to `target_m`.
+    Reach = 1,
+}
+
+impl TaskKind {
+    /// Decodes the `u32` wire value; unknown values are `None`.
+    pub fn from_u32(v: u32) -> Option<Self> {
+        Some(match v {
+            0 => Self::Stand,
+            1 => Self::Reach,
+            _ => return None,
+        })
+    }
+}
+
+/// An operator's order to the planner.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tita::Task.v1")]
+pub struct Task {
+    pub header: Header,
+    /// Caller-chosen id, echoed in [`PlannerStatus::task_id`].
+    pub task_id: u64,
+    /// End-effector (tool centre point) target in the world, m.
+    pub target_m: [f64; 3],
+    /// Duration of the EE trajectory, s; 0 lets the planner choose from the distance.
+    pub duration_s: f64,
+    /// [`TaskKind`].
+    pub kind: u32,
+    /// [`TaskMode`].
+    pub mode: u32,
+}
+
+impl Default for Task {
+    fn default() -> Self {
+        Self {
+            header: Header::new(0, 0),
+            task_id: 0,
+            target_m: [0.0; 3],
+            duration_s: 0.0,
+            kind: TaskKind::Stand as u32,
+            mode: TaskMode::Auto as u32,
+        }
+    }
+}
+
+/// Solver outcome of a cycle. Stored as `u32` in [`PlannerStatus::solver_status`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(u32)]
+pub enum SolverOutcome {
+    #[default]
+    NotRun = 0,
+    Solved = 1,
+    AlmostSolved = 2,
+    PrimalInfeasible = 3,
+    DualInfeasible = 4,
+    MaxIterations = 5,
+    NumericalError = 6,
+    /// Any other solver failure, or a non-finite solution.
+    Other = 7,
+}
+
+impl SolverOutcome {
+    /// Decodes the `u32` wire value; unknown values are `None`.
+    pub fn from_u32(v: u32) -> Option<Self> {
+        Some(match v {
+            0 => Self::NotRun,
+            1 => Self::Solved,
+            2 => Self::AlmostSolved,
+            3 => Self::PrimalInfeasible,
+            4 => Self::DualInfeasible,
+            5 => Self::MaxIterations,
+            6 => Self::NumericalError,
+            7 => Self::Other,
+            _ => return None,
+        })
+    }
+
+    /// Solved or almost solved: the only outcomes whose solution may be used.
+    pub fn is_success(self) -> bool {
+        matches!(self, Self::Solved | Self::AlmostSolved)
+    }
+}
+
+/// Bit index of each bounded direction in [`PlannerStatus::active_lower`] /
+/// [`PlannerStatus::active_upper`] / [`PlannerStatus::bound_conflicts`].
+pub mod bound_bits {
+    /// Forward acceleration of the torso along its heading.
+    pub const FORWARD: u32 = 1 << 0;
+    /// Torso height.
+    pub const HEIGHT: u32 = 1 << 1;
+    /// Torso yaw.
+    pub const YAW: u32 = 1 << 2;
+    /// Arm J1.
+    pub const J1: u32 = 1 << 3;
+    /// Arm J2.
+    pub const J2: u32 = 1 << 4;
+    /// Arm J3.
+    pub const J3: u32 = 1 << 5;
+}
+
+/// What the planner reports about every cycle.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tita::PlannerStatus.v1")]
+pub struct PlannerStatus {
+    pub header: Header,
+    /// `header.seq` of the [`RobotState`] the cycle answered.
+    pub answers_state_seq: u64,
+    /// [`Task::task_id`] of the task being executed (0 before any task).
+    pub task_id: u64,
+    /// Whole cycle: build + solve + integrate, ns.
+    pub compute_ns: u64,
+    /// Solver time alone (all solves of the cycle), ns.
+    pub solve_ns: u64,
+    /// Interior-point iterations (all solves of the cycle).
+    pub iterations: u32,
+    /// [`SolverOutcome`] of the solve whose result was used (or the last one tried).
+    pub solver_status: u32,
+    /// [`CycleMode`] actually used.
+    pub mode_used: u32,
+    /// [`bound_bits`] of the directions whose lower acceleration bound is active.
+    pub active_lower: u32,
+    /// [`bound_bits`] of the directions whose upper acceleration bound is active.
+    pub active_upper: u32,
+    /// [`bound_bits`] of the directions whose bounds contradicted each other and were resolved
+    /// by priority (limits and braking over the balance-continuity bound).
+    pub bound_conflicts: u32,
+    /// Desired EE position of the trajectory at this cycle, m.
+    pub ee_desired_m: [f64; 3],
+    /// EE position of the state the cycle started from, m.
+    pub ee_position_m: [f64; 3],
+    /// Progress along the EE trajectory, 0..1.
+    pub progress: f64,
+    /// Cycles solved in hard or soft mode since start.
+    pub solved_cycles: u64,
+    /// Cycles solved relaxed since start.
+    pub relaxed_cycles: u64,
+    /// Cycles that fell back to braking since start.
+    pub failed_cycles: u64,
+}
+
+impl Default for PlannerStatus {
+    fn default() -> Self {
+        Self {
+            header: Header::new(0, 0),
+            answers_state_seq: 0,
+            task_id: 0,
+            compute_ns: 0,
+            solve_ns: 0,
+            iterations: 0,
+            solver_status: SolverOutcome::NotRun as u32,
+            mode_used: CycleMode::Idle as u32,
+            active_lower: 0,
+            active_upper: 0,
+            bound_conflicts: 0,
+            ee_desired_m: [0.0; 3],
+            ee_position_m: [0.0; 3],
+            progress: 0.0,
+            solved_cycles: 0,
+            relaxed_cycles: 0,
+            failed_cycles: 0,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::mem::{align_of, size_of};
+
+    /// A layout change must be deliberate: update these numbers together with
+    /// `PROTOCOL_VERSION` and the type names.
+    #[test]
+    fn layouts_are_pinned() {
+        assert_eq!(PROTOCOL_VERSION, 1);
+        assert_eq!((size_of::<Header>(), align_of::<Header>()), (24, 8));
+        assert_eq!(
+            (size_of::<RobotState>(), align_of::<RobotState>()),
+            (464, 8)
+        );
+        assert_eq!(
+            (
+                size_of::<WholeBodyCommand>(),
+                align_of::<WholeBodyCommand>()
+            ),
+            (400, 8)
+        );
+        assert_eq!((size_of::<Task>(), align_of::<Task>()), (72, 8));
+        assert_eq!(
+            (size_of::<PlannerStatus>(), align_of::<PlannerStatus>()),
+            (160, 8)
+        );
+    }
+
+    #[test]
+    fn type_names_carry_the_protocol_version() {
+        let names = unsafe {
+            [
+                <RobotState as ZeroCopySend>::type_name(),
+                <WholeBodyCommand as ZeroCopySend>::type_name(),
+                <Task as ZeroCopySend>::type_name(),
+                <PlannerStatus as ZeroCopySend>::type_name(),
+            ]
+        };
+        let suffix = format!(".v{PROTOCOL_VERSION}");
+        for n in names {
+            assert!(n.starts_with("tita::") && n.ends_with(&suffix), "{n}");
+        }
+    }
+
+    #[test]
+    fn enums_round_trip() {
+        for m in [
+            CycleMode::Idle,
+            CycleMode::Hard,
+            CycleMode::Soft,
+            CycleMode::Relaxed,
+            CycleMode::Fallback,
+        ] {
+            assert_eq!(CycleMode::from_u32(m as u32), Some(m));
+        }
+        assert_eq!(CycleMode::from_u32(99), None);
+        for m in [TaskMode::Auto, TaskMode::Hard, TaskMode::Soft] {
+            assert_eq!(TaskMode::from_u32(m as u32), Some(m));
+        }
+        assert_eq!(TaskMode::from_u32(3), None);
+        for k in [TaskKind::Stand, TaskKind::Reach] {
+            assert_eq!(TaskKind::from_u32(k as u32), Some(k));
+        }
+        for s in 0..8 {
+            assert_eq!(SolverOutcome::from_u32(s).map(|o| o as u32), Some(s));
+        }
+        assert!(SolverOutcome::Solved.is_success() && !SolverOutcome::MaxIterations.is_success());
+    }
+}

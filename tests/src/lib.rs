@@ -1,0 +1,1 @@
+//! End-to-end tests of the TITA-PiPER stack live in `tests/`; they start the real binaries.
