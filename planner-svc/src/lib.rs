@@ -5,6 +5,16 @@
 //!
 //! * [`model`]: what the planner reads from the URDF.
 //! * [`kinematics`]: EE position, Jacobian and J̇q̇ (paper eq. 1-3).
+//! * [`trajectory`]: the minimum-jerk EE trajectory and the PD reference (eq. 5/10).
+//! * [`qp`]: the QP (eq. 6-13), its bounds, its fixed-pattern Clarabel solver, a KKT check.
+//! * [`planner`]: one cycle from state to command, with modes and the braking fallback.
+//! * [`plant`]: a kinematic plant for closed-loop tests.
 
 pub mod kinematics;
 pub mod model;
+pub mod planner;
+pub mod plant;
+pub mod qp;
+pub mod trajectory;
+
+pub use planner::{CycleOutput, Planner, PlannerError, PlannerInput, TaskRequest};

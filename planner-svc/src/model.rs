@@ -129,7 +129,7 @@ impl RobotModel {
                         joint: j.name.clone(),
                         reason: "axis has zero length",
                     })?;
-                    if !(j.limit.lower < j.limit.upper) {
+                    if j.limit.lower.partial_cmp(&j.limit.upper) != Some(std::cmp::Ordering::Less) {
                         return Err(ModelError::BadJoint {
                             joint: j.name.clone(),
                             reason: "limit lower must be below upper",

@@ -1,0 +1,525 @@
+//! One planner cycle: state in, whole-body command out.
+//!
+//! wake on a state → EE kinematics and reference → bounds → QP (hard / soft / relaxed) →
+//! integrate (eq. 7) → command. A cycle whose solve fails never publishes the solver's output:
+//! it brakes with bounded deceleration and says so.
+
+use nalgebra::Vector3;
+use shared_types::config::{Config, EeTaskMode};
+use shared_types::msg::{CycleMode, SolverOutcome, TaskKind, WholeBodyCommand};
+use shared_types::{NQ, N_ARM};
+
+use crate::kinematics::{coord, WholeBodyKinematics};
+use crate::model::{ModelError, RobotModel};
+use crate::qp::bounds::Interval;
+use crate::qp::problem::DenseQp;
+use crate::qp::solver::{QpSolver, SolveReport, SolverError};
+use crate::qp::{
+    dir, hard_structure, soft_structure, CycleState, DirectionBounds, DirectionLimits, Formulation,
+    QpParams, N_DIR,
+};
+use crate::trajectory::{ee_reference, EeReferenceGains, EeSample, MinimumJerk};
+
+/// Errors of the planner.
+#[derive(Debug, thiserror::Error)]
+pub enum PlannerError {
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error(transparent)]
+    Solver(#[from] SolverError),
+    #[error("state holds a non-finite value (coordinate {0}); cycle skipped")]
+    NonFiniteState(usize),
+    #[error("task target {0:?} is not finite")]
+    NonFiniteTarget([f64; 3]),
+    #[error("task duration {0} s is negative or not finite")]
+    BadDuration(f64),
+}
+
+/// The state a cycle plans from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannerInput {
+    /// Robot clock of the state, s.
+    pub time_s: f64,
+    /// Generalized coordinates [x, y, z, yaw, J1, J2, J3].
+    pub q: [f64; NQ],
+    /// Their velocities.
+    pub qd: [f64; NQ],
+}
+
+/// An order to the planner.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskRequest {
+    pub id: u64,
+    pub kind: TaskKind,
+    /// EE target in the world (ignored for `Stand`), m.
+    pub target_m: [f64; 3],
+    /// Trajectory duration; 0 lets the planner choose.
+    pub duration_s: f64,
+    /// EE-task formulation; `None` keeps the configured default.
+    pub mode: Option<EeTaskMode>,
+}
+
+/// What one cycle produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CycleOutput {
+    /// The accelerations applied (the QP's solution, or the braking fallback).
+    pub qdd: [f64; NQ],
+    /// Predicted position and velocity after the period, eq. (7).
+    pub q_next: [f64; NQ],
+    pub qd_next: [f64; NQ],
+    pub mode: CycleMode,
+    /// Outcome of the solve whose result was used (or of the last one tried).
+    pub outcome: SolverOutcome,
+    /// Iterations over all solves of the cycle.
+    pub iterations: u32,
+    /// Solver time over all solves of the cycle (Clarabel's own timer), s.
+    pub solve_time_s: f64,
+    pub active_lower: u32,
+    pub active_upper: u32,
+    pub bound_conflicts: u32,
+    /// The intervals the QP was given (for independent checks).
+    pub bounds: DirectionBounds,
+    pub ee_desired_m: [f64; 3],
+    pub ee_position_m: [f64; 3],
+    pub progress: f64,
+}
+
+/// Cycle counters since start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CycleCounters {
+    pub solved: u64,
+    pub relaxed: u64,
+    pub failed: u64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct ActiveTask {
+    id: u64,
+    trajectory: MinimumJerk,
+    start_time_s: f64,
+    mode: EeTaskMode,
+}
+
+/// The planner's own parameters, derived from the configuration and the model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannerParams {
+    pub qp: QpParams,
+    pub gains: EeReferenceGains,
+    pub soft_ee_weight: f64,
+    pub relaxed_ee_weight: f64,
+    pub default_mode: EeTaskMode,
+    pub mean_speed_mps: f64,
+    pub min_duration_s: f64,
+    pub hold_j456_rad: [f64; 3],
+}
+
+impl PlannerParams {
+    /// From the configuration; joint ranges from the model (URDF).
+    pub fn new(cfg: &Config, model: &RobotModel) -> Self {
+        let r = &cfg.robot;
+        let p = &cfg.planner;
+        let arm = |i: usize| {
+            Some(Interval::new(
+                model.arm_ranges[i].lower_rad,
+                model.arm_ranges[i].upper_rad,
+            ))
+        };
+        let limits = DirectionLimits {
+            position: [
+                None,
+                Some(Interval::new(r.height_range_m[0], r.height_range_m[1])),
+                None,
+                arm(0),
+                arm(1),
+                arm(2),
+            ],
+            velocity: [
+                r.max_forward_speed_mps,
+                r.max_height_rate_mps,
+                r.max_yaw_rate_radps,
+                r.max_arm_speed_radps[0],
+                r.max_arm_speed_radps[1],
+                r.max_arm_speed_radps[2],
+            ],
+            accel: [
+                r.max_forward_accel_mps2,
+                r.max_height_accel_mps2,
+                r.max_yaw_accel_radps2,
+                r.max_arm_accel_radps2[0],
+                r.max_arm_accel_radps2[1],
+                r.max_arm_accel_radps2[2],
+            ],
+            braking_fraction: r.braking_fraction,
+        };
+        let mut q_nominal = [0.0; NQ];
+        q_nominal[coord::Z] = r.nominal_height_m;
+        q_nominal[coord::J1..=coord::J3].copy_from_slice(&r.arm_home_rad);
+        Self {
+            qp: QpParams {
+                dt_s: cfg.timing.dt_s,
+                rolling: p.rolling,
+                limits,
+                epsilon: p.epsilon,
+                posture_weight: p.posture_weight,
+                posture_kp: p.posture_kp,
+                posture_kd: p.posture_kd,
+                q_nominal,
+                redundancy_weight: p.redundancy_weight,
+            },
+            gains: EeReferenceGains {
+                kp: p.ee_kp,
+                kd: p.ee_kd,
+                error_max_m: p.ee_error_max_m,
+                feedback_max_mps2: p.ee_feedback_accel_max_mps2,
+            },
+            soft_ee_weight: p.soft_ee_weight,
+            relaxed_ee_weight: p.relaxed_ee_weight,
+            default_mode: p.mode,
+            mean_speed_mps: p.trajectory.mean_speed_mps,
+            min_duration_s: p.trajectory.min_duration_s,
+            hold_j456_rad: r.arm_hold_j456_rad,
+        }
+    }
+}
+
+/// The whole-body planner.
+#[derive(Debug)]
+pub struct Planner {
+    kin: WholeBodyKinematics,
+    params: PlannerParams,
+    formulation: Formulation,
+    hard_qp: DenseQp,
+    hard: QpSolver,
+    soft_qp: DenseQp,
+    soft: QpSolver,
+    task: Option<ActiveTask>,
+    pending: Option<TaskRequest>,
+    qdd_prev: [f64; NQ],
+    counters: CycleCounters,
+}
+
+/// Tolerance for calling a bound active: within this of the bound (relative to 1 + |bound|).
+const ACTIVE_TOL: f64 = 1e-6;
+
+impl Planner {
+    /// A planner for the configuration and URDF text; builds both solvers once.
+    pub fn new(cfg: &Config, urdf: &str) -> Result<Self, PlannerError> {
+        let model = RobotModel::from_urdf_str(urdf)?;
+        let params = PlannerParams::new(cfg, &model);
+        let kin = WholeBodyKinematics::new(model, params.hold_j456_rad);
+        let formulation = Formulation::new(params.qp.clone());
+        let (hard_qp, hp, ha) = hard_structure();
+        let hard = QpSolver::new(&hard_qp, hp, ha, &cfg.planner.solver)?;
+        let (soft_qp, sp, sa) = soft_structure();
+        let soft = QpSolver::new(&soft_qp, sp, sa, &cfg.planner.solver)?;
+        Ok(Self {
+            kin,
+            params,
+            formulation,
+            hard_qp,
+            hard,
+            soft_qp,
+            soft,
+            task: None,
+            pending: None,
+            qdd_prev: [0.0; NQ],
+            counters: CycleCounters::default(),
+        })
+    }
+
+    /// The kinematic model.
+    pub fn kinematics(&self) -> &WholeBodyKinematics {
+        &self.kin
+    }
+
+    /// The parameters in use.
+    pub fn params(&self) -> &PlannerParams {
+        &self.params
+    }
+
+    /// Counters since start.
+    pub fn counters(&self) -> CycleCounters {
+        self.counters
+    }
+
+    /// Id of the running task (0 before any).
+    pub fn task_id(&self) -> u64 {
+        self.task.map_or(0, |t| t.id)
+    }
+
+    /// The problems of the last cycle and the solutions found (for independent checks).
+    pub fn last_problems(&self) -> [(&DenseQp, &[f64], &[f64]); 2] {
+        [
+            (&self.hard_qp, self.hard.x(), self.hard.z()),
+            (&self.soft_qp, self.soft.x(), self.soft.z()),
+        ]
+    }
+
+    /// Sets the accelerations the next cycle treats as q̈_pre (eq. 13), e.g. when a restarted
+    /// planner picks up a moving robot.
+    pub fn set_previous_accel(&mut self, qdd: [f64; NQ]) {
+        self.qdd_prev = qdd;
+    }
+
+    /// Queues a task; it starts at the next cycle from the EE position of that cycle's state.
+    pub fn set_task(&mut self, task: TaskRequest) -> Result<(), PlannerError> {
+        if !task.target_m.iter().all(|v| v.is_finite()) {
+            return Err(PlannerError::NonFiniteTarget(task.target_m));
+        }
+        if !(task.duration_s.is_finite() && task.duration_s >= 0.0) {
+            return Err(PlannerError::BadDuration(task.duration_s));
+        }
+        self.pending = Some(task);
+        Ok(())
+    }
+
+    fn start_task(&mut self, req: TaskRequest, ee_m: Vector3<f64>, time_s: f64) {
+        let trajectory = match req.kind {
+            TaskKind::Stand => MinimumJerk::hold(ee_m),
+            TaskKind::Reach => {
+                let goal = Vector3::from(req.target_m);
+                let duration = if req.duration_s > 0.0 {
+                    req.duration_s
+                } else {
+                    ((goal - ee_m).norm() / self.params.mean_speed_mps)
+                        .max(self.params.min_duration_s)
+                };
+                MinimumJerk::new(ee_m, goal, duration)
+            }
+        };
+        self.task = Some(ActiveTask {
+            id: req.id,
+            trajectory,
+            start_time_s: time_s,
+            mode: req.mode.unwrap_or(self.params.default_mode),
+        });
+    }
+
+    /// Runs one cycle.
+    pub fn step(&mut self, input: &PlannerInput) -> Result<CycleOutput, PlannerError> {
+        if let Some(i) = input
+            .q
+            .iter()
+            .chain(&input.qd)
+            .chain(std::iter::once(&input.time_s))
+            .position(|v| !v.is_finite())
+        {
+            return Err(PlannerError::NonFiniteState(i));
+        }
+        let ee = self.kin.evaluate(&input.q, &input.qd);
+        if let Some(req) = self.pending.take() {
+            self.start_task(req, ee.position_m, input.time_s);
+        }
+        let task = match self.task {
+            Some(t) => t,
+            None => {
+                // No order yet: hold the EE where it is.
+                self.start_task(
+                    TaskRequest {
+                        id: 0,
+                        kind: TaskKind::Stand,
+                        target_m: ee.position_m.into(),
+                        duration_s: 0.0,
+                        mode: None,
+                    },
+                    ee.position_m,
+                    input.time_s,
+                );
+                self.task.ok_or(PlannerError::NonFiniteState(0))?
+            }
+        };
+        let desired: EeSample = task.trajectory.sample(input.time_s - task.start_time_s);
+        let accel_ref = ee_reference(
+            &desired,
+            &ee.position_m,
+            &ee.velocity_mps,
+            &self.params.gains,
+        );
+
+        let state = CycleState {
+            q: input.q,
+            qd: input.qd,
+            qdd_prev: self.qdd_prev,
+        };
+        let bounds = self.formulation.direction_bounds(&state);
+
+        let mut iterations = 0;
+        let mut solve_time_s = 0.0;
+        let mut account = |r: &SolveReport| {
+            iterations += r.iterations;
+            solve_time_s += r.solve_time_s;
+        };
+        let (mode, outcome, solution) = match task.mode {
+            EeTaskMode::Hard | EeTaskMode::Auto => {
+                self.formulation
+                    .fill_hard(&state, &ee, &accel_ref, &bounds, &mut self.hard_qp);
+                let r = self.hard.solve(&self.hard_qp)?;
+                account(&r);
+                if r.outcome.is_success() {
+                    (CycleMode::Hard, r.outcome, Some(copy7(self.hard.x())))
+                } else if task.mode == EeTaskMode::Auto {
+                    self.formulation.fill_soft(
+                        &state,
+                        &ee,
+                        &accel_ref,
+                        &bounds,
+                        self.params.relaxed_ee_weight,
+                        &mut self.soft_qp,
+                    );
+                    let r = self.soft.solve(&self.soft_qp)?;
+                    account(&r);
+                    let x = r.outcome.is_success().then(|| copy7(self.soft.x()));
+                    (CycleMode::Relaxed, r.outcome, x)
+                } else {
+                    (CycleMode::Hard, r.outcome, None)
+                }
+            }
+            EeTaskMode::Soft => {
+                self.formulation.fill_soft(
+                    &state,
+                    &ee,
+                    &accel_ref,
+                    &bounds,
+                    self.params.soft_ee_weight,
+                    &mut self.soft_qp,
+                );
+                let r = self.soft.solve(&self.soft_qp)?;
+                account(&r);
+                let x = r.outcome.is_success().then(|| copy7(self.soft.x()));
+                (CycleMode::Soft, r.outcome, x)
+            }
+        };
+
+        let (qdd, mode) = match solution {
+            Some(x) => {
+                match mode {
+                    CycleMode::Relaxed => self.counters.relaxed += 1,
+                    _ => self.counters.solved += 1,
+                }
+                (x, mode)
+            }
+            None => {
+                self.counters.failed += 1;
+                (self.braking_accel(&state, &bounds), CycleMode::Fallback)
+            }
+        };
+
+        let dt = self.params.qp.dt_s;
+        let mut q_next = [0.0; NQ];
+        let mut qd_next = [0.0; NQ];
+        for i in 0..NQ {
+            qd_next[i] = input.qd[i] + qdd[i] * dt;
+            q_next[i] = input.q[i] + qd_next[i] * dt;
+        }
+
+        let (mut active_lower, mut active_upper) = (0, 0);
+        for d in 0..N_DIR {
+            let v: f64 = bounds.rows[d].iter().zip(&qdd).map(|(a, b)| a * b).sum();
+            let iv = bounds.intervals[d];
+            if iv.hi - v <= ACTIVE_TOL * (1.0 + iv.hi.abs()) {
+                active_upper |= 1 << d;
+            }
+            if v - iv.lo <= ACTIVE_TOL * (1.0 + iv.lo.abs()) {
+                active_lower |= 1 << d;
+            }
+        }
+        self.qdd_prev = qdd;
+        Ok(CycleOutput {
+            qdd,
+            q_next,
+            qd_next,
+            mode,
+            outcome,
+            iterations,
+            solve_time_s,
+            active_lower,
+            active_upper,
+            bound_conflicts: bounds.conflicts,
+            bounds,
+            ee_desired_m: desired.position_m.into(),
+            ee_position_m: ee.position_m.into(),
+            progress: desired.progress,
+        })
+    }
+
+    /// The safe command of a failed cycle: every coordinate brakes toward rest with at most the
+    /// braking deceleration; the torso's forward, height and yaw accelerations swing there at
+    /// most ε per cycle (eq. 13 keeps holding), the lateral one keeps the wheels rolling.
+    fn braking_accel(&self, s: &CycleState, bounds: &DirectionBounds) -> [f64; NQ] {
+        let p = &self.params.qp;
+        let dt = p.dt_s;
+        let brake = |d: usize| p.limits.braking_fraction * p.limits.accel[d];
+        let toward_rest = |v: f64, b: f64| (-v / dt).clamp(-b, b);
+        let ramp = |target: f64, prev: f64, eps: f64| target.clamp(prev - eps, prev + eps);
+        let (sin_a, cos_a) = bounds.heading_rad.sin_cos();
+        let (xd, yd) = (s.qd[coord::X], s.qd[coord::Y]);
+        let (xdd, ydd) = (s.qdd_prev[coord::X], s.qdd_prev[coord::Y]);
+        let v_fwd = cos_a * xd + sin_a * yd;
+        let v_lat = -sin_a * xd + cos_a * yd;
+        let a_fwd_prev = cos_a * xdd + sin_a * ydd;
+        let a_fwd = ramp(
+            toward_rest(v_fwd, brake(dir::FORWARD)),
+            a_fwd_prev,
+            p.epsilon[0],
+        );
+        let a_lat = -v_lat / dt;
+        let mut qdd = [0.0; NQ];
+        qdd[coord::X] = cos_a * a_fwd - sin_a * a_lat;
+        qdd[coord::Y] = sin_a * a_fwd + cos_a * a_lat;
+        qdd[coord::Z] = ramp(
+            toward_rest(s.qd[coord::Z], brake(dir::HEIGHT)),
+            s.qdd_prev[coord::Z],
+            p.epsilon[1],
+        );
+        qdd[coord::YAW] = ramp(
+            toward_rest(s.qd[coord::YAW], brake(dir::YAW)),
+            s.qdd_prev[coord::YAW],
+            p.epsilon[2],
+        );
+        for (k, d) in [
+            (coord::J1, dir::J1),
+            (coord::J2, dir::J2),
+            (coord::J3, dir::J3),
+        ] {
+            qdd[k] = toward_rest(s.qd[k], brake(d));
+        }
+        qdd
+    }
+
+    /// The command for the robot side (header left for the service to fill): the integrated
+    /// references and what the TITA base and the PiPER arm accept.
+    pub fn command(&self, out: &CycleOutput, answers_state_seq: u64) -> WholeBodyCommand {
+        let heading = out.q_next[coord::YAW];
+        let (sin_a, cos_a) = heading.sin_cos();
+        let mut arm_q = [0.0; N_ARM];
+        let mut arm_qd = [0.0; N_ARM];
+        let mut arm_qdd = [0.0; N_ARM];
+        arm_q[..3].copy_from_slice(&out.q_next[coord::J1..=coord::J3]);
+        arm_q[3..].copy_from_slice(&self.params.hold_j456_rad);
+        arm_qd[..3].copy_from_slice(&out.qd_next[coord::J1..=coord::J3]);
+        arm_qdd[..3].copy_from_slice(&out.qdd[coord::J1..=coord::J3]);
+        WholeBodyCommand {
+            answers_state_seq,
+            q: out.q_next,
+            qd: out.qd_next,
+            qdd: out.qdd,
+            forward_speed_mps: cos_a * out.qd_next[coord::X] + sin_a * out.qd_next[coord::Y],
+            forward_accel_mps2: cos_a * out.qdd[coord::X] + sin_a * out.qdd[coord::Y],
+            yaw_rate_radps: out.qd_next[coord::YAW],
+            yaw_accel_radps2: out.qdd[coord::YAW],
+            body_height_m: out.q_next[coord::Z] - self.kin.model().wheel_radius_m,
+            body_height_rate_mps: out.qd_next[coord::Z],
+            arm_q_rad: arm_q,
+            arm_qd_radps: arm_qd,
+            arm_qdd_radps2: arm_qdd,
+            mode: out.mode as u32,
+            ..WholeBodyCommand::default()
+        }
+    }
+}
+
+fn copy7(x: &[f64]) -> [f64; NQ] {
+    let mut a = [0.0; NQ];
+    a.copy_from_slice(&x[..NQ]);
+    a
+}
