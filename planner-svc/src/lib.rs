@@ -17,4 +17,6 @@ pub mod plant;
 pub mod qp;
 pub mod trajectory;
 
-pub use planner::{CycleOutput, Planner, PlannerError, PlannerInput, TaskRequest};
+pub use planner::{
+    CycleOutput, MonotonicClock, NoClock, Planner, PlannerError, PlannerInput, TaskRequest,
+};

@@ -35,6 +35,23 @@ pub enum PlannerError {
     BadDuration(f64),
 }
 
+/// A monotonic clock, injected so that the library reads no clock itself: the service and the
+/// tools pass a real one, tests may pass [`NoClock`].
+pub trait MonotonicClock {
+    /// Nanoseconds since an arbitrary fixed origin.
+    fn now_ns(&self) -> u64;
+}
+
+/// A clock that always reads zero (solve times are then reported as zero).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoClock;
+
+impl MonotonicClock for NoClock {
+    fn now_ns(&self) -> u64 {
+        0
+    }
+}
+
 /// The state a cycle plans from.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlannerInput {
@@ -72,8 +89,9 @@ pub struct CycleOutput {
     pub outcome: SolverOutcome,
     /// Iterations over all solves of the cycle.
     pub iterations: u32,
-    /// Solver time over all solves of the cycle (Clarabel's own timer), s.
-    pub solve_time_s: f64,
+    /// Solver time over all solves of the cycle (by the clock given to
+    /// [`Planner::step_timed`]), ns.
+    pub solve_ns: u64,
     pub active_lower: u32,
     pub active_upper: u32,
     pub bound_conflicts: u32,
@@ -295,8 +313,17 @@ impl Planner {
         });
     }
 
-    /// Runs one cycle.
+    /// Runs one cycle (solve time not measured).
     pub fn step(&mut self, input: &PlannerInput) -> Result<CycleOutput, PlannerError> {
+        self.step_timed(input, &NoClock)
+    }
+
+    /// Runs one cycle, timing the solves with `clock`.
+    pub fn step_timed(
+        &mut self,
+        input: &PlannerInput,
+        clock: &dyn MonotonicClock,
+    ) -> Result<CycleOutput, PlannerError> {
         if let Some(i) = input
             .q
             .iter()
@@ -344,17 +371,20 @@ impl Planner {
         let bounds = self.formulation.direction_bounds(&state);
 
         let mut iterations = 0;
-        let mut solve_time_s = 0.0;
-        let mut account = |r: &SolveReport| {
-            iterations += r.iterations;
-            solve_time_s += r.solve_time_s;
-        };
+        let mut solve_ns = 0;
+        let mut timed_solve =
+            |solver: &mut QpSolver, qp: &DenseQp| -> Result<SolveReport, PlannerError> {
+                let t0 = clock.now_ns();
+                let r = solver.solve(qp)?;
+                solve_ns += clock.now_ns().saturating_sub(t0);
+                iterations += r.iterations;
+                Ok(r)
+            };
         let (mode, outcome, solution) = match task.mode {
             EeTaskMode::Hard | EeTaskMode::Auto => {
                 self.formulation
                     .fill_hard(&state, &ee, &accel_ref, &bounds, &mut self.hard_qp);
-                let r = self.hard.solve(&self.hard_qp)?;
-                account(&r);
+                let r = timed_solve(&mut self.hard, &self.hard_qp)?;
                 if r.outcome.is_success() {
                     (CycleMode::Hard, r.outcome, Some(copy7(self.hard.x())))
                 } else if task.mode == EeTaskMode::Auto {
@@ -366,8 +396,7 @@ impl Planner {
                         self.params.relaxed_ee_weight,
                         &mut self.soft_qp,
                     );
-                    let r = self.soft.solve(&self.soft_qp)?;
-                    account(&r);
+                    let r = timed_solve(&mut self.soft, &self.soft_qp)?;
                     let x = r.outcome.is_success().then(|| copy7(self.soft.x()));
                     (CycleMode::Relaxed, r.outcome, x)
                 } else {
@@ -383,8 +412,7 @@ impl Planner {
                     self.params.soft_ee_weight,
                     &mut self.soft_qp,
                 );
-                let r = self.soft.solve(&self.soft_qp)?;
-                account(&r);
+                let r = timed_solve(&mut self.soft, &self.soft_qp)?;
                 let x = r.outcome.is_success().then(|| copy7(self.soft.x()));
                 (CycleMode::Soft, r.outcome, x)
             }
@@ -431,7 +459,7 @@ impl Planner {
             mode,
             outcome,
             iterations,
-            solve_time_s,
+            solve_ns,
             active_lower,
             active_upper,
             bound_conflicts: bounds.conflicts,

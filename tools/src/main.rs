@@ -1,1 +1,45 @@
-fn main() {}
+//! `tita`: the command-line tool of the TITA-PiPER stack.
+//!
+//! * `tita kin`: query the planner's kinematics (EE position, Jacobian, J̇q̇).
+//! * `tita jitter`: timing of the planner cycle against its deadline.
+
+mod jitter;
+mod kin;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Debug, Parser)]
+#[command(name = "tita", version, about = "TITA-PiPER whole-body planning stack")]
+struct Cli {
+    /// Configuration file overlaid on the built-in defaults (config/default.toml).
+    #[arg(long, global = true, value_name = "FILE")]
+    config: Option<PathBuf>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Evaluate the planner's kinematics at a configuration.
+    Kin(kin::KinArgs),
+    /// Measure the planner's timing against its deadline.
+    Jitter(jitter::JitterArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Kin(args) => kin::run(args, cli.config.as_deref()),
+        Command::Jitter(args) => jitter::run(args, cli.config.as_deref()),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("tita: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

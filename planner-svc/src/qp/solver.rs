@@ -22,13 +22,12 @@ pub enum SolverError {
     OutsidePattern,
 }
 
-/// The result of one solve.
+/// The result of one solve. (Clarabel's own `solve_time` is not used: its timers accumulate
+/// over the solves of a reused solver.)
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolveReport {
     pub outcome: SolverOutcome,
     pub iterations: u32,
-    /// Clarabel's own measurement of the solve, s.
-    pub solve_time_s: f64,
 }
 
 /// One Clarabel solver with a fixed problem structure.
@@ -146,7 +145,6 @@ impl QpSolver {
         Ok(SolveReport {
             outcome: out,
             iterations: sol.iterations,
-            solve_time_s: sol.solve_time,
         })
     }
 

@@ -1,0 +1,181 @@
+//! The planner cycle allocates nothing of its own: a counting global allocator watches a reach.
+//!
+//! The only allocations allowed are Clarabel's: its `solve()` makes a small, bounded number of
+//! allocations per call (upstream behaviour, see README "Real-time path"). The test measures
+//! them per solve and fails if they grow beyond that bound or if anything else allocates.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use planner_svc::plant::KinematicPlant;
+use planner_svc::{Planner, TaskRequest};
+use shared_types::config::{Config, EeTaskMode};
+use shared_types::msg::{CycleMode, TaskKind};
+
+struct Counting;
+
+// Per thread, so that tests running in parallel do not see each other's allocations.
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+    static ALLOCS: Cell<u64> = const { Cell::new(0) };
+    static BYTES: Cell<u64> = const { Cell::new(0) };
+}
+
+fn allocs() -> u64 {
+    ALLOCS.with(|c| c.get())
+}
+
+fn reset() {
+    ALLOCS.with(|c| c.set(0));
+    BYTES.with(|c| c.set(0));
+}
+
+fn count(bytes: usize) {
+    if COUNTING.with(|c| c.get()) {
+        ALLOCS.with(|c| c.set(c.get() + 1));
+        BYTES.with(|c| c.set(c.get() + bytes as u64));
+    }
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count(layout.size());
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count(new_size);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations Clarabel 0.11's `solve()` makes per call on these problems (measured; the
+/// README documents the figure). The test fails if that changes, so an upgrade is noticed.
+const CLARABEL_ALLOCS_PER_SOLVE: f64 = 1.0;
+
+/// Mean allocations per solve, mean bytes per allocation, solves, and the largest number of
+/// allocations per solve in any single cycle.
+fn measure(target: [f64; 3], mode: EeTaskMode, cycles: usize) -> (f64, f64, u64, f64) {
+    let cfg = Config::default();
+    let mut planner = Planner::new(&cfg, shared_types::model::BUILTIN_URDF).expect("planner");
+    let r = &cfg.robot;
+    let q0 = [
+        0.0,
+        0.0,
+        r.nominal_height_m,
+        0.0,
+        r.arm_home_rad[0],
+        r.arm_home_rad[1],
+        r.arm_home_rad[2],
+    ];
+    let mut plant = KinematicPlant::at_rest(q0, cfg.timing.dt_s);
+    planner
+        .set_task(TaskRequest {
+            id: 1,
+            kind: TaskKind::Reach,
+            target_m: target,
+            duration_s: 0.0,
+            mode: Some(mode),
+        })
+        .expect("task");
+    // Warm up (first cycles start the task).
+    for _ in 0..100 {
+        let o = planner.step(&plant.input()).expect("cycle");
+        plant.apply(&o);
+    }
+    let mut solves = 0u64;
+    let mut worst_cycle: f64 = 0.0;
+    reset();
+    for _ in 0..cycles {
+        let before = allocs();
+        COUNTING.with(|c| c.set(true));
+        let o = planner.step(&plant.input());
+        COUNTING.with(|c| c.set(false));
+        let o = o.expect("cycle");
+        let n = match o.mode {
+            CycleMode::Relaxed => 2,
+            _ => 1,
+        };
+        solves += n;
+        let this = (allocs() - before) as f64 / n as f64;
+        worst_cycle = worst_cycle.max(this);
+        plant.apply(&o);
+    }
+    let allocs = allocs() as f64;
+    let bytes = BYTES.with(|c| c.get()) as f64;
+    (
+        allocs / solves as f64,
+        bytes / allocs.max(1.0),
+        solves,
+        worst_cycle,
+    )
+}
+
+#[test]
+fn planner_cycle_allocates_only_inside_the_solver() {
+    for (target, mode) in [
+        ([2.0, 0.0, 0.8], EeTaskMode::Auto),
+        ([1.0, 0.0, 2.0], EeTaskMode::Auto),
+        ([1.0, 1.0, 0.6], EeTaskMode::Soft),
+    ] {
+        let (per_solve, bytes_each, solves, worst) = measure(target, mode, 5000);
+        println!(
+            "{target:?} {mode:?}: {per_solve:.5} allocations per solve (worst cycle {worst}), \
+             {bytes_each:.0} B each, {solves} solves"
+        );
+        // Clarabel's one allocation per solve, plus a rare second one on some of its exits
+        // (seen on infeasible hard problems before the relaxed retry): bounded by 2 per solve.
+        assert!(
+            per_solve <= CLARABEL_ALLOCS_PER_SOLVE * 1.001,
+            "{target:?} {mode:?}: {per_solve} allocations per solve"
+        );
+        assert!(
+            worst <= 2.0 * CLARABEL_ALLOCS_PER_SOLVE,
+            "worst cycle {worst}"
+        );
+        assert!(
+            bytes_each <= 1024.0,
+            "allocations stay small: {bytes_each} B"
+        );
+    }
+}
+
+/// The same count for Clarabel's `solve()` alone, through the planner's solver wrapper: the
+/// planner's allocations are exactly the solver's.
+#[test]
+fn clarabel_solve_alone_makes_the_same_allocations() {
+    let cfg = Config::default();
+    let (mut qp, p, a) = planner_svc::qp::hard_structure();
+    for i in 0..qp.n() {
+        qp.p[(i, i)] = 1.0;
+        qp.c[i] = 0.1 * i as f64;
+    }
+    for k in 0..3 {
+        qp.a[(k, k)] = 1.0;
+    }
+    for row in 4..qp.m() {
+        qp.b[row] = 1.0;
+    }
+    let mut solver =
+        planner_svc::qp::solver::QpSolver::new(&qp, p, a, &cfg.planner.solver).expect("solver");
+    for _ in 0..10 {
+        solver.solve(&qp).expect("solve");
+    }
+    reset();
+    let n = 1000;
+    for k in 0..n {
+        qp.b[0] = 0.001 * k as f64;
+        COUNTING.with(|c| c.set(true));
+        let r = solver.solve(&qp);
+        COUNTING.with(|c| c.set(false));
+        assert!(r.expect("solve").outcome.is_success());
+    }
+    let per_solve = allocs() as f64 / n as f64;
+    println!("Clarabel solve(): {per_solve:.3} allocations per call");
+    assert_eq!(per_solve, CLARABEL_ALLOCS_PER_SOLVE);
+}

@@ -1,0 +1,117 @@
+//! `tita kin` as a user runs it: the real binary, its JSON, its errors.
+
+use std::process::Command;
+
+use planner_svc::kinematics::WholeBodyKinematics;
+use planner_svc::model::RobotModel;
+use shared_types::config::Config;
+
+fn tita(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_tita"))
+        .args(args)
+        .output()
+        .expect("tita runs")
+}
+
+#[test]
+fn kin_json_matches_the_library_and_finite_differences() {
+    let q = [0.3, -0.2, 0.37, 0.4, 0.5, 1.1, -1.3];
+    let qd = [0.1, 0.0, 0.05, 0.2, -0.3, 0.4, 0.1];
+    let join = |v: &[f64]| {
+        v.iter()
+            .map(|x| x.to_string())
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let out = tita(&["kin", "--q", &join(&q), "--qd", &join(&qd), "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    let ee: Vec<f64> = serde_json::from_value(v["ee_m"].clone()).expect("ee_m");
+    let jac: Vec<Vec<f64>> = serde_json::from_value(v["jacobian"].clone()).expect("jacobian");
+    let jd: Vec<f64> = serde_json::from_value(v["jdot_qd"].clone()).expect("jdot_qd");
+    let arm: Vec<f64> = serde_json::from_value(v["arm_q_rad"].clone()).expect("arm_q_rad");
+    assert_eq!((ee.len(), jac.len(), jd.len(), arm.len()), (3, 3, 3, 6));
+    assert!(jac.iter().all(|r| r.len() == 7));
+
+    let cfg = Config::default();
+    let kin = WholeBodyKinematics::new(
+        RobotModel::builtin().expect("model"),
+        cfg.robot.arm_hold_j456_rad,
+    );
+    let p = kin.ee_position(&q);
+    for k in 0..3 {
+        assert!((ee[k] - p[k]).abs() < 1e-12);
+    }
+    // Column 4 (J1) against a finite difference of the position.
+    let h = 1e-6;
+    let (mut qp, mut qm) = (q, q);
+    qp[4] += h;
+    qm[4] -= h;
+    let fd = (kin.ee_position(&qp) - kin.ee_position(&qm)) / (2.0 * h);
+    for k in 0..3 {
+        assert!((jac[k][4] - fd[k]).abs() < 1e-7);
+    }
+    assert_eq!(&arm[..3], &q[4..]);
+    assert_eq!(&arm[3..], &cfg.robot.arm_hold_j456_rad);
+}
+
+#[test]
+fn kin_without_qd_has_no_jdot() {
+    let out = tita(&["kin", "--q", "0,0,0.371,0,0,1.2,-1.2", "--json"]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert!(v.get("jdot_qd").is_none());
+}
+
+#[test]
+fn kin_reports_bad_input() {
+    for (args, needle) in [
+        (vec!["kin", "--q", "0,0,0.37,0,0,1.2"], "7 comma-separated"),
+        (vec!["kin", "--q", "0,0,0.37,0,0,x,-1"], "not a number"),
+        (vec!["kin", "--q", "0,0,0.37,0,0,1.2,nan"], "not finite"),
+        (vec!["kin", "--q", "0,0,0.37,0,0,3.5,-1.2"], "joint limits"),
+        (vec!["kin", "--q", "0,0,0.9,0,0,1.2,-1.2"], "height range"),
+        (
+            vec!["kin", "--q", "0,0,0.37,0,0,1.2,-1.2", "--qd", "1,2"],
+            "--qd needs 7",
+        ),
+        (
+            vec![
+                "kin",
+                "--q",
+                "0,0,0.37,0,0,1.2,-1.2",
+                "--config",
+                "/nonexistent.toml",
+            ],
+            "cannot read config",
+        ),
+    ] {
+        let out = tita(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} must fail");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn kin_reports_a_malformed_config() {
+    let dir = std::env::temp_dir().join(format!("tita-kin-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let file = dir.join("bad.toml");
+    std::fs::write(&file, "[robot]\narm_hold_j456_rad = [0.0, \"up\", 0.0]\n").expect("write");
+    let out = tita(&[
+        "kin",
+        "--q",
+        "0,0,0.37,0,0,1.2,-1.2",
+        "--config",
+        file.to_str().expect("utf-8 path"),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("arm_hold_j456_rad"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
