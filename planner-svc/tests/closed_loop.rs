@@ -29,6 +29,8 @@ struct Run {
     non_finite: usize,
     final_q: [f64; NQ],
     forward_speed_max_mps: f64,
+    /// Change of the EE's horizontal distance from the torso origin, start to end, m.
+    arm_extension_m: f64,
 }
 
 fn start_q(cfg: &Config) -> [f64; NQ] {
@@ -154,6 +156,11 @@ fn run(cfg: &Config, kind: TaskKind, target: [f64; 3], mode: EeTaskMode, seconds
     out.final_error_xyz_m = err.into();
     out.torso_travel_m = (plant.q[coord::X] - q0[coord::X]).hypot(plant.q[coord::Y] - q0[coord::Y]);
     out.final_q = plant.q;
+    let reach = |q: &[f64; NQ]| {
+        let p = planner.kinematics().ee_position(q);
+        (p.x - q[coord::X]).hypot(p.y - q[coord::Y])
+    };
+    out.arm_extension_m = reach(&plant.q) - reach(&q0);
     out
 }
 
