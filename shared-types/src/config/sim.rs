@@ -1,14 +1,20 @@
 //! `[sim]`: the robot side (simulator and its onboard low-level control).
+//!
+//! The onboard controllers take their gains from the loaded robot model: a loop is configured by
+//! its bandwidth and damping ratio, and the simulator turns those into gains with the inertia it
+//! computes from the URDF's masses (so a heavier arm or another URDF keeps the same closed-loop
+//! behaviour). The balance loop is an LQR whose weights are given here and whose gains are solved
+//! from the linearised model at run time.
 
 use serde::Deserialize;
 
-use super::{positive, positive_all, ConfigError};
+use super::{invalid, non_negative, non_negative_all, positive, positive_all, ConfigError};
 
 /// `[sim]`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimConfig {
-    /// No fresh valid command for this long engages the safe hold, s.
+    /// No fresh valid command for this long engages the safe hold, s (simulation time).
     pub watchdog_timeout_s: f64,
     /// Leg joint torque limit, N m.
     pub leg_torque_max_nm: f64,
@@ -16,6 +22,67 @@ pub struct SimConfig {
     pub wheel_torque_max_nm: f64,
     /// Arm joint torque limits J1..J6, N m.
     pub arm_torque_max_nm: [f64; 6],
+
+    /// Coulomb friction coefficient of the wheel-ground contact.
+    pub ground_friction: f64,
+    /// Rapier substeps per step (`IntegrationParameters::num_solver_iterations`): each rebuilds
+    /// the multibody's mass matrix, the dominant cost of a step.
+    pub solver_substeps: usize,
+    /// Projected-Gauss-Seidel iterations per substep (contacts, friction, joint limits): cheap.
+    pub solver_pgs_iterations: usize,
+    /// Viscous damping of each wheel joint (rolling resistance), N m s/rad.
+    pub wheel_damping_nms: f64,
+    /// Viscous damping of each leg and arm joint (gearbox losses), N m s/rad.
+    pub joint_damping_nms: f64,
+    /// Torso tilt (roll or pitch) beyond which the robot counts as fallen, rad.
+    pub fallen_tilt_rad: f64,
+
+    /// Balance LQR state weights for [integral of the speed error (m), speed error (m/s),
+    /// whole-body COM lean over the axle (m), its rate (m/s)].
+    pub balance_q: [f64; 4],
+    /// Balance LQR weight of the total wheel torque, 1/(N m)^2.
+    pub balance_r: f64,
+    /// How often the LQR gains are re-solved from the current mass distribution, Hz.
+    pub balance_gain_rate_hz: f64,
+    /// Bound of the integrated speed error (the distance the base may be behind or ahead of its
+    /// speed reference), m. Limits wind-up after a push or a saturated acceleration.
+    pub balance_position_error_max_m: f64,
+
+    /// Onboard shaping of the forward-speed reference: acceleration limit, m/s^2.
+    pub base_accel_max_mps2: f64,
+    /// Jerk limit of the shaped forward-speed reference, m/s^3.
+    pub base_jerk_max_mps3: f64,
+    /// Gain pulling the shaped speed reference towards the commanded speed, 1/s.
+    pub base_speed_gain_per_s: f64,
+    /// Deceleration of the watchdog's safe hold (and of the shaped reference in it), m/s^2.
+    pub hold_decel_mps2: f64,
+
+    /// Yaw-rate loop (wheel-speed difference): bandwidth, Hz.
+    pub yaw_bandwidth_hz: f64,
+    /// Onboard shaping of the yaw-rate reference: acceleration limit, rad/s^2.
+    pub yaw_accel_max_radps2: f64,
+    /// Torso pitch loop (hip torques keep the torso level): bandwidth, Hz, and damping ratio.
+    pub pitch_bandwidth_hz: f64,
+    pub pitch_damping_ratio: f64,
+    /// Body-height loop (leg extension force): bandwidth, Hz, and damping ratio.
+    pub height_bandwidth_hz: f64,
+    pub height_damping_ratio: f64,
+    /// Torso roll loop (leg-force difference): bandwidth, Hz, and damping ratio.
+    pub roll_bandwidth_hz: f64,
+    pub roll_damping_ratio: f64,
+    /// Hip abduction joints, held at zero: bandwidth, Hz, and damping ratio.
+    pub abduction_bandwidth_hz: f64,
+    pub abduction_damping_ratio: f64,
+    /// Leg synchronisation (hip-torque difference keeping both legs at the same angle, so the
+    /// wheels do not scissor): bandwidth, Hz, and damping ratio.
+    pub leg_sync_bandwidth_hz: f64,
+    pub leg_sync_damping_ratio: f64,
+    /// Onboard shaping of the body-height reference: rate limit, m/s.
+    pub height_rate_max_mps: f64,
+
+    /// Arm servos J1..J6: position-loop bandwidth, Hz, and damping ratio.
+    pub arm_bandwidth_hz: [f64; 6],
+    pub arm_damping_ratio: f64,
 }
 
 impl SimConfig {
@@ -25,6 +92,59 @@ impl SimConfig {
         positive("sim.leg_torque_max_nm", self.leg_torque_max_nm)?;
         positive("sim.wheel_torque_max_nm", self.wheel_torque_max_nm)?;
         positive_all("sim.arm_torque_max_nm", &self.arm_torque_max_nm)?;
+        positive("sim.ground_friction", self.ground_friction)?;
+        if !(1..=100).contains(&self.solver_substeps) {
+            return invalid(
+                "sim.solver_substeps",
+                self.solver_substeps,
+                "must be in 1..=100",
+            );
+        }
+        if !(1..=100).contains(&self.solver_pgs_iterations) {
+            return invalid(
+                "sim.solver_pgs_iterations",
+                self.solver_pgs_iterations,
+                "must be in 1..=100",
+            );
+        }
+        non_negative("sim.wheel_damping_nms", self.wheel_damping_nms)?;
+        non_negative("sim.joint_damping_nms", self.joint_damping_nms)?;
+        positive("sim.fallen_tilt_rad", self.fallen_tilt_rad)?;
+        if self.fallen_tilt_rad >= std::f64::consts::FRAC_PI_2 {
+            return invalid(
+                "sim.fallen_tilt_rad",
+                self.fallen_tilt_rad,
+                "must be below pi/2",
+            );
+        }
+        non_negative_all("sim.balance_q", &self.balance_q)?;
+        // The COM lean must be weighted, or the LQR may let the pendulum go.
+        positive("sim.balance_q", self.balance_q[2])?;
+        positive("sim.balance_r", self.balance_r)?;
+        positive("sim.balance_gain_rate_hz", self.balance_gain_rate_hz)?;
+        positive(
+            "sim.balance_position_error_max_m",
+            self.balance_position_error_max_m,
+        )?;
+        positive("sim.base_accel_max_mps2", self.base_accel_max_mps2)?;
+        positive("sim.base_jerk_max_mps3", self.base_jerk_max_mps3)?;
+        positive("sim.base_speed_gain_per_s", self.base_speed_gain_per_s)?;
+        positive("sim.hold_decel_mps2", self.hold_decel_mps2)?;
+        positive("sim.yaw_bandwidth_hz", self.yaw_bandwidth_hz)?;
+        positive("sim.yaw_accel_max_radps2", self.yaw_accel_max_radps2)?;
+        positive("sim.pitch_bandwidth_hz", self.pitch_bandwidth_hz)?;
+        positive("sim.pitch_damping_ratio", self.pitch_damping_ratio)?;
+        positive("sim.height_bandwidth_hz", self.height_bandwidth_hz)?;
+        positive("sim.height_damping_ratio", self.height_damping_ratio)?;
+        positive("sim.roll_bandwidth_hz", self.roll_bandwidth_hz)?;
+        positive("sim.roll_damping_ratio", self.roll_damping_ratio)?;
+        positive("sim.abduction_bandwidth_hz", self.abduction_bandwidth_hz)?;
+        positive("sim.abduction_damping_ratio", self.abduction_damping_ratio)?;
+        positive("sim.leg_sync_bandwidth_hz", self.leg_sync_bandwidth_hz)?;
+        positive("sim.leg_sync_damping_ratio", self.leg_sync_damping_ratio)?;
+        positive("sim.height_rate_max_mps", self.height_rate_max_mps)?;
+        positive_all("sim.arm_bandwidth_hz", &self.arm_bandwidth_hz)?;
+        positive("sim.arm_damping_ratio", self.arm_damping_ratio)?;
         Ok(())
     }
 }

@@ -1,0 +1,24 @@
+//! Errors of the simulator library.
+
+/// Why a simulator could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The URDF text does not parse.
+    #[error("URDF: {0}")]
+    Urdf(String),
+    /// A link the simulator needs is missing from the URDF (or has no body after loading).
+    #[error("URDF: link `{0}` missing or without a body")]
+    MissingLink(String),
+    /// A joint the simulator needs is missing from the URDF or has the wrong type.
+    #[error("URDF: joint `{name}`: {reason}")]
+    BadJoint { name: String, reason: &'static str },
+    /// The robot model is not usable for the onboard control (geometry, masses).
+    #[error("robot model: {0}")]
+    Model(String),
+    /// The configuration does not fit the robot model.
+    #[error("config: {key}: {reason}")]
+    Config { key: &'static str, reason: String },
+    /// The balance LQR could not be solved for the model.
+    #[error("balance LQR: {0}")]
+    Lqr(#[from] crate::lqr::LqrError),
+}

@@ -1,0 +1,462 @@
+//! The façade: a simulated TITA-PiPER with its onboard control, stepped by the caller.
+//!
+//! ```no_run
+//! use shared_types::{config::Config, model::BUILTIN_URDF, msg::WholeBodyCommand};
+//! use sim_svc::Simulator;
+//!
+//! let cfg = Config::default();
+//! let mut sim = Simulator::new(&cfg, BUILTIN_URDF).expect("builds");
+//! let cmd = sim.hold_command(); // stand where you are
+//! sim.apply_command(&cmd).expect("valid");
+//! for _ in 0..1000 {
+//!     sim.step();
+//! }
+//! let state = sim.state();
+//! assert!(state.time_s > 0.99);
+//! ```
+
+use rapier3d::glamx::DVec3;
+use shared_types::config::Config;
+use shared_types::msg::{CycleMode, RobotState, WholeBodyCommand};
+use shared_types::N_ARM;
+
+use crate::arm::JointRef;
+use crate::command::{
+    BaseReference, BaseTarget, CommandLimits, CommandRejection, ShapingLimits, Supervision,
+    Watchdog,
+};
+use crate::error::SimError;
+use crate::legs::LegGeometry;
+use crate::onboard::{Diagnostics, Onboard, Torques};
+use crate::sensors::{self, Counters, Measurement, GRAVITY};
+use crate::world::{RobotModel, World};
+
+/// Clearance between the wheels and the ground at start, m (settles in the first steps).
+const START_CLEARANCE_M: f64 = 0.0005;
+/// Fore-aft wheel offset the height range must stay reachable with (lean for acceleration), m.
+const LEAN_MARGIN_M: f64 = 0.05;
+
+/// The simulated robot.
+pub struct Simulator {
+    world: World,
+    meas: Measurement,
+    onboard: Onboard,
+    limits: CommandLimits,
+    shaping: ShapingLimits,
+    hold_decel_mps2: f64,
+    watchdog: Watchdog,
+    last_command: Option<WholeBodyCommand>,
+    base_ref: BaseReference,
+    arm_ref: [JointRef; N_ARM],
+    arm_home_rad: [f64; N_ARM],
+    counters: Counters,
+    fallen_tilt_rad: f64,
+    dt_s: f64,
+    steps: u64,
+    push: Option<(DVec3, u64)>,
+    prev_torso_velocity: DVec3,
+    specific_force: DVec3,
+    torques: Torques,
+}
+
+fn config_error(key: &'static str, reason: impl Into<String>) -> SimError {
+    SimError::Config {
+        key,
+        reason: reason.into(),
+    }
+}
+
+impl Simulator {
+    /// Builds the world from `urdf_text` and stands the robot up at the nominal height with the
+    /// arm at home, balanced (wheels under the whole-body centre of mass, torso level).
+    pub fn new(cfg: &Config, urdf_text: &str) -> Result<Self, SimError> {
+        cfg.validate()
+            .map_err(|e| config_error("config", e.to_string()))?;
+        let mut world = World::build(cfg, urdf_text)?;
+        let model = world.model.clone();
+        let r = model.wheel_radius_m;
+        let body_height_m = cfg.robot.nominal_height_m - r;
+
+        let mut arm_home_rad = [0.0; N_ARM];
+        arm_home_rad[..3].copy_from_slice(&cfg.robot.arm_home_rad);
+        arm_home_rad[3..].copy_from_slice(&cfg.robot.arm_hold_j456_rad);
+        for (i, j) in model.arm.iter().enumerate() {
+            if !(j.lower_rad..=j.upper_rad).contains(&arm_home_rad[i]) {
+                return Err(config_error(
+                    if i < 3 {
+                        "robot.arm_home_rad"
+                    } else {
+                        "robot.arm_hold_j456_rad"
+                    },
+                    format!("{} outside the range of {}", arm_home_rad[i], j.name),
+                ));
+            }
+        }
+
+        let geometry: [LegGeometry; 2] = std::array::from_fn(|s| LegGeometry {
+            thigh: model.legs[s].thigh_xz,
+            shank: model.legs[s].shank_xz,
+        });
+        let mut meas = Measurement::new(&model);
+        // Hip axis height in the torso frame (read once from a posture at zero angles).
+        world.set_posture(DVec3::new(0.0, 0.0, 1.0), &[])?;
+        meas.read(&world);
+        let torso0 = meas.bodies[model.torso];
+        let hip_z: [f64; 2] = std::array::from_fn(|s| {
+            (torso0.rotation.inverse()
+                * (meas.bodies[model.legs[s].hip.child].origin - torso0.origin))
+                .z
+        });
+
+        // The configured height range must be reachable with room to lean.
+        let leg_angles = |s: usize, body_h: f64, x: f64| -> Option<(f64, f64)> {
+            let leg = &model.legs[s];
+            geometry[s]
+                .inverse([x, -(body_h + hip_z[s])])
+                .filter(|(h, k)| {
+                    (leg.hip.lower_rad..=leg.hip.upper_rad).contains(h)
+                        && (leg.knee.lower_rad..=leg.knee.upper_rad).contains(k)
+                })
+        };
+        for h in [
+            cfg.robot.height_range_m[0] - r,
+            cfg.robot.height_range_m[1] - r,
+        ] {
+            for s in 0..2 {
+                for x in [-LEAN_MARGIN_M, LEAN_MARGIN_M] {
+                    if leg_angles(s, h, x).is_none() {
+                        return Err(config_error(
+                            "robot.height_range_m",
+                            format!(
+                                "body height {h:.3} m (torso {:.3} m) not reachable by the legs",
+                                h + r
+                            ),
+                        ));
+                    }
+                }
+            }
+        }
+
+        // Stand up: wheels under the whole-body centre of mass, torso level.
+        let mut wheel_x = 0.0;
+        for _ in 0..8 {
+            let mut angles: Vec<(usize, f64)> = Vec::new();
+            for s in 0..2 {
+                let (hip, knee) = leg_angles(s, body_height_m, wheel_x).ok_or_else(|| {
+                    config_error("robot.nominal_height_m", "not reachable by the legs")
+                })?;
+                let leg = &model.legs[s];
+                angles.extend([
+                    (leg.abduction.link_id, 0.0),
+                    (leg.hip.link_id, hip),
+                    (leg.knee.link_id, knee),
+                ]);
+            }
+            angles.extend(
+                model
+                    .arm
+                    .iter()
+                    .zip(arm_home_rad)
+                    .map(|(j, q)| (j.link_id, q)),
+            );
+            world.set_posture(
+                DVec3::new(0.0, 0.0, body_height_m + r + START_CLEARANCE_M),
+                &angles,
+            )?;
+            meas.read(&world);
+            let axle = (meas.bodies[model.legs[0].wheel.child].com
+                + meas.bodies[model.legs[1].wheel.child].com)
+                * 0.5;
+            let offset = meas.com.x - axle.x;
+            wheel_x += offset;
+            if offset.abs() < 1e-7 {
+                break;
+            }
+        }
+        // Centre the robot on the world origin (axle midpoint at x = y = 0).
+        let axle = (meas.bodies[model.legs[0].wheel.child].com
+            + meas.bodies[model.legs[1].wheel.child].com)
+            * 0.5;
+        let torso_pos = meas.bodies[model.torso].origin;
+        world.set_posture(
+            DVec3::new(torso_pos.x - axle.x, torso_pos.y - axle.y, torso_pos.z),
+            &[],
+        )?;
+        meas.read(&world);
+
+        let onboard = Onboard::new(cfg, &model, &meas)?;
+        let limits = CommandLimits::new(cfg, &model);
+        let shaping = ShapingLimits {
+            accel_max_mps2: cfg.sim.base_accel_max_mps2,
+            jerk_max_mps3: cfg.sim.base_jerk_max_mps3,
+            speed_gain_per_s: cfg.sim.base_speed_gain_per_s,
+            yaw_accel_max_radps2: cfg.sim.yaw_accel_max_radps2,
+            height_rate_max_mps: cfg.sim.height_rate_max_mps,
+            height_range_m: limits.body_height_m,
+        };
+        let arm_ref = arm_home_rad.map(|q| JointRef {
+            q_rad: q,
+            ..JointRef::default()
+        });
+        let prev_torso_velocity = meas.torso_velocity;
+        Ok(Self {
+            world,
+            meas,
+            onboard,
+            limits,
+            shaping,
+            hold_decel_mps2: cfg.sim.hold_decel_mps2,
+            watchdog: Watchdog::new(cfg.sim.watchdog_timeout_s),
+            last_command: None,
+            base_ref: BaseReference::standing(body_height_m),
+            arm_ref,
+            arm_home_rad,
+            counters: Counters::default(),
+            fallen_tilt_rad: cfg.sim.fallen_tilt_rad,
+            dt_s: cfg.timing.dt_s,
+            steps: 0,
+            push: None,
+            prev_torso_velocity,
+            specific_force: -GRAVITY,
+            torques: Torques::default(),
+        })
+    }
+
+    /// Simulation time, s.
+    pub fn time_s(&self) -> f64 {
+        self.steps as f64 * self.dt_s
+    }
+
+    /// The robot model as loaded.
+    pub fn model(&self) -> &RobotModel {
+        &self.world.model
+    }
+
+    /// The physics world (read-only: for inspection and benchmarks).
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The measurement the onboard control used last (read after the last step).
+    pub fn measurement(&self) -> &Measurement {
+        &self.meas
+    }
+
+    /// The command limits in force.
+    pub fn command_limits(&self) -> &CommandLimits {
+        &self.limits
+    }
+
+    /// The onboard controllers (balance gains, model) for inspection.
+    pub fn onboard(&self) -> &Onboard {
+        &self.onboard
+    }
+
+    /// Diagnostics of the onboard control's last step.
+    pub fn diagnostics(&self) -> &Diagnostics {
+        self.onboard.diagnostics()
+    }
+
+    /// The torques applied in the last step.
+    pub fn torques(&self) -> &Torques {
+        &self.torques
+    }
+
+    /// The watchdog's state.
+    pub fn supervision(&self) -> Supervision {
+        self.watchdog.state()
+    }
+
+    /// A valid command that holds the robot still at its current references (standing), with
+    /// the next sequence number.
+    pub fn hold_command(&self) -> WholeBodyCommand {
+        let mut cmd = WholeBodyCommand::default();
+        cmd.header.seq = self.counters.last_command_seq + 1;
+        cmd.body_height_m = self.base_ref.height_m;
+        cmd.arm_q_rad = self.arm_ref.map(|r| r.q_rad);
+        cmd.mode = CycleMode::Idle as u32;
+        cmd
+    }
+
+    /// Offers a command. An invalid one is counted and rejected (the last valid command stays in
+    /// force); a valid one feeds the watchdog.
+    pub fn apply_command(&mut self, cmd: &WholeBodyCommand) -> Result<(), CommandRejection> {
+        let duplicate =
+            self.counters.commands_accepted > 0 && cmd.header.seq == self.counters.last_command_seq;
+        let verdict = self.limits.check(cmd).and(if duplicate {
+            Err(CommandRejection::Duplicate(cmd.header.seq))
+        } else {
+            Ok(())
+        });
+        match verdict {
+            Ok(()) => {
+                self.last_command = Some(*cmd);
+                self.counters.commands_accepted += 1;
+                self.counters.last_command_seq = cmd.header.seq;
+                self.watchdog.feed(self.time_s());
+                Ok(())
+            }
+            Err(e) => {
+                self.counters.commands_rejected += 1;
+                Err(e)
+            }
+        }
+    }
+
+    /// Pushes the torso's centre of mass with `world_force_n` for `duration_s` (from now).
+    pub fn apply_push(&mut self, world_force_n: [f64; 3], duration_s: f64) {
+        let steps = (duration_s / self.dt_s).round().max(0.0) as u64;
+        let force = DVec3::from_array(world_force_n);
+        self.push = (force.is_finite() && steps > 0).then_some((force, self.steps + steps));
+    }
+
+    /// Advances the simulation by one period: supervision, reference shaping, onboard control,
+    /// physics.
+    pub fn step(&mut self) {
+        let supervision = self.watchdog.update(self.time_s());
+        self.counters.watchdog_trips = self.watchdog.trips();
+        self.counters.watchdog_hold = supervision == Supervision::Hold;
+
+        let (target, accel_max) = match (supervision, &self.last_command) {
+            (Supervision::Tracking, Some(cmd)) => {
+                for i in 0..N_ARM {
+                    self.arm_ref[i] = JointRef {
+                        q_rad: cmd.arm_q_rad[i],
+                        qd_radps: cmd.arm_qd_radps[i],
+                        qdd_radps2: cmd.arm_qdd_radps2[i],
+                    };
+                }
+                (
+                    BaseTarget {
+                        speed_mps: cmd.forward_speed_mps,
+                        accel_mps2: cmd.forward_accel_mps2,
+                        yaw_rate_radps: cmd.yaw_rate_radps,
+                        yaw_accel_radps2: cmd.yaw_accel_radps2,
+                        height_m: cmd.body_height_m,
+                        height_rate_mps: cmd.body_height_rate_mps,
+                    },
+                    self.shaping.accel_max_mps2,
+                )
+            }
+            _ => (
+                BaseTarget {
+                    height_m: self.base_ref.height_m,
+                    ..BaseTarget::default()
+                },
+                if supervision == Supervision::Hold {
+                    self.hold_decel_mps2
+                } else {
+                    self.shaping.accel_max_mps2
+                },
+            ),
+        };
+        if supervision == Supervision::Hold {
+            // The arm stays at its last position reference.
+            for r in &mut self.arm_ref {
+                r.qd_radps = 0.0;
+                r.qdd_radps2 = 0.0;
+            }
+        }
+        self.base_ref
+            .step(&target, &self.shaping, accel_max, self.dt_s);
+
+        self.torques =
+            self.onboard
+                .step(&self.world.model, &self.meas, &self.base_ref, &self.arm_ref);
+        self.actuate();
+        self.world.physics.step();
+        self.steps += 1;
+
+        self.meas.read(&self.world);
+        let v = self.meas.torso_velocity;
+        let accel = (v - self.prev_torso_velocity) / self.dt_s;
+        self.prev_torso_velocity = v;
+        let torso = &self.meas.bodies[self.world.model.torso];
+        self.specific_force = torso.rotation.inverse() * (accel - GRAVITY);
+        let [roll, pitch, _] = self.meas.torso_rpy_rad;
+        if roll.abs() > self.fallen_tilt_rad
+            || pitch.abs() > self.fallen_tilt_rad
+            || self.meas.torso_contact
+        {
+            self.counters.fallen = true;
+        }
+    }
+
+    /// Applies the joint torques (equal and opposite on child and parent about the joint axis)
+    /// and the push. User forces persist in Rapier, so all are reset first.
+    fn actuate(&mut self) {
+        let model = &self.world.model;
+        let bodies = &mut self.world.physics.bodies;
+        for b in &model.bodies {
+            if let Some(rb) = bodies.get_mut(b.handle) {
+                rb.reset_forces(false);
+                rb.reset_torques(false);
+            }
+        }
+        let mut apply = |child: usize, parent: usize, axis_child: DVec3, torque_nm: f64| {
+            let rot = self.meas.bodies[child].rotation;
+            let t = (rot * axis_child * torque_nm).as_vec3();
+            if let Some(rb) = bodies.get_mut(model.bodies[child].handle) {
+                rb.add_torque(t, false);
+            }
+            if let Some(rb) = bodies.get_mut(model.bodies[parent].handle) {
+                rb.add_torque(-t, false);
+            }
+        };
+        for (side, leg) in model.legs.iter().enumerate() {
+            for (k, j) in [&leg.abduction, &leg.hip, &leg.knee, &leg.wheel]
+                .into_iter()
+                .enumerate()
+            {
+                apply(
+                    j.child,
+                    j.parent,
+                    j.axis_child,
+                    self.torques.leg_nm[side * 4 + k],
+                );
+            }
+        }
+        for (i, j) in model.arm.iter().enumerate() {
+            apply(j.child, j.parent, j.axis_child, self.torques.arm_nm[i]);
+        }
+        if let Some((force, until)) = self.push {
+            if self.steps < until {
+                if let Some(rb) = bodies.get_mut(model.bodies[model.torso].handle) {
+                    rb.add_force(force.as_vec3(), false);
+                }
+            } else {
+                self.push = None;
+            }
+        }
+    }
+
+    /// The robot state after the last step (everything but the header, which the service loop
+    /// sets).
+    pub fn state(&self) -> RobotState {
+        let mut s = RobotState::default();
+        self.fill_state(&mut s);
+        s
+    }
+
+    /// Fills `out` in place (no copy of the whole struct), header untouched.
+    pub fn fill_state(&self, out: &mut RobotState) {
+        sensors::fill_state(
+            out,
+            &self.meas,
+            &self.world.model,
+            self.time_s(),
+            self.specific_force,
+            &self.counters,
+        );
+    }
+
+    /// The arm's home posture J1..J6, rad.
+    pub fn arm_home_rad(&self) -> [f64; N_ARM] {
+        self.arm_home_rad
+    }
+
+    /// The current shaped base reference.
+    pub fn base_reference(&self) -> &BaseReference {
+        &self.base_ref
+    }
+}

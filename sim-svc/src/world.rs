@@ -1,0 +1,506 @@
+//! The Rapier world: ground, gravity, and the robot built from the URDF with multibody
+//! (reduced-coordinate) joints.
+//!
+//! Everything the onboard controllers need to know about the robot (which bodies are wheels,
+//! legs or upper body, joint axes and ranges, wheel radius, leg link vectors, the tool point) is
+//! read here from the URDF and the loaded Rapier bodies; nothing about the robot's geometry or
+//! masses is written in code.
+
+use std::path::Path;
+
+use rapier3d::glamx::{DMat3, DQuat, DVec3};
+use rapier3d::prelude::*;
+use rapier3d_urdf::urdf_rs::{self, JointType};
+use rapier3d_urdf::{UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
+use shared_types::config::Config;
+use shared_types::model::{ARM_JOINTS, LEG_JOINTS, TCP_LINK, TORSO_LINK};
+
+use crate::error::SimError;
+
+/// Half thickness of the ground box, m: thick, so the wheels can never tunnel through it.
+const GROUND_HALF_THICKNESS_M: f32 = 0.5;
+/// Half extent of the ground box in x and y, m.
+const GROUND_HALF_EXTENT_M: f32 = 200.0;
+
+/// What a body contributes to in the balance model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BodyGroup {
+    /// A wheel: its centre is on the axle.
+    Wheel,
+    /// Thigh or shank: the "leg" of the pendulum between axle and hip.
+    Leg,
+    /// Everything the hips carry: torso, hip-abduction links, arm.
+    Upper,
+}
+
+/// A rigid body of the robot and its constant mass properties.
+#[derive(Debug, Clone)]
+pub struct Body {
+    pub handle: RigidBodyHandle,
+    pub name: String,
+    pub mass_kg: f64,
+    /// Inertia about the centre of mass, in the body frame, kg m².
+    pub inertia_local: DMat3,
+    pub group: BodyGroup,
+}
+
+/// An actuated revolute joint of the multibody.
+#[derive(Debug, Clone)]
+pub struct JointInfo {
+    pub name: String,
+    /// Index into [`RobotModel::bodies`] of the child and parent bodies.
+    pub child: usize,
+    pub parent: usize,
+    /// Multibody link id of the child (to read the joint coordinate).
+    pub link_id: usize,
+    /// Joint axis in the child body frame (unit).
+    pub axis_child: DVec3,
+    /// Joint range, rad (infinite for continuous joints).
+    pub lower_rad: f64,
+    pub upper_rad: f64,
+    /// URDF velocity limit, rad/s (infinite when the URDF gives none).
+    pub velocity_limit_radps: f64,
+}
+
+/// One TITA leg.
+#[derive(Debug, Clone)]
+pub struct Leg {
+    pub abduction: JointInfo,
+    pub hip: JointInfo,
+    pub knee: JointInfo,
+    pub wheel: JointInfo,
+    /// Hip-pitch-to-knee vector in the thigh frame's x-z plane, m.
+    pub thigh_xz: [f64; 2],
+    /// Knee-to-axle vector in the shank frame's x-z plane, m.
+    pub shank_xz: [f64; 2],
+}
+
+/// The robot as loaded into the world.
+#[derive(Debug, Clone)]
+pub struct RobotModel {
+    pub bodies: Vec<Body>,
+    /// Index of the torso in [`Self::bodies`].
+    pub torso: usize,
+    /// Left, right.
+    pub legs: [Leg; 2],
+    pub arm: [JointInfo; 6],
+    /// For each arm joint, the bodies it moves (indices into [`Self::bodies`]).
+    pub arm_subtree: [Vec<usize>; 6],
+    pub wheel_radius_m: f64,
+    /// The body carrying the tool point and the tool point in that body's frame.
+    pub tcp_body: usize,
+    pub tcp_offset: DVec3,
+    pub multibody: MultibodyIndex,
+    pub ground_collider: ColliderHandle,
+    pub torso_collider: ColliderHandle,
+    /// Left, right.
+    pub wheel_colliders: [ColliderHandle; 2],
+    pub total_mass_kg: f64,
+}
+
+/// The physics world with the robot in it.
+pub struct World {
+    pub physics: PhysicsWorld,
+    pub model: RobotModel,
+}
+
+fn vec3(v: &urdf_rs::Vec3) -> DVec3 {
+    DVec3::new(v[0], v[1], v[2])
+}
+
+/// URDF `rpy` (fixed axes X, Y, Z) as a rotation.
+fn rpy_rotation(rpy: &urdf_rs::Vec3) -> DQuat {
+    DQuat::from_rotation_z(rpy[2]) * DQuat::from_rotation_y(rpy[1]) * DQuat::from_rotation_x(rpy[0])
+}
+
+impl World {
+    /// Builds the world from `urdf_text` with the robot's torso at the origin, all joints at 0.
+    /// [`World::set_posture`] then places it.
+    pub fn build(cfg: &Config, urdf_text: &str) -> Result<Self, SimError> {
+        let friction = cfg.sim.ground_friction as f32;
+        let options = UrdfLoaderOptions {
+            collider_blueprint: ColliderBuilder::default().density(0.0).friction(friction),
+            rigid_body_blueprint: RigidBodyBuilder::dynamic().can_sleep(false),
+            ..UrdfLoaderOptions::default()
+        };
+        let (urdf_robot, robot) = UrdfRobot::from_str(urdf_text, options, Path::new("."))
+            .map_err(|e| SimError::Urdf(e.to_string()))?;
+
+        let link_names: Vec<String> = urdf_robot
+            .links
+            .iter()
+            .map(|l| robot.links[l.urdf_link_index].name.clone())
+            .collect();
+        // Mass properties as written in the URDF (the loader gives them to the bodies as is):
+        // the inertia tensor rotated from the `<inertial>` frame into the link frame.
+        let masses: Vec<(f64, DMat3)> = urdf_robot
+            .links
+            .iter()
+            .map(|l| {
+                let inertial = &robot.links[l.urdf_link_index].inertial;
+                let i = &inertial.inertia;
+                let tensor = DMat3::from_cols_array(&[
+                    i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
+                ]);
+                let r = DMat3::from_quat(rpy_rotation(&inertial.origin.rpy));
+                (inertial.mass.value, r * tensor * r.transpose())
+            })
+            .collect();
+
+        let mut physics = PhysicsWorld::new();
+        physics.gravity = Vector::new(0.0, 0.0, -9.81);
+        let ip = &mut physics.integration_parameters;
+        ip.dt = cfg.timing.dt_s as f32;
+        ip.num_solver_iterations = cfg.sim.solver_substeps;
+        ip.num_internal_pgs_iterations = cfg.sim.solver_pgs_iterations;
+        ip.friction_model = FrictionModel::Coulomb;
+
+        let handles = urdf_robot.insert_using_multibody_joints(
+            &mut physics.bodies,
+            &mut physics.colliders,
+            &mut physics.multibody_joints,
+            UrdfMultibodyOptions::DISABLE_SELF_CONTACTS,
+        );
+
+        let ground_body =
+            physics
+                .bodies
+                .insert(RigidBodyBuilder::fixed().translation(Vector::new(
+                    0.0,
+                    0.0,
+                    -GROUND_HALF_THICKNESS_M,
+                )));
+        let ground_collider = physics.colliders.insert_with_parent(
+            ColliderBuilder::cuboid(
+                GROUND_HALF_EXTENT_M,
+                GROUND_HALF_EXTENT_M,
+                GROUND_HALF_THICKNESS_M,
+            )
+            .friction(friction),
+            ground_body,
+            &mut physics.bodies,
+        );
+
+        let find_link = |name: &str| -> Result<usize, SimError> {
+            link_names
+                .iter()
+                .position(|n| n == name)
+                .ok_or_else(|| SimError::MissingLink(name.to_owned()))
+        };
+        let torso = find_link(TORSO_LINK)?;
+        let torso_handle = handles.links[torso].body;
+        let multibody = physics
+            .multibody_joints
+            .rigid_body_link(torso_handle)
+            .map(|l| l.multibody)
+            .ok_or_else(|| SimError::Model("torso is not part of a multibody".into()))?;
+
+        // Groups: wheels are the children of the leg_4 joints, legs the children of leg_2/leg_3.
+        let child_of = |joint: &str| -> Option<&str> {
+            robot
+                .joints
+                .iter()
+                .find(|j| j.name == joint)
+                .map(|j| j.child.link.as_str())
+        };
+        let mut group_of = vec![BodyGroup::Upper; link_names.len()];
+        for (i, jname) in LEG_JOINTS.iter().enumerate() {
+            if let Some(child) = child_of(jname) {
+                if let Ok(b) = find_link(child) {
+                    match i % 4 {
+                        1 | 2 => group_of[b] = BodyGroup::Leg,
+                        3 => group_of[b] = BodyGroup::Wheel,
+                        _ => {}
+                    }
+                }
+            }
+        }
+        let bodies: Vec<Body> = link_names
+            .iter()
+            .enumerate()
+            .map(|(i, name)| Body {
+                handle: handles.links[i].body,
+                name: name.clone(),
+                mass_kg: masses[i].0,
+                inertia_local: masses[i].1,
+                group: group_of[i],
+            })
+            .collect();
+        let total_mass_kg: f64 = bodies.iter().map(|b| b.mass_kg).sum();
+        if !(total_mass_kg.is_finite() && total_mass_kg > 0.0) {
+            return Err(SimError::Model("the robot has no mass".into()));
+        }
+
+        let mb = physics
+            .multibody_joints
+            .get_multibody(multibody)
+            .ok_or_else(|| SimError::Model("multibody missing".into()))?;
+        let joint_info = |name: &str, revolute_only: bool| -> Result<JointInfo, SimError> {
+            let bad = |reason| SimError::BadJoint {
+                name: name.to_owned(),
+                reason,
+            };
+            let j = robot
+                .joints
+                .iter()
+                .find(|j| j.name == name)
+                .ok_or_else(|| bad("missing"))?;
+            match j.joint_type {
+                JointType::Revolute => {}
+                JointType::Continuous if !revolute_only => {}
+                _ => return Err(bad("must be revolute (or continuous for a wheel)")),
+            }
+            let child = find_link(&j.child.link)?;
+            let parent = find_link(&j.parent.link)
+                .map_err(|_| bad("parent link has no body (fixed to an empty link)"))?;
+            let link_id = physics
+                .multibody_joints
+                .rigid_body_link(bodies[child].handle)
+                .filter(|l| l.multibody == multibody)
+                .map(|l| l.id)
+                .ok_or_else(|| bad("not part of the robot's multibody"))?;
+            if mb.link(link_id).map(|l| l.joint().ndofs()) != Some(1) {
+                return Err(bad("expected one degree of freedom"));
+            }
+            let axis = vec3(&j.axis.xyz);
+            if axis.length() <= 1e-9 || !axis.is_finite() {
+                return Err(bad("zero axis"));
+            }
+            let (lower_rad, upper_rad) = if j.joint_type == JointType::Revolute {
+                (j.limit.lower, j.limit.upper)
+            } else {
+                (f64::NEG_INFINITY, f64::INFINITY)
+            };
+            if lower_rad.partial_cmp(&upper_rad) != Some(std::cmp::Ordering::Less) {
+                return Err(bad("empty range"));
+            }
+            let velocity_limit_radps = if j.limit.velocity > 0.0 {
+                j.limit.velocity
+            } else {
+                f64::INFINITY
+            };
+            Ok(JointInfo {
+                name: name.to_owned(),
+                child,
+                parent,
+                link_id,
+                axis_child: axis.normalize(),
+                lower_rad,
+                upper_rad,
+                velocity_limit_radps,
+            })
+        };
+        let origin_xz = |name: &str| -> Result<[f64; 2], SimError> {
+            let j = robot
+                .joints
+                .iter()
+                .find(|j| j.name == name)
+                .ok_or_else(|| SimError::BadJoint {
+                    name: name.to_owned(),
+                    reason: "missing",
+                })?;
+            Ok([j.origin.xyz[0], j.origin.xyz[2]])
+        };
+        let leg = |side: usize| -> Result<Leg, SimError> {
+            let n = &LEG_JOINTS[side * 4..side * 4 + 4];
+            let leg = Leg {
+                abduction: joint_info(n[0], true)?,
+                hip: joint_info(n[1], true)?,
+                knee: joint_info(n[2], true)?,
+                wheel: joint_info(n[3], false)?,
+                thigh_xz: origin_xz(n[2])?,
+                shank_xz: origin_xz(n[3])?,
+            };
+            // The leg control is planar in the torso's x-z plane: pitch joints about y.
+            for j in [&leg.hip, &leg.knee, &leg.wheel] {
+                if (j.axis_child.y.abs() - 1.0).abs() > 1e-6 {
+                    return Err(SimError::BadJoint {
+                        name: j.name.clone(),
+                        reason: "leg pitch and wheel axes must be along y",
+                    });
+                }
+            }
+            Ok(leg)
+        };
+        let legs = [leg(0)?, leg(1)?];
+        let arm = [
+            joint_info(ARM_JOINTS[0], true)?,
+            joint_info(ARM_JOINTS[1], true)?,
+            joint_info(ARM_JOINTS[2], true)?,
+            joint_info(ARM_JOINTS[3], true)?,
+            joint_info(ARM_JOINTS[4], true)?,
+            joint_info(ARM_JOINTS[5], true)?,
+        ];
+
+        // Subtrees of the arm joints, from the URDF tree (links without a body are skipped).
+        let subtree = |root_link: &str| -> Vec<usize> {
+            let mut out = Vec::new();
+            let mut stack = vec![root_link.to_owned()];
+            while let Some(l) = stack.pop() {
+                if let Ok(b) = find_link(&l) {
+                    out.push(b);
+                }
+                for j in robot.joints.iter().filter(|j| j.parent.link == l) {
+                    stack.push(j.child.link.clone());
+                }
+            }
+            out.sort_unstable();
+            out
+        };
+        let arm_subtree: [Vec<usize>; 6] =
+            std::array::from_fn(|i| subtree(&bodies[arm[i].child].name));
+
+        // Wheel radius from the wheel's collision sphere.
+        let wheel_link =
+            &robot.links[urdf_robot_link_index(&robot, &bodies[legs[0].wheel.child].name)?];
+        let wheel_radius_m = wheel_link
+            .collision
+            .iter()
+            .find_map(|c| match c.geometry {
+                urdf_rs::Geometry::Sphere { radius } => Some(radius),
+                urdf_rs::Geometry::Cylinder { radius, .. } => Some(radius),
+                _ => None,
+            })
+            .filter(|r| *r > 0.0)
+            .ok_or_else(|| SimError::Model("wheel link has no sphere/cylinder collision".into()))?;
+
+        // The tool point: follow fixed joints up from `tcp` to a link with a body.
+        let (tcp_body, tcp_offset) = {
+            let mut link = TCP_LINK.to_owned();
+            let mut pose_rot = DQuat::IDENTITY;
+            let mut pose_pos = DVec3::ZERO;
+            loop {
+                if let Ok(b) = find_link(&link) {
+                    break (b, pose_pos);
+                }
+                let j = robot
+                    .joints
+                    .iter()
+                    .find(|j| j.child.link == link && j.joint_type == JointType::Fixed)
+                    .ok_or_else(|| SimError::MissingLink(TCP_LINK.to_owned()))?;
+                // child-in-parent = origin * child; compose upwards.
+                let r = rpy_rotation(&j.origin.rpy);
+                pose_pos = vec3(&j.origin.xyz) + r * pose_pos;
+                pose_rot = r * pose_rot;
+                link = j.parent.link.clone();
+            }
+        };
+
+        let torso_collider = handles.links[torso]
+            .colliders
+            .first()
+            .map(|c| c.handle)
+            .ok_or_else(|| SimError::Model("torso has no collision shape".into()))?;
+        let wheel_collider = |side: usize| -> Result<ColliderHandle, SimError> {
+            handles.links[legs[side].wheel.child]
+                .colliders
+                .first()
+                .map(|c| c.handle)
+                .ok_or_else(|| SimError::Model("wheel has no collision shape".into()))
+        };
+        let wheel_colliders = [wheel_collider(0)?, wheel_collider(1)?];
+
+        let model = RobotModel {
+            torso,
+            legs,
+            arm,
+            arm_subtree,
+            wheel_radius_m,
+            tcp_body,
+            tcp_offset,
+            multibody,
+            ground_collider,
+            torso_collider,
+            wheel_colliders,
+            total_mass_kg,
+            bodies,
+        };
+        let mut world = World { physics, model };
+        world.set_damping(cfg.sim.joint_damping_nms, cfg.sim.wheel_damping_nms)?;
+        Ok(world)
+    }
+
+    fn multibody_mut(&mut self) -> Result<&mut Multibody, SimError> {
+        self.physics
+            .multibody_joints
+            .get_multibody_mut(self.model.multibody)
+            .ok_or_else(|| SimError::Model("multibody missing".into()))
+    }
+
+    /// Joint damping: none on the floating base (Rapier's default would damp the free root's
+    /// rotation like an air drag), the configured losses on legs, wheels and arm.
+    fn set_damping(&mut self, joint_nms: f64, wheel_nms: f64) -> Result<(), SimError> {
+        let model = self.model.clone();
+        let mb = self.multibody_mut()?;
+        let mut ids = Vec::new();
+        for leg in &model.legs {
+            for (j, d) in [
+                (&leg.abduction, joint_nms),
+                (&leg.hip, joint_nms),
+                (&leg.knee, joint_nms),
+                (&leg.wheel, wheel_nms),
+            ] {
+                ids.push((j.link_id, d));
+            }
+        }
+        ids.extend(model.arm.iter().map(|j| (j.link_id, joint_nms)));
+        mb.damping_mut().fill(0.0);
+        for (link_id, d) in ids {
+            let dof = mb
+                .link(link_id)
+                .map(|l| l.assembly_id())
+                .ok_or_else(|| SimError::Model("joint link missing".into()))?;
+            mb.damping_mut()[dof] = d as Real;
+        }
+        Ok(())
+    }
+
+    /// Places the torso at `torso_pose` (world) with the given joint angles, at rest.
+    ///
+    /// `angles` lists `(joint link id, angle)`; joints not listed are left at their angle.
+    pub fn set_posture(
+        &mut self,
+        torso_position: DVec3,
+        angles: &[(usize, f64)],
+    ) -> Result<(), SimError> {
+        let torso = self.model.bodies[self.model.torso].handle;
+        if let Some(rb) = self.physics.bodies.get_mut(torso) {
+            rb.set_position(Pose::from_translation(torso_position.as_vec3()), false);
+        }
+        let PhysicsWorld {
+            bodies,
+            multibody_joints,
+            ..
+        } = &mut self.physics;
+        let mb = multibody_joints
+            .get_multibody_mut(self.model.multibody)
+            .ok_or_else(|| SimError::Model("multibody missing".into()))?;
+        let mut disp = vec![0.0; mb.ndofs()];
+        for &(link_id, angle) in angles {
+            let link = mb
+                .link(link_id)
+                .ok_or_else(|| SimError::Model("joint link missing".into()))?;
+            let current = link.joint().coords()[3];
+            disp[link.assembly_id()] = angle as Real - current;
+        }
+        mb.apply_displacements(&disp);
+        mb.generalized_velocity_mut().fill(0.0);
+        mb.forward_kinematics(bodies, true);
+        mb.update_rigid_bodies(bodies, true);
+        for b in &self.model.bodies {
+            if let Some(rb) = bodies.get_mut(b.handle) {
+                rb.set_linvel(Vector::ZERO, false);
+                rb.set_angvel(AngVector::ZERO, false);
+            }
+        }
+        Ok(())
+    }
+}
+
+fn urdf_robot_link_index(robot: &urdf_rs::Robot, name: &str) -> Result<usize, SimError> {
+    robot
+        .links
+        .iter()
+        .position(|l| l.name == name)
+        .ok_or_else(|| SimError::MissingLink(name.to_owned()))
+}
