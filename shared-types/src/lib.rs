@@ -4,12 +4,14 @@
 //! * [`service`]: the service names, under a per-run domain prefix.
 //! * [`config`]: the one TOML configuration every binary reads, with documented defaults.
 //! * [`model`]: the robot description (URDF) every process builds its model from.
+//! * [`ipc`]: the typed iceoryx2 layer (domains, outboxes, inboxes) and the monotonic clock.
 //!
 //! The wire protocol is versioned by [`PROTOCOL_VERSION`]. It is part of every payload's iceoryx2
 //! type name, so two builds with different layouts refuse to connect (iceoryx2 reports
 //! `IncompatibleTypes`) instead of misreading each other's memory.
 
 pub mod config;
+pub mod ipc;
 pub mod model;
 pub mod msg;
 pub mod service;
