@@ -9,12 +9,14 @@
 //! * [`qp`]: the QP (eq. 6-13), its bounds, its fixed-pattern Clarabel solver, a KKT check.
 //! * [`planner`]: one cycle from state to command, with modes and the braking fallback.
 //! * [`plant`]: a kinematic plant for closed-loop tests.
+//! * [`reference`]: integrated references and the measured-EE correction for a real robot side.
 
 pub mod kinematics;
 pub mod model;
 pub mod planner;
 pub mod plant;
 pub mod qp;
+pub mod reference;
 pub mod trajectory;
 
 pub use planner::{

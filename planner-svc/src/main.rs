@@ -5,14 +5,16 @@
 //!
 //! # Design decisions
 //!
-//! * **Plans from the measured state.** Each cycle starts from the state the robot side just
-//!   reported, not from the planner's own prediction: the loop is closed through the robot, so
-//!   tracking errors of the robot's own controllers are corrected by the EE task's feedback, and
-//!   a restarted planner resumes from wherever the robot is, without a jump. Its q̈_pre (eq. 13)
-//!   starts at zero; that is exact for a robot at rest and, for a moving one, only makes the
-//!   first cycles' accelerations ramp from zero at the ε rate. The same reset is done when
-//!   states resume after a silence longer than `--state-timeout-ms` (the robot side's watchdog
-//!   has held the robot meanwhile).
+//! * **Plans from its own references, seeded by the measurement** (`planner.reference.source =
+//!   "reference"`, the default; see `planner_svc::reference`): the robot's controllers track
+//!   the integrated references, the measured state seeds them at start, after a silence and
+//!   when they diverge, and a slow integral on the measured EE error removes the steady-state
+//!   offset once the trajectory has ended. With `source = "measured"` each cycle starts from the
+//!   state the robot side just reported. Either way a restarted planner resumes from wherever
+//!   the robot is, without a jump. Its q̈_pre (eq. 13) starts at zero; that is exact for a robot
+//!   at rest and, for a moving one, only makes the first cycles' accelerations ramp from zero at
+//!   the ε rate. The same reset is done when states resume after a silence longer than
+//!   `--state-timeout-ms` (the robot side's watchdog has held the robot meanwhile).
 //! * **A silent robot side is reported, not waited for forever.** The wait on the state inbox
 //!   has a timeout; on expiry the service logs (once per silence), keeps its ports and resumes
 //!   when states come back. The timeout also bounds the shutdown latency.
@@ -29,8 +31,10 @@ use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
+use nalgebra::Vector3;
+use planner_svc::reference::{EeCorrection, ReferenceTracker};
 use planner_svc::{MonotonicClock, Planner, PlannerError, PlannerInput, TaskRequest};
-use shared_types::config::{Config, EeTaskMode};
+use shared_types::config::{Config, EeTaskMode, PlanSource};
 use shared_types::ipc::{monotonic_ns, Domain, Inbox, Outbox, WaitOutcome};
 use shared_types::msg::{PlannerStatus, RobotState, Task, TaskKind, TaskMode, WholeBodyCommand};
 use shared_types::service::{validate_domain, DEFAULT_DOMAIN};
@@ -203,6 +207,12 @@ struct Service {
     yaw: YawUnwrap,
     counters: LoopCounters,
     non_finite_log: RateLimit,
+    source: PlanSource,
+    reference: ReferenceTracker,
+    correction: EeCorrection,
+    dt_s: f64,
+    /// Desired EE position and trajectory progress of the previous cycle, and its task.
+    last_desired: Option<([f64; 3], f64, u64)>,
 }
 
 impl Service {
@@ -239,7 +249,31 @@ impl Service {
     /// One cycle for `state`, which woke the loop at `wake_ns`.
     fn cycle(&mut self, state: &RobotState, wake_ns: u64) -> Result<()> {
         self.take_tasks()?;
-        let input = planner_input(state, &mut self.yaw);
+        let measured = planner_input(state, &mut self.yaw);
+        let input = match self.source {
+            PlanSource::Measured => measured,
+            PlanSource::Reference => {
+                let (input, seeded) = self.reference.input(&measured);
+                if seeded {
+                    self.planner.set_previous_accel([0.0; NQ]);
+                }
+                // Steady-state correction of the measured EE, once the trajectory has ended.
+                match self.last_desired {
+                    Some((desired, progress, task)) if task == self.planner.task_id() => {
+                        if progress >= 1.0 {
+                            self.correction.update(
+                                &Vector3::from(desired),
+                                &Vector3::from(state.tcp_position_m),
+                                self.dt_s,
+                            );
+                        }
+                    }
+                    _ => self.correction.reset(),
+                }
+                self.planner.set_ee_offset(self.correction.offset_m());
+                input
+            }
+        };
         let out = match self.planner.step_timed(&input, &SystemClock) {
             Ok(o) => o,
             Err(PlannerError::NonFiniteState(i)) => {
@@ -259,6 +293,10 @@ impl Service {
             // data: stop, and let the robot side's watchdog hold the robot.
             Err(e) => return Err(e).context("planner cycle failed"),
         };
+        if self.source == PlanSource::Reference {
+            self.reference.advance(&out);
+        }
+        self.last_desired = Some((out.ee_desired_m, out.progress, self.planner.task_id()));
         let seq = state.header.seq;
         let command = self.planner.command(&out, seq);
         let compute_ns = monotonic_ns().saturating_sub(wake_ns);
@@ -315,6 +353,14 @@ fn run(cli: &Cli) -> Result<()> {
         yaw: YawUnwrap::default(),
         counters: LoopCounters::default(),
         non_finite_log: RateLimit::new(Duration::from_secs(1)),
+        source: cfg.planner.reference.source,
+        reference: ReferenceTracker::new(cfg.planner.reference.max_divergence),
+        correction: EeCorrection::new(
+            cfg.planner.reference.ee_correction_gain,
+            cfg.planner.reference.ee_correction_max_m,
+        ),
+        dt_s: cfg.timing.dt_s,
+        last_desired: None,
     };
 
     // After the domain is open, so that iceoryx2's own handlers are installed first and ours
@@ -362,6 +408,7 @@ fn run(cli: &Cli) -> Result<()> {
                     );
                     // The robot side held the robot while silent: plan afresh from it.
                     svc.planner.set_previous_accel([0.0; NQ]);
+                    svc.reference.reset();
                     svc.yaw.reset();
                 }
                 svc.cycle(&state, wake_ns)?;

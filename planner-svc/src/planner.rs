@@ -214,6 +214,7 @@ pub struct Planner {
     pending: Option<TaskRequest>,
     qdd_prev: [f64; NQ],
     counters: CycleCounters,
+    ee_offset_m: Vector3<f64>,
 }
 
 /// Tolerance for calling a bound active: within this of the bound (relative to 1 + |bound|).
@@ -242,6 +243,7 @@ impl Planner {
             pending: None,
             qdd_prev: [0.0; NQ],
             counters: CycleCounters::default(),
+            ee_offset_m: Vector3::zeros(),
         })
     }
 
@@ -277,6 +279,14 @@ impl Planner {
     /// planner picks up a moving robot.
     pub fn set_previous_accel(&mut self, qdd: [f64; NQ]) {
         self.qdd_prev = qdd;
+    }
+
+    /// Shifts the EE target of the cycles to come by `offset_m` (see
+    /// [`crate::reference::EeCorrection`]); the reported desired position stays unshifted.
+    pub fn set_ee_offset(&mut self, offset_m: Vector3<f64>) {
+        if offset_m.iter().all(|v| v.is_finite()) {
+            self.ee_offset_m = offset_m;
+        }
     }
 
     /// Queues a task; it starts at the next cycle from the EE position of that cycle's state.
@@ -356,8 +366,12 @@ impl Planner {
             }
         };
         let desired: EeSample = task.trajectory.sample(input.time_s - task.start_time_s);
+        let shifted = EeSample {
+            position_m: desired.position_m + self.ee_offset_m,
+            ..desired
+        };
         let accel_ref = ee_reference(
-            &desired,
+            &shifted,
             &ee.position_m,
             &ee.velocity_mps,
             &self.params.gains,

@@ -159,8 +159,11 @@ payload!(PlannerStatus, Service::PlannerStatus);
 /// settings (they come from here), so opening never fails on a mismatch between our own peers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ServiceQos {
-    /// Samples a subscriber's buffer holds.
+    /// Samples a subscriber's buffer holds ([`Domain::inbox`]).
     pub subscriber_buffer: usize,
+    /// Samples a recorder's buffer holds ([`Domain::recorder`]): the service's maximum. A
+    /// recorder (`tita run`, monitors) must see every sample without sitting in the loop.
+    pub recorder_buffer: usize,
     /// Samples a late-joining subscriber receives from a publisher's past.
     pub history: usize,
     /// `true`: a full subscriber buffer drops its oldest sample for the newest (latest-value
@@ -190,21 +193,25 @@ impl ServiceQos {
         match service {
             Service::RobotState => Self {
                 subscriber_buffer: 1,
+                recorder_buffer: 256,
                 history: 1,
                 safe_overflow: true,
             },
             Service::Command => Self {
                 subscriber_buffer: 16,
+                recorder_buffer: 256,
                 history: 0,
                 safe_overflow: false,
             },
             Service::Task => Self {
                 subscriber_buffer: 16,
+                recorder_buffer: 16,
                 history: 1,
                 safe_overflow: false,
             },
             Service::PlannerStatus => Self {
                 subscriber_buffer: 64,
+                recorder_buffer: 256,
                 history: 1,
                 safe_overflow: true,
             },
@@ -324,7 +331,7 @@ impl Domain {
             .node
             .service_builder(&name)
             .publish_subscribe::<T>()
-            .subscriber_max_buffer_size(qos.subscriber_buffer)
+            .subscriber_max_buffer_size(qos.recorder_buffer.max(qos.subscriber_buffer))
             .history_size(qos.history)
             .enable_safe_overflow(qos.safe_overflow)
             // We copy every sample out and drop it at once: one borrow at a time suffices.
@@ -376,11 +383,20 @@ impl Domain {
 
     /// The receiving end of `T`'s service.
     pub fn inbox<T: Payload>(&self) -> Result<Inbox<T>, IpcError> {
+        self.inbox_with_buffer(ServiceQos::of(T::SERVICE).subscriber_buffer)
+    }
+
+    /// A receiving end for a recorder: the service's largest buffer, so that draining it a few
+    /// times per millisecond loses nothing (see [`ServiceQos::recorder_buffer`]).
+    pub fn recorder<T: Payload>(&self) -> Result<Inbox<T>, IpcError> {
+        self.inbox_with_buffer(ServiceQos::of(T::SERVICE).recorder_buffer)
+    }
+
+    fn inbox_with_buffer<T: Payload>(&self, buffer: usize) -> Result<Inbox<T>, IpcError> {
         let (full, ps, ev) = self.pubsub::<T>()?;
-        let qos = ServiceQos::of(T::SERVICE);
         let subscriber = ps
             .subscriber_builder()
-            .buffer_size(qos.subscriber_buffer)
+            .buffer_size(buffer)
             .create()
             .map_err(|source| IpcError::CreateSubscriber {
                 service: full.clone(),

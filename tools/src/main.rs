@@ -1,10 +1,12 @@
 //! `tita`: the command-line tool of the TITA-PiPER stack.
 //!
 //! * `tita kin`: query the planner's kinematics (EE position, Jacobian, J̇q̇).
+//! * `tita run`: launch both services, run a scenario, report it.
 //! * `tita jitter`: timing of the planner cycle against its deadline.
 
 mod jitter;
 mod kin;
+mod run;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -23,6 +25,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Launch planner and simulator, run a scenario (the paper's reach by default), report it.
+    Run(run::RunArgs),
     /// Evaluate the planner's kinematics at a configuration.
     Kin(kin::KinArgs),
     /// Measure the planner's timing against its deadline.
@@ -32,6 +36,7 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
+        Command::Run(args) => run::run(args, cli.config.as_deref()),
         Command::Kin(args) => kin::run(args, cli.config.as_deref()),
         Command::Jitter(args) => jitter::run(args, cli.config.as_deref()),
     };

@@ -123,8 +123,29 @@ pub struct PlannerConfig {
     pub redundancy_weight: [f64; 7],
     pub soft_ee_weight: f64,
     pub relaxed_ee_weight: f64,
+    pub reference: ReferenceConfig,
     pub trajectory: TrajectoryConfig,
     pub solver: SolverConfig,
+}
+
+/// What a planner cycle starts from, `planner.reference.source`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PlanSource {
+    /// The planner's own integrated references, re-seeded from the measurement on divergence.
+    Reference,
+    /// The measured state, every cycle.
+    Measured,
+}
+
+/// `[planner.reference]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceConfig {
+    pub source: PlanSource,
+    pub max_divergence: [f64; 7],
+    pub ee_correction_gain: f64,
+    pub ee_correction_max_m: f64,
 }
 
 /// `[planner.trajectory]`.

@@ -1,0 +1,194 @@
+//! What a cycle plans from when the robot's own controllers sit between the plan and the robot.
+//!
+//! The QP's output is a reference for the robot's controllers (the TITA balance/speed loop, the
+//! PiPER servos), which track it with their own lag. Planning every cycle from the measured state
+//! puts that lag inside the EE task's 20 rad/s feedback loop, which it destabilises. So, as in the
+//! paper's set-up, the planner integrates its own references (eq. 7) and plans from them; the
+//! measured state:
+//! * seeds them at start and after any interruption, so a (re)started planner continues from
+//!   where the robot is, without a jump;
+//! * re-seeds them when they diverge from it by more than a bound (the robot could not follow:
+//!   pushed, blocked, fallen back to its hold);
+//! * corrects the EE target slowly ([`EeCorrection`]), so that the *measured* EE converges to
+//!   the target, not only the reference's.
+
+use nalgebra::Vector3;
+use shared_types::NQ;
+
+use crate::planner::{CycleOutput, PlannerInput};
+
+/// The integrated references and their re-seeding rule.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReferenceTracker {
+    reference: Option<([f64; NQ], [f64; NQ])>,
+    max_divergence: [f64; NQ],
+    reseeds: u64,
+}
+
+impl ReferenceTracker {
+    /// A tracker that re-seeds when |q_ref − q_measured| exceeds `max_divergence` in any
+    /// coordinate.
+    pub fn new(max_divergence: [f64; NQ]) -> Self {
+        Self {
+            reference: None,
+            max_divergence,
+            reseeds: 0,
+        }
+    }
+
+    /// Forgets the references: the next cycle seeds them from the measurement.
+    pub fn reset(&mut self) {
+        self.reference = None;
+    }
+
+    /// Times the references were (re)seeded from the measurement.
+    pub fn reseeds(&self) -> u64 {
+        self.reseeds
+    }
+
+    /// The state to plan from for `measured`, and whether it was (re)seeded this cycle (the
+    /// caller then resets q̈_pre). A measurement holding a non-finite value is returned as it is,
+    /// so that the planner refuses the cycle rather than answering it from stale references.
+    pub fn input(&mut self, measured: &PlannerInput) -> (PlannerInput, bool) {
+        let finite = measured
+            .q
+            .iter()
+            .chain(&measured.qd)
+            .chain(std::iter::once(&measured.time_s))
+            .all(|v| v.is_finite());
+        if !finite {
+            return (*measured, false);
+        }
+        let diverged = match &self.reference {
+            None => true,
+            Some((q, _)) => q
+                .iter()
+                .zip(&measured.q)
+                .zip(&self.max_divergence)
+                .any(|((r, m), max)| (r - m).abs() > *max),
+        };
+        if diverged {
+            self.reference = Some((measured.q, measured.qd));
+            self.reseeds += 1;
+            return (*measured, true);
+        }
+        let (q, qd) = self.reference.unwrap_or((measured.q, measured.qd));
+        (
+            PlannerInput {
+                time_s: measured.time_s,
+                q,
+                qd,
+            },
+            false,
+        )
+    }
+
+    /// Takes the cycle's predicted position and velocity (eq. 7) as the next references.
+    pub fn advance(&mut self, out: &CycleOutput) {
+        self.reference = Some((out.q_next, out.qd_next));
+    }
+}
+
+/// A slow integral of the measured EE error that shifts the target of the reference.
+///
+/// offset̊ = k (p_desired − p_measured), |offset| ≤ max. With the reference at
+/// p_desired + offset, the measured EE settles at p_desired whatever constant offset the robot's
+/// controllers leave (gravity sag, a drift of the base); the gain is far below the robot's
+/// tracking bandwidth, so it does not bring the lag back into the loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EeCorrection {
+    offset_m: Vector3<f64>,
+    gain_per_s: f64,
+    max_m: f64,
+}
+
+impl EeCorrection {
+    pub fn new(gain_per_s: f64, max_m: f64) -> Self {
+        Self {
+            offset_m: Vector3::zeros(),
+            gain_per_s,
+            max_m,
+        }
+    }
+
+    /// The current offset, m.
+    pub fn offset_m(&self) -> Vector3<f64> {
+        self.offset_m
+    }
+
+    pub fn reset(&mut self) {
+        self.offset_m = Vector3::zeros();
+    }
+
+    /// Integrates one period `dt_s` of the error; non-finite inputs leave it unchanged.
+    pub fn update(&mut self, desired_m: &Vector3<f64>, measured_m: &Vector3<f64>, dt_s: f64) {
+        let e = desired_m - measured_m;
+        if !e.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        let next = self.offset_m + e * (self.gain_per_s * dt_s);
+        let n = next.norm();
+        self.offset_m = if n > self.max_m {
+            next * (self.max_m / n)
+        } else {
+            next
+        };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn input(q0: f64) -> PlannerInput {
+        PlannerInput {
+            time_s: 0.0,
+            q: [q0; NQ],
+            qd: [0.0; NQ],
+        }
+    }
+
+    #[test]
+    fn seeds_then_keeps_then_reseeds_on_divergence() {
+        let mut r = ReferenceTracker::new([0.1; NQ]);
+        let (i, seeded) = r.input(&input(1.0));
+        assert!(seeded && i.q[0] == 1.0);
+        let mut out_q = [1.05; NQ];
+        out_q[6] = 1.02;
+        r.reference = Some((out_q, [0.0; NQ]));
+        let (i, seeded) = r.input(&input(1.0));
+        assert!(
+            !seeded && i.q[0] == 1.05,
+            "within the bound the reference is kept"
+        );
+        let (i, seeded) = r.input(&input(0.9));
+        assert!(seeded && i.q[0] == 0.9, "beyond it the measurement wins");
+        assert_eq!(r.reseeds(), 2);
+        r.reset();
+        assert!(r.input(&input(0.5)).1);
+        let mut bad = input(0.5);
+        bad.qd[2] = f64::NAN;
+        let (i, seeded) = r.input(&bad);
+        assert!(
+            !seeded && i.qd[2].is_nan(),
+            "a NaN measurement is passed on to be refused"
+        );
+    }
+
+    #[test]
+    fn correction_integrates_and_saturates() {
+        let mut c = EeCorrection::new(2.0, 0.01);
+        let d = Vector3::new(1.0, 0.0, 0.0);
+        let m = Vector3::new(0.999, 0.0, 0.0);
+        for _ in 0..100 {
+            c.update(&d, &m, 0.001);
+        }
+        assert!((c.offset_m().x - 2.0 * 0.001 * 0.1).abs() < 1e-12);
+        for _ in 0..100_000 {
+            c.update(&d, &Vector3::zeros(), 0.001);
+        }
+        assert!((c.offset_m().norm() - 0.01).abs() < 1e-12);
+        c.update(&d, &Vector3::new(f64::NAN, 0.0, 0.0), 0.001);
+        assert!(c.offset_m().norm().is_finite());
+    }
+}

@@ -1,0 +1,13 @@
+//! `tita run <scenario>`: launch the planner and the simulator, send the task, record, judge.
+//!
+//! Both services are started as child processes (the sibling binaries of `tita`), in their own
+//! iceoryx2 domain. `tita` itself is a third, passive participant: it sends the [`Task`] and
+//! records every `RobotState`, `WholeBodyCommand` and `PlannerStatus` from shared memory; it
+//! never sits in the control loop. At the end (or on an error or Ctrl-C) it stops and reaps both
+//! children, then writes the result JSON, a CSV of the per-cycle signals and a plot.
+
+pub mod launch;
+pub mod report;
+pub mod scenario;
+
+pub use scenario::{run, RunArgs};

@@ -1,0 +1,465 @@
+//! The scenarios and the run loop.
+
+use std::collections::VecDeque;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, ValueEnum};
+use planner_svc::model::JointRange;
+use shared_types::config::Config;
+use shared_types::ipc::Domain;
+use shared_types::msg::{
+    robot_flags, CycleMode, PlannerStatus, RobotState, Task, TaskKind, TaskMode, WholeBodyCommand,
+};
+
+use super::launch::{sibling_binary, Service};
+use super::report::{summarize, write_csv, write_plot, CycleRecord, RunContext, RunSummary};
+
+/// What to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Scenario {
+    /// The paper's experiment: the EE from its start to world x = 2.0, z = 0.8 (y of the start).
+    Reach,
+    /// No task: the robot stands.
+    Stand,
+}
+
+/// Pacing of the robot side.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Pace {
+    /// State k, then wait for the command answering k, then step: deterministic, fast.
+    Lockstep,
+    /// Steps on absolute 1 ms deadlines, holds the last command.
+    Realtime,
+}
+
+/// EE-task formulation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ModeArg {
+    Auto,
+    Hard,
+    Soft,
+}
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The scenario.
+    #[arg(value_enum, default_value_t = Scenario::Reach)]
+    scenario: Scenario,
+    /// EE target in the world, m (reach only; default x = 2.0, z = 0.8, y of the start).
+    #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
+    target: Option<String>,
+    /// Simulated duration after the task starts, s.
+    #[arg(long, default_value_t = 12.0)]
+    duration: f64,
+    /// Pacing of the simulator.
+    #[arg(long, value_enum, default_value_t = Pace::Lockstep)]
+    pace: Pace,
+    /// EE-task mode (default: the configuration's `planner.mode`).
+    #[arg(long, value_enum)]
+    mode: Option<ModeArg>,
+    /// iceoryx2 domain of this run (default: a new one per run).
+    #[arg(long)]
+    domain: Option<String>,
+    /// Output folder (default: a new folder under `runs/`).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Also write the result JSON here.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+}
+
+fn parse_target(text: &str) -> Result<[f64; 3]> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        bail!(
+            "--target needs 3 comma-separated values X,Y,Z, got {}",
+            parts.len()
+        );
+    }
+    let mut v = [0.0; 3];
+    for (i, p) in parts.iter().enumerate() {
+        v[i] = p
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .with_context(|| format!("--target value {} ({p:?}) is not a finite number", i + 1))?;
+    }
+    Ok(v)
+}
+
+/// Index into a `RobotState` joint array and that joint's range.
+type IndexedRanges = Vec<(usize, JointRange)>;
+
+/// Joint ranges of the legs (revolute joints only) and the arm, from the URDF.
+fn joint_ranges(urdf: &str) -> Result<(IndexedRanges, IndexedRanges)> {
+    let robot = urdf_rs::read_from_string(urdf).map_err(|e| anyhow::anyhow!("URDF: {e}"))?;
+    let find = |names: &[&str]| -> Vec<(usize, JointRange)> {
+        names
+            .iter()
+            .enumerate()
+            .filter_map(|(i, n)| {
+                robot
+                    .joints
+                    .iter()
+                    .find(|j| j.name == *n && j.joint_type == urdf_rs::JointType::Revolute)
+                    .map(|j| {
+                        (
+                            i,
+                            JointRange {
+                                lower_rad: j.limit.lower,
+                                upper_rad: j.limit.upper,
+                            },
+                        )
+                    })
+            })
+            .collect()
+    };
+    Ok((
+        find(&shared_types::model::LEG_JOINTS),
+        find(&shared_types::model::ARM_JOINTS),
+    ))
+}
+
+/// How far past a joint range the simulated joint may go before it counts as a violation, rad
+/// (joint-limit contacts in the simulator are stiff but not rigid).
+const JOINT_RANGE_TOL_RAD: f64 = 0.01;
+
+fn out_dir(args: &RunArgs) -> Result<PathBuf> {
+    let dir = match &args.out {
+        Some(d) => d.clone(),
+        None => {
+            let secs = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0);
+            PathBuf::from("runs").join(format!(
+                "{}-{secs}-{}",
+                format!("{:?}", args.scenario).to_lowercase(),
+                std::process::id()
+            ))
+        }
+    };
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    Ok(dir)
+}
+
+pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
+    if !(args.duration.is_finite() && args.duration > 0.0) {
+        bail!(
+            "--duration must be a positive number of seconds, got {}",
+            args.duration
+        );
+    }
+    let target_arg = args.target.as_deref().map(parse_target).transpose()?;
+    if args.scenario == Scenario::Stand && target_arg.is_some() {
+        bail!("--target applies to the reach scenario only");
+    }
+    let cfg = Config::load(config)?;
+    let urdf = shared_types::model::urdf_text(cfg.model.urdf_path())?;
+    let (leg_ranges, arm_ranges) = joint_ranges(&urdf)?;
+    let domain_name = args
+        .domain
+        .clone()
+        .unwrap_or_else(|| format!("tita-run-{}", std::process::id()));
+    shared_types::service::validate_domain(&domain_name)
+        .with_context(|| format!("--domain {domain_name:?}"))?;
+    let planner_bin = sibling_binary("planner-svc")?;
+    let sim_bin = sibling_binary("sim-svc")?;
+    let dir = out_dir(args)?;
+
+    let stop = Arc::new(AtomicBool::new(false));
+    signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&stop))?;
+    signal_hook::flag::register(signal_hook::consts::SIGTERM, Arc::clone(&stop))?;
+
+    let domain = Domain::open(&domain_name, "tita-run")?;
+    let mut tasks = domain.outbox::<Task>()?;
+    let mut states = domain.recorder::<RobotState>()?;
+    let mut commands = domain.recorder::<WholeBodyCommand>()?;
+    let mut statuses = domain.recorder::<PlannerStatus>()?;
+
+    let mut common = vec!["--domain".to_owned(), domain_name.clone()];
+    if let Some(c) = config {
+        common.push("--config".into());
+        common.push(c.display().to_string());
+    }
+    let mut sim_args = common.clone();
+    sim_args.push("--pace".into());
+    sim_args.push(format!("{:?}", args.pace).to_lowercase());
+    let mut sim = Service::start("sim-svc", &sim_bin, &sim_args, &dir.join("sim-svc.log"))?;
+    let mut planner = Service::start(
+        "planner-svc",
+        &planner_bin,
+        &common,
+        &dir.join("planner-svc.log"),
+    )?;
+
+    // Both up: a state from the simulator and a status from the planner.
+    let wall_start = Instant::now();
+    let mut first_state: Option<RobotState> = None;
+    let mut planner_up = false;
+    while first_state.is_none() || !planner_up {
+        for svc in [&mut sim, &mut planner] {
+            if let Some(status) = svc.exited()? {
+                bail!(
+                    "{} exited during start-up ({status}):\n{}",
+                    svc.name(),
+                    svc.log_tail(20)
+                );
+            }
+        }
+        if stop.load(Ordering::Relaxed) {
+            bail!("interrupted during start-up");
+        }
+        if wall_start.elapsed() > Duration::from_secs(30) {
+            bail!(
+                "services not up after 30 s (state seen: {}, planner seen: {planner_up})",
+                first_state.is_some()
+            );
+        }
+        states.drain(|s| first_state = Some(s))?;
+        statuses.drain(|_| planner_up = true)?;
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let start = first_state.context("no state")?;
+
+    let target_m = match args.scenario {
+        Scenario::Reach => target_arg.unwrap_or([2.0, start.tcp_position_m[1], 0.8]),
+        Scenario::Stand => start.tcp_position_m,
+    };
+    let mode = match args.mode {
+        Some(ModeArg::Auto) => TaskMode::Auto,
+        Some(ModeArg::Hard) => TaskMode::Hard,
+        Some(ModeArg::Soft) => TaskMode::Soft,
+        None => match cfg.planner.mode {
+            shared_types::config::EeTaskMode::Auto => TaskMode::Auto,
+            shared_types::config::EeTaskMode::Hard => TaskMode::Hard,
+            shared_types::config::EeTaskMode::Soft => TaskMode::Soft,
+        },
+    };
+    let task_id = u64::from(std::process::id()) << 8 | 1;
+    let task = Task {
+        task_id,
+        target_m,
+        duration_s: 0.0,
+        kind: match args.scenario {
+            Scenario::Reach => TaskKind::Reach as u32,
+            Scenario::Stand => TaskKind::Stand as u32,
+        },
+        mode: mode as u32,
+        ..Task::default()
+    };
+    tasks.send(&task)?;
+
+    let progress = std::io::stdout().is_terminal().then(|| {
+        let bar = indicatif::ProgressBar::new((args.duration * 1000.0) as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} {msg} [{bar:40}] {pos}/{len} ms sim time",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        bar.set_message(format!("{:?}", args.scenario).to_lowercase());
+        bar
+    });
+
+    // Record: states by sequence number until the planner's answer to them arrives.
+    let mut pending: VecDeque<RobotState> = VecDeque::with_capacity(4096);
+    let mut planned_speed: VecDeque<(u64, f64)> = VecDeque::with_capacity(4096);
+    let mut records: Vec<CycleRecord> =
+        Vec::with_capacity((args.duration / cfg.timing.dt_s) as usize + 1000);
+    let mut task_start_s: Option<f64> = None;
+    let mut last_progress = Instant::now();
+    let mut last_state_wall = Instant::now();
+    let mut interrupted = false;
+    let run_wall = Instant::now();
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            interrupted = true;
+            break;
+        }
+        for svc in [&mut sim, &mut planner] {
+            if let Some(status) = svc.exited()? {
+                bail!(
+                    "{} exited during the run ({status}):\n{}",
+                    svc.name(),
+                    svc.log_tail(20)
+                );
+            }
+        }
+        let mut got = 0;
+        got += states.drain(|s| {
+            if pending.len() == pending.capacity() {
+                pending.pop_front();
+            }
+            pending.push_back(s);
+        })?;
+        commands.drain(|c| {
+            if planned_speed.len() == planned_speed.capacity() {
+                planned_speed.pop_front();
+            }
+            planned_speed.push_back((c.answers_state_seq, c.forward_speed_mps));
+        })?;
+        let mut new_statuses: Vec<PlannerStatus> = Vec::new();
+        statuses.drain(|s| new_statuses.push(s))?;
+        for st in new_statuses {
+            if st.task_id != task_id {
+                continue;
+            }
+            let Some(state) = pending
+                .iter()
+                .find(|s| s.header.seq == st.answers_state_seq)
+            else {
+                continue;
+            };
+            task_start_s.get_or_insert(state.time_s);
+            let v_plan = planned_speed
+                .iter()
+                .rev()
+                .find(|(seq, _)| *seq == st.answers_state_seq)
+                .map_or(f64::NAN, |(_, v)| *v);
+            records.push(record(state, &st, v_plan, &leg_ranges, &arm_ranges));
+        }
+        if got > 0 {
+            last_state_wall = Instant::now();
+        } else if last_state_wall.elapsed() > Duration::from_secs(5) {
+            bail!("no state from sim-svc for 5 s");
+        }
+        let sim_elapsed = match (task_start_s, pending.back()) {
+            (Some(t0), Some(s)) => s.time_s - t0,
+            _ => 0.0,
+        };
+        if let Some(bar) = &progress {
+            if last_progress.elapsed() > Duration::from_millis(100) {
+                bar.set_position((sim_elapsed * 1000.0) as u64);
+                last_progress = Instant::now();
+            }
+        }
+        if sim_elapsed >= args.duration {
+            break;
+        }
+        if got == 0 {
+            std::thread::sleep(Duration::from_micros(500));
+        }
+    }
+    let wall_time_s = run_wall.elapsed().as_secs_f64();
+    if let Some(bar) = &progress {
+        bar.finish_and_clear();
+    }
+    let planner_exit = planner.stop(Duration::from_secs(3))?;
+    let sim_exit = sim.stop(Duration::from_secs(3))?;
+    if interrupted {
+        bail!("interrupted; both services stopped ({planner_exit:?}, {sim_exit:?})");
+    }
+
+    // Forward speed fed into the plot as measured may be NaN for the cycles whose command
+    // was not seen; keep only complete records.
+    records.retain(|r| r.forward_speed_planned_mps.is_finite());
+    let csv_path = dir.join("run.csv");
+    let plot_path = dir.join("run.png");
+    let ctx = RunContext {
+        scenario: format!("{:?}", args.scenario).to_lowercase(),
+        pace: format!("{:?}", args.pace).to_lowercase(),
+        mode: format!("{mode:?}").to_lowercase(),
+        target_m,
+        wall_time_s,
+        deadline_us: cfg.timing.dt_s * 1e6,
+        attitude_skip_s: 0.5,
+        steady_window_s: 2.0,
+        plot_path: plot_path.display().to_string(),
+        csv_path: csv_path.display().to_string(),
+    };
+    let summary = summarize(&records, &ctx)?;
+    write_csv(&records, &csv_path)?;
+    write_plot(&records, &plot_path)?;
+    let text = serde_json::to_string_pretty(&summary)?;
+    std::fs::write(dir.join("result.json"), &text)?;
+    if let Some(p) = &args.json {
+        std::fs::write(p, &text).with_context(|| format!("writing {}", p.display()))?;
+    }
+    print_summary(&summary, &dir);
+    Ok(())
+}
+
+fn record(
+    state: &RobotState,
+    status: &PlannerStatus,
+    forward_speed_planned_mps: f64,
+    leg_ranges: &[(usize, JointRange)],
+    arm_ranges: &[(usize, JointRange)],
+) -> CycleRecord {
+    let yaw = state.torso_rpy_rad[2];
+    let (s, c) = yaw.sin_cos();
+    let [vx, vy, _] = state.torso_velocity_mps;
+    let outside = |q: f64, r: &JointRange| {
+        q < r.lower_rad - JOINT_RANGE_TOL_RAD || q > r.upper_rad + JOINT_RANGE_TOL_RAD
+    };
+    let violation = leg_ranges
+        .iter()
+        .any(|(i, r)| outside(state.leg_q_rad[*i], r))
+        || arm_ranges
+            .iter()
+            .any(|(i, r)| outside(state.arm_q_rad[*i], r));
+    CycleRecord {
+        time_s: state.time_s,
+        ee_desired_m: status.ee_desired_m,
+        ee_actual_m: state.tcp_position_m,
+        torso_position_m: state.torso_position_m,
+        forward_speed_planned_mps,
+        forward_speed_measured_mps: c * vx + s * vy,
+        lateral_speed_mps: -s * vx + c * vy,
+        pitch_rad: state.torso_rpy_rad[1],
+        roll_rad: state.torso_rpy_rad[0],
+        compute_us: status.compute_ns as f64 / 1000.0,
+        mode: CycleMode::from_u32(status.mode_used).unwrap_or(CycleMode::Idle),
+        joint_limit_violation: violation,
+        fallen: state.flags & robot_flags::FALLEN != 0,
+    }
+}
+
+fn print_summary(s: &RunSummary, dir: &Path) {
+    println!(
+        "{} ({}, {}): {:.2} s simulated in {:.2} s wall ({:.1}x real time), {} cycles{}",
+        s.scenario,
+        s.pace,
+        s.mode,
+        s.sim_time_s,
+        s.wall_time_s,
+        s.realtime_factor,
+        s.cycles,
+        if s.fell { ", FELL" } else { "" }
+    );
+    let e = &s.ee;
+    println!(
+        "  EE final error  x {:+.2} mm  y {:+.2} mm  z {:+.2} mm; steady max x {:.2} z {:.2} mm; tracking rms {:.2} mm, max {:.2} mm",
+        e.final_error_m[0] * 1e3,
+        e.final_error_m[1] * 1e3,
+        e.final_error_m[2] * 1e3,
+        e.steady_error_max_m[0] * 1e3,
+        e.steady_error_max_m[2] * 1e3,
+        e.tracking_error_rms_m * 1e3,
+        e.tracking_error_max_m * 1e3
+    );
+    let t = &s.torso;
+    println!(
+        "  torso travel {:.3} m, speed error max {:.4} m/s, pitch max {:.5} rad, roll max {:.5} rad, lateral slip max {:.4} m/s",
+        t.travel_m, t.velocity_error_max_mps, t.pitch_max_rad, t.roll_max_rad, t.lateral_slip_max_mps
+    );
+    let p = &s.planner;
+    println!(
+        "  planner compute p50 {:.1} µs p99 {:.1} µs max {:.1} µs; solved {} relaxed {} failed {}; deadline misses {}; joint-limit violations {}",
+        p.compute_us.p50,
+        p.compute_us.p99,
+        p.compute_us.max,
+        p.status_counts.solved,
+        p.status_counts.relaxed,
+        p.status_counts.failed,
+        p.deadline_misses,
+        s.limits.joint_limit_violations
+    );
+    println!("  artifacts in {}", dir.display());
+}
