@@ -32,7 +32,7 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use nalgebra::Vector3;
-use planner_svc::reference::{EeCorrection, ReferenceTracker};
+use planner_svc::reference::{BaseFeedback, EeCorrection, ReferenceTracker};
 use planner_svc::{MonotonicClock, Planner, PlannerError, PlannerInput, TaskRequest};
 use shared_types::config::{Config, EeTaskMode, PlanSource};
 use shared_types::ipc::{monotonic_ns, Domain, Inbox, Outbox, WaitOutcome};
@@ -210,6 +210,7 @@ struct Service {
     source: PlanSource,
     reference: ReferenceTracker,
     correction: EeCorrection,
+    base_feedback: BaseFeedback,
     dt_s: f64,
     /// Desired EE position and trajectory progress of the previous cycle, and its task.
     last_desired: Option<([f64; 3], f64, u64)>,
@@ -298,7 +299,11 @@ impl Service {
         }
         self.last_desired = Some((out.ee_desired_m, out.progress, self.planner.task_id()));
         let seq = state.header.seq;
-        let command = self.planner.command(&out, seq);
+        let mut command = self.planner.command(&out, seq);
+        if self.source == PlanSource::Reference {
+            self.base_feedback
+                .correct(&mut command, &out.q_next, &measured.q);
+        }
         let compute_ns = monotonic_ns().saturating_sub(wake_ns);
         self.commands
             .send(&command)
@@ -359,6 +364,12 @@ fn run(cli: &Cli) -> Result<()> {
             cfg.planner.reference.ee_correction_gain,
             cfg.planner.reference.ee_correction_max_m,
         ),
+        base_feedback: BaseFeedback {
+            position_gain_per_s: cfg.planner.reference.base_position_gain,
+            yaw_gain_per_s: cfg.planner.reference.base_yaw_gain,
+            speed_correction_max_mps: cfg.planner.reference.base_speed_correction_max_mps,
+            yaw_rate_correction_max_radps: cfg.planner.reference.base_yaw_rate_correction_max_radps,
+        },
         dt_s: cfg.timing.dt_s,
         last_desired: None,
     };
@@ -451,6 +462,7 @@ fn run(cli: &Cli) -> Result<()> {
         tasks_accepted = svc.counters.tasks_accepted,
         tasks_rejected = svc.counters.tasks_rejected,
         commands_undelivered = svc.commands.stats().undelivered,
+        reference_reseeds = svc.reference.reseeds(),
         "planner-svc stopped"
     );
     if svc.counters.cycles == 0 && svc.counters.non_finite_states > 0 {

@@ -15,6 +15,9 @@
 use nalgebra::Vector3;
 use shared_types::NQ;
 
+use shared_types::msg::WholeBodyCommand;
+
+use crate::kinematics::coord;
 use crate::planner::{CycleOutput, PlannerInput};
 
 /// The integrated references and their re-seeding rule.
@@ -136,6 +139,44 @@ impl EeCorrection {
     }
 }
 
+/// Pose feedback for a base that accepts only speed and yaw-rate commands.
+///
+/// The TITA base tracks forward speed and yaw rate; integrating them on the robot drifts from the
+/// reference pose. This adds k_x·e_forward to the commanded speed and k_α·e_α to the yaw rate
+/// (clipped), where e is reference minus measured pose in the measured heading frame. The
+/// lateral error cannot be driven by a nonholonomic base; the EE correction absorbs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BaseFeedback {
+    pub position_gain_per_s: f64,
+    pub yaw_gain_per_s: f64,
+    pub speed_correction_max_mps: f64,
+    pub yaw_rate_correction_max_radps: f64,
+}
+
+impl BaseFeedback {
+    /// Corrects `cmd` for the reference pose `q_ref` and the measured pose `q_measured`.
+    pub fn correct(&self, cmd: &mut WholeBodyCommand, q_ref: &[f64; NQ], q_measured: &[f64; NQ]) {
+        let (s, c) = q_measured[coord::YAW].sin_cos();
+        let ex = q_ref[coord::X] - q_measured[coord::X];
+        let ey = q_ref[coord::Y] - q_measured[coord::Y];
+        let e_forward = c * ex + s * ey;
+        let e_yaw = q_ref[coord::YAW] - q_measured[coord::YAW];
+        if !(e_forward.is_finite() && e_yaw.is_finite()) {
+            return;
+        }
+        let dv = (self.position_gain_per_s * e_forward).clamp(
+            -self.speed_correction_max_mps,
+            self.speed_correction_max_mps,
+        );
+        let dw = (self.yaw_gain_per_s * e_yaw).clamp(
+            -self.yaw_rate_correction_max_radps,
+            self.yaw_rate_correction_max_radps,
+        );
+        cmd.forward_speed_mps += dv;
+        cmd.yaw_rate_radps += dw;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -173,6 +214,30 @@ mod tests {
             !seeded && i.qd[2].is_nan(),
             "a NaN measurement is passed on to be refused"
         );
+    }
+
+    #[test]
+    fn base_feedback_pushes_toward_the_reference_pose() {
+        let fb = BaseFeedback {
+            position_gain_per_s: 2.0,
+            yaw_gain_per_s: 2.0,
+            speed_correction_max_mps: 0.1,
+            yaw_rate_correction_max_radps: 0.2,
+        };
+        let mut cmd = WholeBodyCommand::default();
+        let mut q_ref = [0.0; NQ];
+        q_ref[coord::X] = 1.01;
+        q_ref[coord::YAW] = 0.02;
+        let mut q_meas = [0.0; NQ];
+        q_meas[coord::X] = 1.0;
+        fb.correct(&mut cmd, &q_ref, &q_meas);
+        assert!((cmd.forward_speed_mps - 0.02).abs() < 1e-12);
+        assert!((cmd.yaw_rate_radps - 0.04).abs() < 1e-12);
+        // Far off: clipped.
+        q_ref[coord::X] = 3.0;
+        let mut cmd = WholeBodyCommand::default();
+        fb.correct(&mut cmd, &q_ref, &q_meas);
+        assert!((cmd.forward_speed_mps - 0.1).abs() < 1e-12);
     }
 
     #[test]

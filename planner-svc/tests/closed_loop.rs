@@ -283,7 +283,7 @@ fn unreachable_target_gives_bounded_best_effort() {
     let cfg = Config::default();
     let y0 = start_ee(&cfg).y;
     let target = [1.0, y0, 2.0];
-    let r = run(&cfg, TaskKind::Reach, target, EeTaskMode::Auto, 10.0);
+    let r = run(&cfg, TaskKind::Reach, target, EeTaskMode::Auto, 20.0);
     println!("{r:#?}");
     assert_eq!(r.non_finite, 0);
     assert!(

@@ -26,47 +26,9 @@ use shared_types::msg::{
 use shared_types::NQ;
 
 /// The `planner-svc` executable of the profile these tests were built with.
-///
-/// Cargo gives integration tests only their own package's binaries (`CARGO_BIN_EXE_*`), so it
-/// is looked up next to the test executable (`target/<profile>/deps/..` → `target/<profile>/`)
-/// and built with `cargo build -p planner-svc` (same profile) once per test run when it is
-/// missing or older than this test executable (a no-op build when it is fresh).
 fn planner_binary() -> &'static Path {
     static BIN: OnceLock<PathBuf> = OnceLock::new();
-    BIN.get_or_init(|| {
-        let exe = std::env::current_exe().expect("test executable path");
-        let deps = exe.parent().expect("deps directory");
-        let profile_dir = deps.parent().expect("profile directory");
-        let bin = profile_dir.join(format!("planner-svc{}", std::env::consts::EXE_SUFFIX));
-        let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
-        let stale = match (modified(&bin), modified(&exe)) {
-            (Some(b), Some(e)) => b < e,
-            _ => true,
-        };
-        if stale {
-            let profile = profile_dir
-                .file_name()
-                .and_then(|n| n.to_str())
-                .expect("profile directory name");
-            let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
-            let mut cmd = Command::new(cargo);
-            cmd.args(["build", "-p", "planner-svc", "--bin", "planner-svc"])
-                .current_dir(env!("CARGO_MANIFEST_DIR"));
-            match profile {
-                "debug" => {}
-                "release" => {
-                    cmd.arg("--release");
-                }
-                other => {
-                    cmd.args(["--profile", other]);
-                }
-            }
-            let status = cmd.status().expect("running cargo build");
-            assert!(status.success(), "cargo build -p planner-svc failed");
-        }
-        assert!(bin.exists(), "{} missing after the build", bin.display());
-        bin
-    })
+    BIN.get_or_init(|| tests::workspace_binary("planner-svc", "planner-svc"))
 }
 
 fn unique_domain(test: &str) -> String {

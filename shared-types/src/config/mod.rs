@@ -146,6 +146,10 @@ pub struct ReferenceConfig {
     pub max_divergence: [f64; 7],
     pub ee_correction_gain: f64,
     pub ee_correction_max_m: f64,
+    pub base_position_gain: f64,
+    pub base_yaw_gain: f64,
+    pub base_speed_correction_max_mps: f64,
+    pub base_yaw_rate_correction_max_radps: f64,
 }
 
 /// `[planner.trajectory]`.

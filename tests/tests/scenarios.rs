@@ -1,0 +1,364 @@
+//! End-to-end scenarios: the real `tita`, `planner-svc` and `sim-svc` binaries, two services
+//! talking over iceoryx2 shared memory, the Rapier simulation in lockstep. Each test runs in its
+//! own domain. Assertions are on what the runs measured.
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use shared_types::ipc::{Domain, Outbox};
+use shared_types::msg::{robot_flags, RobotState, Task, TaskKind, TaskMode, WholeBodyCommand};
+
+fn tita() -> PathBuf {
+    // `tita run` starts the services found next to it: build them too.
+    tests::workspace_binary("planner-svc", "planner-svc");
+    tests::workspace_binary("sim-svc", "sim-svc");
+    tests::workspace_binary("tools", "tita")
+}
+
+fn scratch(test: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("tita-e2e-{}-{test}", std::process::id()));
+    std::fs::create_dir_all(&d).expect("scratch dir");
+    d
+}
+
+/// Runs `tita run` with `args` and returns its result JSON.
+fn tita_run(test: &str, args: &[&str]) -> Value {
+    let dir = scratch(test);
+    let json = dir.join("result.json");
+    let domain = format!("e2e{}-{test}", std::process::id());
+    let out = Command::new(tita())
+        .arg("run")
+        .args(args)
+        .args(["--domain", &domain, "--out"])
+        .arg(&dir)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .expect("tita runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    println!("{stdout}");
+    assert!(out.status.success(), "tita run failed:\n{stdout}\n{stderr}");
+    let text = std::fs::read_to_string(&json).expect("result JSON");
+    let v: Value = serde_json::from_str(&text).expect("valid JSON");
+    for key in ["plot", "csv"] {
+        let p = v["artifacts"][key].as_str().expect("artifact path");
+        assert!(
+            std::fs::metadata(p).map(|m| m.len() > 0).unwrap_or(false),
+            "{key}: {p}"
+        );
+    }
+    v
+}
+
+fn num(v: &Value, path: &[&str]) -> f64 {
+    let mut cur = v;
+    for k in path {
+        cur = &cur[*k];
+    }
+    cur.as_f64()
+        .unwrap_or_else(|| panic!("{path:?} is not a number: {cur}"))
+}
+
+fn vec3(v: &Value, path: &[&str]) -> [f64; 3] {
+    let mut cur = v;
+    for k in path {
+        cur = &cur[*k];
+    }
+    let a: Vec<f64> = serde_json::from_value(cur.clone()).expect("3 numbers");
+    [a[0], a[1], a[2]]
+}
+
+/// The paper's experiment and its numbers: EE steady-state error within 1 mm in x and z,
+/// torso forward-speed error within 0.05 m/s, attitude below 0.0025 rad, no fall, no joint
+/// limit crossed, no failed QP.
+#[test]
+fn paper_reach_meets_the_papers_numbers() {
+    let v = tita_run(
+        "reach",
+        &["reach", "--pace", "lockstep", "--duration", "12"],
+    );
+    assert_eq!(v["scenario"], "reach");
+    assert_eq!(v["fell"], false);
+    let steady = vec3(&v, &["ee", "steady_error_max_m"]);
+    assert!(
+        steady[0] <= 1e-3 && steady[2] <= 1e-3,
+        "steady EE error {steady:?}"
+    );
+    let final_err = vec3(&v, &["ee", "final_error_m"]);
+    assert!(
+        final_err.iter().all(|e| e.abs() <= 1e-3),
+        "final {final_err:?}"
+    );
+    assert!(num(&v, &["torso", "velocity_error_max_mps"]) <= 0.05);
+    assert!(num(&v, &["torso", "pitch_max_rad"]) <= 0.0025);
+    assert!(num(&v, &["torso", "roll_max_rad"]) <= 0.0025);
+    assert!(num(&v, &["torso", "travel_m"]) > 1.0, "the base drove");
+    assert_eq!(num(&v, &["limits", "joint_limit_violations"]), 0.0);
+    assert_eq!(num(&v, &["planner", "status_counts", "failed"]), 0.0);
+    assert!(num(&v, &["cycles"]) >= 11_000.0);
+    let target = vec3(&v, &["target_m"]);
+    assert_eq!((target[0], target[2]), (2.0, 0.8));
+}
+
+/// A target to the side needs the base to turn; the wheels must not slip sideways.
+#[test]
+fn side_target_turns_the_base() {
+    let v = tita_run(
+        "side",
+        &["reach", "--target", "1.0,1.0,0.6", "--duration", "14"],
+    );
+    assert_eq!(v["fell"], false);
+    let final_err = vec3(&v, &["ee", "final_error_m"]);
+    assert!(
+        final_err.iter().all(|e| e.abs() <= 5e-3),
+        "final {final_err:?}"
+    );
+    assert!(num(&v, &["torso", "lateral_slip_max_mps"]) < 0.05);
+    assert_eq!(num(&v, &["planner", "status_counts", "failed"]), 0.0);
+    assert_eq!(num(&v, &["limits", "joint_limit_violations"]), 0.0);
+}
+
+/// Above the arm's height reach: a best effort through relaxed cycles, no fall, nothing
+/// non-finite (a NaN would not even parse as a number in the JSON).
+#[test]
+fn target_above_reach_is_a_bounded_best_effort() {
+    let v = tita_run(
+        "high",
+        &["reach", "--target", "1.0,0.0,1.6", "--duration", "8"],
+    );
+    assert_eq!(v["fell"], false);
+    assert!(num(&v, &["planner", "status_counts", "relaxed"]) > 0.0);
+    let final_err = vec3(&v, &["ee", "final_error_m"]);
+    assert!(
+        final_err[2] > 0.05,
+        "the target is out of reach: {final_err:?}"
+    );
+    assert!(final_err.iter().all(|e| e.is_finite() && e.abs() < 0.5));
+    assert!(num(&v, &["ee", "tracking_error_max_m"]).is_finite());
+}
+
+/// Bad arguments are named and nothing is started.
+#[test]
+fn tita_run_rejects_bad_arguments() {
+    for (args, needle) in [
+        (vec!["run", "reach", "--target", "1,2"], "3 comma-separated"),
+        (
+            vec!["run", "reach", "--target", "1,x,2"],
+            "not a finite number",
+        ),
+        (
+            vec!["run", "reach", "--duration", "0"],
+            "--duration must be a positive",
+        ),
+        (
+            vec!["run", "stand", "--target", "1,1,1"],
+            "reach scenario only",
+        ),
+        (vec!["run", "reach", "--domain", "bad/name"], "domain"),
+        (vec!["run", "orbit"], "invalid value"),
+    ] {
+        let out = Command::new(tita())
+            .args(&args)
+            .output()
+            .expect("tita runs");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} must fail");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}
+
+/// A service started directly, killed and reaped on drop.
+struct Proc(Child);
+
+impl Proc {
+    fn start(bin: PathBuf, args: &[&str], log: PathBuf) -> Self {
+        let f = std::fs::File::create(log).expect("log");
+        Self(
+            Command::new(bin)
+                .args(args)
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(f)
+                .spawn()
+                .expect("spawn"),
+        )
+    }
+    fn kill(&mut self) {
+        self.0.kill().ok();
+        self.0.wait().ok();
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// The planner is SIGKILLed in the middle of a reach: the simulator's watchdog holds the robot
+/// upright and stops it. A new planner then resumes from the current state: its first commands
+/// continue from where the robot is, without a jump, and the watchdog releases.
+#[test]
+fn planner_killed_then_restarted() {
+    let domain = format!("e2e{}-kill", std::process::id());
+    let dir = scratch("kill");
+    let planner_bin = tests::workspace_binary("planner-svc", "planner-svc");
+    let sim_bin = tests::workspace_binary("sim-svc", "sim-svc");
+    let me = Domain::open(&domain, "e2e-observer").expect("domain");
+    let mut states = me.recorder::<RobotState>().expect("states");
+    let mut commands = me.recorder::<WholeBodyCommand>().expect("commands");
+    let mut tasks: Outbox<Task> = me.outbox().expect("tasks");
+
+    let _sim = Proc::start(
+        sim_bin,
+        &[
+            "--domain",
+            &domain,
+            "--pace",
+            "lockstep",
+            "--command-timeout-ms",
+            "50",
+        ],
+        dir.join("sim.log"),
+    );
+    let mut planner = Proc::start(
+        planner_bin.clone(),
+        &["--domain", &domain],
+        dir.join("planner1.log"),
+    );
+
+    // Wait until the planner answers, then send a reach.
+    let mut last_state = None;
+    let t0 = Instant::now();
+    let mut answered = false;
+    while !answered {
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "planner not answering"
+        );
+        states.drain(|s| last_state = Some(s)).expect("drain");
+        commands.drain(|_| answered = true).expect("drain");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let start = last_state.expect("a state");
+    tasks
+        .send(&Task {
+            task_id: 7,
+            target_m: [2.0, start.tcp_position_m[1], 0.8],
+            kind: TaskKind::Reach as u32,
+            mode: TaskMode::Auto as u32,
+            ..Task::default()
+        })
+        .expect("task");
+
+    // Let the reach run for 2 s of simulated time, until the base is moving.
+    let mut latest = start;
+    while latest.time_s < start.time_s + 2.0 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "reach not progressing"
+        );
+        states.drain(|s| latest = s).expect("drain");
+        commands.drain(|_| {}).expect("drain");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let speed = |s: &RobotState| {
+        let (sin, cos) = s.torso_rpy_rad[2].sin_cos();
+        cos * s.torso_velocity_mps[0] + sin * s.torso_velocity_mps[1]
+    };
+    assert!(
+        speed(&latest) > 0.1,
+        "moving before the kill: {}",
+        speed(&latest)
+    );
+
+    planner.kill();
+    let killed_at = latest.time_s;
+    // Watch the robot alone for 3 s of simulated time.
+    let mut held = false;
+    let mut max_tilt: f64 = 0.0;
+    let mut fell = false;
+    while latest.time_s < killed_at + 3.0 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "simulation stalled after the kill"
+        );
+        states
+            .drain(|s| {
+                held |= s.flags & robot_flags::WATCHDOG_HOLD != 0;
+                fell |= s.flags & robot_flags::FALLEN != 0;
+                max_tilt = max_tilt
+                    .max(s.torso_rpy_rad[0].abs())
+                    .max(s.torso_rpy_rad[1].abs());
+                latest = s;
+            })
+            .expect("drain");
+        // Commands the first planner sent before it died.
+        commands.drain(|_| {}).expect("drain");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    assert!(held, "watchdog hold engaged");
+    assert!(!fell, "robot stayed up");
+    assert!(max_tilt < 0.05, "tilt {max_tilt}");
+    assert!(speed(&latest).abs() < 0.05, "stopped: {}", speed(&latest));
+    assert!(latest.watchdog_trips >= 1);
+
+    // Restart: the new planner cleans the dead one's resources and continues from the robot.
+    let _planner2 = Proc::start(
+        planner_bin,
+        &["--domain", &domain],
+        dir.join("planner2.log"),
+    );
+    let restart_seq = latest.header.seq;
+    let mut first: Option<WholeBodyCommand> = None;
+    let mut state_at_first: Option<RobotState> = None;
+    let t1 = Instant::now();
+    while first.is_none() {
+        assert!(
+            t1.elapsed() < Duration::from_secs(20),
+            "restarted planner not answering"
+        );
+        states.drain(|s| latest = s).expect("drain");
+        commands
+            .drain(|c| {
+                if first.is_none() && c.answers_state_seq >= restart_seq {
+                    first = Some(c);
+                    state_at_first = Some(latest);
+                }
+            })
+            .expect("drain");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let (cmd, st) = (first.expect("command"), state_at_first.expect("state"));
+    assert!(
+        (cmd.forward_speed_mps - speed(&st)).abs() < 0.05,
+        "speed jump: commanded {} measured {} (state {} answered {})",
+        cmd.forward_speed_mps,
+        speed(&st),
+        st.header.seq,
+        cmd.answers_state_seq
+    );
+    for j in 0..3 {
+        assert!(
+            (cmd.arm_q_rad[j] - st.arm_q_rad[j]).abs() < 0.02,
+            "J{} jump: {} vs {}",
+            j + 1,
+            cmd.arm_q_rad[j],
+            st.arm_q_rad[j]
+        );
+    }
+    // The hold releases once commands flow again.
+    let mut released = false;
+    let t2 = Instant::now();
+    while !released && t2.elapsed() < Duration::from_secs(20) {
+        states
+            .drain(|s| released |= s.flags & robot_flags::WATCHDOG_HOLD == 0)
+            .expect("drain");
+        commands.drain(|_| {}).expect("drain");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    assert!(released, "watchdog released after the restart");
+}
