@@ -5,6 +5,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
+use std::os::unix::process::CommandExt;
+
 use anyhow::{bail, Context, Result};
 
 /// The binary `name` next to the running `tita`.
@@ -38,7 +40,23 @@ impl Service {
     pub fn start(name: &str, binary: &Path, args: &[String], log: &Path) -> Result<Self> {
         let out = File::create(log).with_context(|| format!("creating {}", log.display()))?;
         let err = out.try_clone()?;
-        let child = Command::new(binary)
+        // Own process group: a terminal's Ctrl-C reaches tita only, which then stops the
+        // services in order instead of all three racing each other. Should tita itself die
+        // (SIGKILL), the kernel sends the services SIGTERM (parent-death signal), so none is
+        // left running.
+        let mut command = Command::new(binary);
+        command.process_group(0);
+        // SAFETY: the closure runs in the forked child before exec and only calls prctl(2),
+        // which is async-signal-safe; it touches no memory of the parent.
+        unsafe {
+            command.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        let child = command
             .args(args)
             .stdin(Stdio::null())
             .stdout(out)

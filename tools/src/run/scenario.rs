@@ -172,11 +172,12 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     let sim_bin = sibling_binary("sim-svc")?;
     let dir = out_dir(args)?;
 
+    let domain = Domain::open(&domain_name, "tita-run")?;
+    // After the domain is open: iceoryx2 installs its own handlers on first use, ours replace
+    // them (see shared_types::ipc).
     let stop = Arc::new(AtomicBool::new(false));
     signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&stop))?;
     signal_hook::flag::register(signal_hook::consts::SIGTERM, Arc::clone(&stop))?;
-
-    let domain = Domain::open(&domain_name, "tita-run")?;
     let mut tasks = domain.outbox::<Task>()?;
     let mut states = domain.recorder::<RobotState>()?;
     let mut commands = domain.recorder::<WholeBodyCommand>()?;
@@ -284,12 +285,20 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         }
         for svc in [&mut sim, &mut planner] {
             if let Some(status) = svc.exited()? {
+                if stop.load(Ordering::Relaxed) {
+                    // The signal reached the service too (sent to the whole group).
+                    interrupted = true;
+                    break;
+                }
                 bail!(
                     "{} exited during the run ({status}):\n{}",
                     svc.name(),
                     svc.log_tail(20)
                 );
             }
+        }
+        if interrupted {
+            break;
         }
         let mut got = 0;
         got += states.drain(|s| {
@@ -353,7 +362,14 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     let planner_exit = planner.stop(Duration::from_secs(3))?;
     let sim_exit = sim.stop(Duration::from_secs(3))?;
     if interrupted {
-        bail!("interrupted; both services stopped ({planner_exit:?}, {sim_exit:?})");
+        let show = |e: Option<std::process::ExitStatus>| {
+            e.map_or("already gone".to_owned(), |s| s.to_string())
+        };
+        bail!(
+            "interrupted; services stopped (planner-svc: {}, sim-svc: {})",
+            show(planner_exit),
+            show(sim_exit)
+        );
     }
 
     // Forward speed fed into the plot as measured may be NaN for the cycles whose command
