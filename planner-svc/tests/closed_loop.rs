@@ -34,16 +34,7 @@ struct Run {
 }
 
 fn start_q(cfg: &Config) -> [f64; NQ] {
-    let r = &cfg.robot;
-    [
-        0.0,
-        0.0,
-        r.nominal_height_m,
-        0.0,
-        r.arm_home_rad[0],
-        r.arm_home_rad[1],
-        r.arm_home_rad[2],
-    ]
+    planner_svc::plant::home_configuration(&cfg.robot)
 }
 
 fn run(cfg: &Config, kind: TaskKind, target: [f64; 3], mode: EeTaskMode, seconds: f64) -> Run {

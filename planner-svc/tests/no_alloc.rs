@@ -63,16 +63,7 @@ const CLARABEL_ALLOCS_PER_SOLVE: f64 = 1.0;
 fn measure(target: [f64; 3], mode: EeTaskMode, cycles: usize) -> (f64, f64, u64, f64) {
     let cfg = Config::default();
     let mut planner = Planner::new(&cfg, shared_types::model::BUILTIN_URDF).expect("planner");
-    let r = &cfg.robot;
-    let q0 = [
-        0.0,
-        0.0,
-        r.nominal_height_m,
-        0.0,
-        r.arm_home_rad[0],
-        r.arm_home_rad[1],
-        r.arm_home_rad[2],
-    ];
+    let q0 = planner_svc::plant::home_configuration(&cfg.robot);
     let mut plant = KinematicPlant::at_rest(q0, cfg.timing.dt_s);
     planner
         .set_task(TaskRequest {

@@ -170,16 +170,7 @@ fn robot_state(plant: &KinematicPlant, hold_j456: [f64; 3], planner: &Planner) -
 }
 
 fn home(cfg: &Config) -> [f64; NQ] {
-    let r = &cfg.robot;
-    [
-        0.0,
-        0.0,
-        r.nominal_height_m,
-        0.0,
-        r.arm_home_rad[0],
-        r.arm_home_rad[1],
-        r.arm_home_rad[2],
-    ]
+    planner_svc::plant::home_configuration(&cfg.robot)
 }
 
 /// Applies a command's accelerations exactly (eq. 7), as the kinematic plant does.

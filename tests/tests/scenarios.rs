@@ -247,7 +247,7 @@ fn planner_killed_then_restarted() {
     tasks
         .send(&Task {
             task_id: 7,
-            target_m: [2.0, start.tcp_position_m[1], 0.8],
+            target_m: planner_svc::plant::paper_reach_target(start.tcp_position_m),
             kind: TaskKind::Reach as u32,
             mode: TaskMode::Auto as u32,
             ..Task::default()

@@ -320,7 +320,7 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
     // The paper's reach, so that the planner works as it does in a run.
     tasks.send(&Task {
         task_id: u64::from(pid) << 8 | 1,
-        target_m: [2.0, start.tcp_position_m[1], 0.8],
+        target_m: planner_svc::plant::paper_reach_target(start.tcp_position_m),
         duration_s: 0.0,
         kind: TaskKind::Reach as u32,
         mode: TaskMode::Auto as u32,

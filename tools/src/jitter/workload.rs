@@ -42,21 +42,12 @@ impl ReachWorkload {
         let cfg = Config::load(config)?;
         let urdf = shared_types::model::urdf_text(cfg.model.urdf_path())?;
         let planner = Planner::new(&cfg, &urdf)?;
-        let r = &cfg.robot;
-        let q0 = [
-            0.0,
-            0.0,
-            r.nominal_height_m,
-            0.0,
-            r.arm_home_rad[0],
-            r.arm_home_rad[1],
-            r.arm_home_rad[2],
-        ];
-        let y0 = planner.kinematics().ee_position(&q0).y;
+        let q0 = planner_svc::plant::home_configuration(&cfg.robot);
+        let start_ee_m: [f64; 3] = planner.kinematics().ee_position(&q0).into();
         let reach = TaskRequest {
             id: 1,
             kind: TaskKind::Reach,
-            target_m: [2.0, y0, 0.8],
+            target_m: planner_svc::plant::paper_reach_target(start_ee_m),
             duration_s: 0.0,
             mode: None,
         };

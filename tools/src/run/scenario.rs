@@ -229,7 +229,8 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     let start = first_state.context("no state")?;
 
     let target_m = match args.scenario {
-        Scenario::Reach => target_arg.unwrap_or([2.0, start.tcp_position_m[1], 0.8]),
+        Scenario::Reach => target_arg
+            .unwrap_or_else(|| planner_svc::plant::paper_reach_target(start.tcp_position_m)),
         Scenario::Stand => start.tcp_position_m,
     };
     let mode = match args.mode {
