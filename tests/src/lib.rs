@@ -2,8 +2,8 @@
 //!
 //! Cargo hands integration tests only their own package's binaries (`CARGO_BIN_EXE_*`), so the
 //! workspace binaries are looked up next to the test executable (`target/<profile>/deps/..` →
-//! `target/<profile>/`) and built with `cargo build -p <package>` (same profile) once per test
-//! run when missing or older than the test executable (a no-op build when fresh).
+//! `target/<profile>/`) and built (same profile) once per test run when missing or older than
+//! the test executable (a no-op build when fresh).
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -35,7 +35,10 @@ pub fn workspace_binary(package: &str, bin: &str) -> PathBuf {
             .expect("profile directory name");
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
         let mut cmd = Command::new(cargo);
-        cmd.args(["build", "-p", package, "--bin", bin])
+        // The whole workspace with its tests, exactly what `cargo test --workspace` builds:
+        // the same feature resolution, so inside that run this is only a freshness check
+        // (building `-p <package>` alone would resolve features differently and recompile).
+        cmd.args(["build", "--workspace", "--bins", "--tests"])
             .current_dir(env!("CARGO_MANIFEST_DIR"));
         match profile {
             "debug" => {}
