@@ -279,16 +279,21 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
     )?;
     let planner_pid = child_pid("planner-svc");
     let fifo_priority = (args.fifo_priority > 0).then_some(args.fifo_priority);
-    let set_rt = |pid: Option<i32>, cpu: usize| {
+    // A busy-polling planner never sleeps: under SCHED_FIFO the kernel's real-time bandwidth
+    // limit (`sched_rt_runtime_us`, 950 ms per 1 s by default) would stop it for the rest of
+    // every second (measured: about 48 wake misses per second). It spins on the normal
+    // scheduler instead, alone on its pinned core.
+    let planner_fifo = if args.busy_poll { None } else { fifo_priority };
+    let set_rt = |pid: Option<i32>, cpu: usize, fifo: Option<i32>| {
         if let Some(pid) = pid {
-            for why in rt::apply_to_process(pid, Some(cpu), fifo_priority) {
+            for why in rt::apply_to_process(pid, Some(cpu), fifo) {
                 eprintln!("tita jitter: real-time setting refused (measuring anyway): {why}");
             }
         }
     };
     // At once, so that the services' start-up already runs where it will run.
-    set_rt(sim_pid, args.sim_cpu);
-    set_rt(planner_pid, planner_cpu);
+    set_rt(sim_pid, args.sim_cpu, fifo_priority);
+    set_rt(planner_pid, planner_cpu, planner_fifo);
 
     // Both up: a state from the simulator, a status from the planner. Both apply their
     // real-time settings before they publish.
@@ -310,8 +315,8 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
     }
     let start = first_state.context("no state")?;
     // Again for any thread started meanwhile (the settings are idempotent), then read back.
-    set_rt(sim_pid, args.sim_cpu);
-    set_rt(planner_pid, planner_cpu);
+    set_rt(sim_pid, args.sim_cpu, fifo_priority);
+    set_rt(planner_pid, planner_cpu, planner_fifo);
     let services = Services {
         sim: ServiceRt::read(sim_pid, args.sim_cpu),
         planner: ServiceRt::read(planner_pid, planner_cpu),
