@@ -32,7 +32,7 @@ use super::report::{finish, Summary};
 use super::rt::{self, ProcessRt, RtFlags};
 use super::stats::{histogram, record, Attribution, MissCause, Misses, Stats};
 use super::{Length, MeasureArgs, DEFAULT_FIFO_PRIORITY};
-use crate::run::launch::{sibling_binary, Service};
+use crate::run::launch::{service_args, sibling_binary, wait_until_up, Service};
 
 #[derive(Debug, Args)]
 pub struct E2eArgs {
@@ -258,11 +258,7 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
     let mut commands = domain.recorder::<WholeBodyCommand>()?;
     let mut statuses = domain.recorder::<PlannerStatus>()?;
 
-    let mut common = vec!["--domain".to_owned(), domain_name.clone()];
-    if let Some(c) = config {
-        common.push("--config".into());
-        common.push(c.display().to_string());
-    }
+    let common = service_args(&domain_name, config);
     let mut sim_args = common.clone();
     sim_args.extend(["--pace".to_owned(), "realtime".to_owned()]);
     let mut planner_args = common;
@@ -297,23 +293,15 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
 
     // Both up: a state from the simulator, a status from the planner. Both apply their
     // real-time settings before they publish.
-    let t0 = Instant::now();
-    let mut first_state: Option<RobotState> = None;
-    let mut planner_up = false;
-    while first_state.is_none() || !planner_up {
-        check_running(&mut [&mut sim, &mut planner], &stop)?;
-        if t0.elapsed() > STARTUP_TIMEOUT {
-            bail!(
-                "services not up after {} s (logs in {})",
-                STARTUP_TIMEOUT.as_secs(),
-                log_dir.display()
-            );
-        }
-        states.drain(|s| first_state = Some(s))?;
-        statuses.drain(|_| planner_up = true)?;
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    let start = first_state.context("no state")?;
+    let start = wait_until_up(
+        &mut sim,
+        &mut planner,
+        &mut states,
+        &mut statuses,
+        &stop,
+        STARTUP_TIMEOUT,
+    )
+    .with_context(|| format!("logs in {}", log_dir.display()))?;
     // Again for any thread started meanwhile (the settings are idempotent), then read back.
     set_rt(sim_pid, args.sim_cpu, fifo_priority);
     set_rt(planner_pid, planner_cpu, planner_fifo);

@@ -6,8 +6,11 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use std::os::unix::process::CommandExt;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{bail, Context, Result};
+use shared_types::ipc::Inbox;
+use shared_types::msg::{PlannerStatus, RobotState};
 
 /// The binary `name` next to the running `tita`.
 pub fn sibling_binary(name: &str) -> Result<PathBuf> {
@@ -24,6 +27,60 @@ pub fn sibling_binary(name: &str) -> Result<PathBuf> {
         );
     }
     Ok(path)
+}
+
+/// The arguments both services take: the domain and, if given, the configuration file.
+pub fn service_args(domain: &str, config: Option<&Path>) -> Vec<String> {
+    let mut args = vec!["--domain".to_owned(), domain.to_owned()];
+    if let Some(c) = config {
+        args.push("--config".into());
+        args.push(c.display().to_string());
+    }
+    args
+}
+
+/// Waits until both services are up, a state from the simulator and a status from the
+/// planner, and returns the newest state. Fails when a service exits, `stop` is raised or
+/// `timeout` passes.
+pub fn wait_until_up(
+    sim: &mut Service,
+    planner: &mut Service,
+    states: &mut Inbox<RobotState>,
+    statuses: &mut Inbox<PlannerStatus>,
+    stop: &AtomicBool,
+    timeout: Duration,
+) -> Result<RobotState> {
+    let t0 = Instant::now();
+    let mut first_state: Option<RobotState> = None;
+    let mut planner_up = false;
+    loop {
+        for svc in [&mut *sim, &mut *planner] {
+            if let Some(status) = svc.exited()? {
+                bail!(
+                    "{} exited during start-up ({status}):\n{}",
+                    svc.name(),
+                    svc.log_tail(20)
+                );
+            }
+        }
+        if stop.load(Ordering::Relaxed) {
+            bail!("interrupted during start-up");
+        }
+        states.drain(|s| first_state = Some(s))?;
+        statuses.drain(|_| planner_up = true)?;
+        match first_state {
+            Some(s) if planner_up => return Ok(s),
+            _ => {}
+        }
+        if t0.elapsed() > timeout {
+            bail!(
+                "services not up after {} s (state seen: {}, planner seen: {planner_up})",
+                timeout.as_secs(),
+                first_state.is_some()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
 }
 
 /// A running child whose output goes to a log file; stopped (SIGTERM, then SIGKILL) and reaped

@@ -16,7 +16,7 @@ use shared_types::msg::{
     robot_flags, CycleMode, PlannerStatus, RobotState, Task, TaskKind, TaskMode, WholeBodyCommand,
 };
 
-use super::launch::{sibling_binary, Service};
+use super::launch::{service_args, sibling_binary, wait_until_up, Service};
 use super::report::{summarize, write_csv, write_plot, CycleRecord, RunContext, RunSummary};
 
 /// What to run.
@@ -125,6 +125,9 @@ fn joint_ranges(urdf: &str) -> Result<(IndexedRanges, IndexedRanges)> {
     ))
 }
 
+/// How long both services may take to come up.
+const STARTUP_TIMEOUT: Duration = Duration::from_secs(30);
+
 /// How far past a joint range the simulated joint may go before it counts as a violation, rad
 /// (joint-limit contacts in the simulator are stiff but not rigid).
 const JOINT_RANGE_TOL_RAD: f64 = 0.01;
@@ -183,11 +186,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     let mut commands = domain.recorder::<WholeBodyCommand>()?;
     let mut statuses = domain.recorder::<PlannerStatus>()?;
 
-    let mut common = vec!["--domain".to_owned(), domain_name.clone()];
-    if let Some(c) = config {
-        common.push("--config".into());
-        common.push(c.display().to_string());
-    }
+    let common = service_args(&domain_name, config);
     let mut sim_args = common.clone();
     sim_args.push("--pace".into());
     sim_args.push(format!("{:?}", args.pace).to_lowercase());
@@ -199,34 +198,14 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         &dir.join("planner-svc.log"),
     )?;
 
-    // Both up: a state from the simulator and a status from the planner.
-    let wall_start = Instant::now();
-    let mut first_state: Option<RobotState> = None;
-    let mut planner_up = false;
-    while first_state.is_none() || !planner_up {
-        for svc in [&mut sim, &mut planner] {
-            if let Some(status) = svc.exited()? {
-                bail!(
-                    "{} exited during start-up ({status}):\n{}",
-                    svc.name(),
-                    svc.log_tail(20)
-                );
-            }
-        }
-        if stop.load(Ordering::Relaxed) {
-            bail!("interrupted during start-up");
-        }
-        if wall_start.elapsed() > Duration::from_secs(30) {
-            bail!(
-                "services not up after 30 s (state seen: {}, planner seen: {planner_up})",
-                first_state.is_some()
-            );
-        }
-        states.drain(|s| first_state = Some(s))?;
-        statuses.drain(|_| planner_up = true)?;
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    let start = first_state.context("no state")?;
+    let start = wait_until_up(
+        &mut sim,
+        &mut planner,
+        &mut states,
+        &mut statuses,
+        &stop,
+        STARTUP_TIMEOUT,
+    )?;
 
     let target_m = match args.scenario {
         Scenario::Reach => target_arg
