@@ -14,89 +14,40 @@ use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::Vector3;
-use planner_svc::plant::KinematicPlant;
+use planner_svc::plant::RepeatedReach;
 use planner_svc::qp::solver::QpSolver;
 use planner_svc::qp::{hard_structure, CycleState, Formulation};
 use planner_svc::trajectory::{ee_reference, MinimumJerk};
-use planner_svc::{Planner, TaskRequest};
+use planner_svc::{NoClock, Planner};
 use shared_types::config::Config;
 use shared_types::model::BUILTIN_URDF;
-use shared_types::msg::TaskKind;
-use shared_types::NQ;
 
-/// Cycles of a reach before the plant restarts (10 s at 1 ms).
-const REACH_CYCLES: u64 = 10_000;
+/// Plant time of a reach before the plant restarts, s.
+const REACH_S: f64 = 10.0;
 /// Where in the reach the parts are timed (2 s in).
 const MID_REACH_CYCLES: u64 = 2_000;
 
-struct Reach {
-    planner: Planner,
-    plant: KinematicPlant,
-    q0: [f64; NQ],
-    task: TaskRequest,
-    dt_s: f64,
-    k: u64,
-    /// The last cycle's accelerations (q̈_pre of the next one).
-    qdd: [f64; NQ],
-}
-
-impl Reach {
-    fn new(cfg: &Config) -> Self {
-        let planner = Planner::new(cfg, BUILTIN_URDF).expect("planner");
-        let q0 = planner_svc::plant::home_configuration(&cfg.robot);
-        let start_ee_m: [f64; 3] = planner.kinematics().ee_position(&q0).into();
-        let task = TaskRequest {
-            id: 1,
-            kind: TaskKind::Reach,
-            target_m: planner_svc::plant::paper_reach_target(start_ee_m),
-            duration_s: 0.0,
-            mode: None,
-        };
-        let dt_s = cfg.timing.dt_s;
-        Self {
-            planner,
-            plant: KinematicPlant::at_rest(q0, dt_s),
-            q0,
-            task,
-            dt_s,
-            k: 0,
-            qdd: [0.0; NQ],
-        }
-    }
-
-    fn step(&mut self) {
-        if self.k.is_multiple_of(REACH_CYCLES) {
-            self.plant = KinematicPlant::at_rest(self.q0, self.dt_s);
-            self.planner.set_previous_accel([0.0; NQ]);
-            self.planner.set_task(self.task).expect("task");
-        }
-        self.k += 1;
-        let out = self
-            .planner
-            .step(black_box(&self.plant.input()))
-            .expect("cycle");
-        self.plant.apply(&out);
-        self.qdd = out.qdd;
-    }
-}
-
 fn bench(c: &mut Criterion) {
     let cfg = Config::default();
-    let mut reach = Reach::new(&cfg);
+    let planner = Planner::new(&cfg, BUILTIN_URDF).expect("planner");
+    let mut reach = RepeatedReach::new(planner, &cfg.robot, cfg.timing.dt_s, REACH_S);
+    let step = |reach: &mut RepeatedReach| {
+        black_box(reach.step(&NoClock).expect("cycle"));
+    };
     for _ in 0..MID_REACH_CYCLES {
-        reach.step();
+        step(&mut reach);
     }
-    let input = reach.plant.input();
+    let input = reach.plant().input();
     let state = CycleState {
         q: input.q,
         qd: input.qd,
-        qdd_prev: reach.qdd,
+        qdd_prev: reach.last_qdd(),
     };
-    let kin = reach.planner.kinematics().clone();
+    let kin = reach.planner().kinematics().clone();
     let ee = kin.evaluate(&input.q, &input.qd);
-    let params = reach.planner.params().clone();
+    let params = reach.planner().params().clone();
     // The reference of a minimum-jerk trajectory from here to the target, 1 s in.
-    let trajectory = MinimumJerk::new(ee.position_m, Vector3::from(reach.task.target_m), 6.0);
+    let trajectory = MinimumJerk::new(ee.position_m, Vector3::from(reach.task().target_m), 6.0);
     let accel_ref = ee_reference(
         &trajectory.sample(1.0),
         &ee.position_m,
@@ -121,7 +72,7 @@ fn bench(c: &mut Criterion) {
     });
     // The solve is timed on the hard problem the planner itself built in its last cycle (its
     // own reference and q̈_pre), not on the synthetic one above.
-    let qp = reach.planner.last_problems()[0].0.clone();
+    let qp = reach.planner().last_problems()[0].0.clone();
     let mut solver = QpSolver::new(&qp, p_pattern, a_pattern, &cfg.planner.solver).expect("solver");
     let report = solver.solve(&qp).expect("solve");
     assert!(report.outcome.is_success(), "{:?}", report.outcome);
@@ -131,7 +82,7 @@ fn bench(c: &mut Criterion) {
     g.finish();
 
     let mut g = c.benchmark_group("planner");
-    g.bench_function("cycle", |b| b.iter(|| reach.step()));
+    g.bench_function("cycle", |b| b.iter(|| step(&mut reach)));
     g.finish();
 }
 

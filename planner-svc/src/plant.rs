@@ -4,7 +4,11 @@
 use shared_types::config::RobotConfig;
 use shared_types::NQ;
 
-use crate::planner::{CycleOutput, PlannerInput};
+use shared_types::msg::TaskKind;
+
+use crate::planner::{
+    CycleOutput, MonotonicClock, Planner, PlannerError, PlannerInput, TaskRequest,
+};
 
 /// The paper's reach experiment: the EE goes to world x = 2.0 m, z = 0.8 m (y of its start).
 pub const PAPER_REACH_X_M: f64 = 2.0;
@@ -66,5 +70,76 @@ impl KinematicPlant {
             self.q[i] += self.qd[i] * self.dt_s;
         }
         self.time_s += self.dt_s;
+    }
+}
+
+/// The paper's reach driven by the kinematic plant and restarted from the home configuration
+/// every `reach_cycles` cycles, so that a long measurement covers the moving, braking and
+/// holding phases over and over instead of timing a robot at rest (benchmarks, `tita jitter`).
+#[derive(Debug)]
+pub struct RepeatedReach {
+    planner: Planner,
+    plant: KinematicPlant,
+    q0: [f64; NQ],
+    task: TaskRequest,
+    reach_cycles: u64,
+    cycle: u64,
+    last_qdd: [f64; NQ],
+}
+
+impl RepeatedReach {
+    /// Reaches of `reach_s` seconds of plant time each, from [`home_configuration`].
+    pub fn new(planner: Planner, robot: &RobotConfig, dt_s: f64, reach_s: f64) -> Self {
+        let q0 = home_configuration(robot);
+        let start_ee_m: [f64; 3] = planner.kinematics().ee_position(&q0).into();
+        let task = TaskRequest {
+            id: 1,
+            kind: TaskKind::Reach,
+            target_m: paper_reach_target(start_ee_m),
+            duration_s: 0.0,
+            mode: None,
+        };
+        Self {
+            planner,
+            plant: KinematicPlant::at_rest(q0, dt_s),
+            q0,
+            task,
+            reach_cycles: ((reach_s / dt_s).round() as u64).max(1),
+            cycle: 0,
+            last_qdd: [0.0; NQ],
+        }
+    }
+
+    /// One planner cycle from the plant's state (solves timed with `clock`); the plant then
+    /// advances by its output.
+    pub fn step(&mut self, clock: &dyn MonotonicClock) -> Result<CycleOutput, PlannerError> {
+        if self.cycle.is_multiple_of(self.reach_cycles) {
+            self.plant = KinematicPlant::at_rest(self.q0, self.plant.dt_s);
+            self.planner.set_previous_accel([0.0; NQ]);
+            self.planner.set_task(self.task)?;
+        }
+        self.cycle += 1;
+        let out = self.planner.step_timed(&self.plant.input(), clock)?;
+        self.plant.apply(&out);
+        self.last_qdd = out.qdd;
+        Ok(out)
+    }
+
+    pub fn planner(&self) -> &Planner {
+        &self.planner
+    }
+
+    pub fn plant(&self) -> &KinematicPlant {
+        &self.plant
+    }
+
+    /// The reach task.
+    pub fn task(&self) -> &TaskRequest {
+        &self.task
+    }
+
+    /// The last cycle's accelerations (q̈_pre of the next cycle).
+    pub fn last_qdd(&self) -> [f64; NQ] {
+        self.last_qdd
     }
 }
