@@ -1,5 +1,5 @@
 //! Golden frames against the vendor's implementation: `piper_sdk` (PyPI) and its
-//! `C_PiperParserV2`, run offline in a virtual environment that `tests/oracle/setup_venv.sh`
+//! `C_PiperParserV2`, run offline in a virtual environment that `scripts/oracle_venv.sh`
 //! creates under the target directory (PyPI must be reachable the first time).
 //!
 //! Both directions for every message kind:
@@ -55,10 +55,14 @@ fn oracle_dir() -> PathBuf {
 fn oracle_python() -> PathBuf {
     let venv = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("piper-sdk-venv");
     let out = Command::new("bash")
-        .arg(oracle_dir().join("setup_venv.sh"))
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../scripts/oracle_venv.sh"
+        ))
         .arg(&venv)
+        .arg("piper_sdk==0.6.2")
         .output()
-        .expect("bash runs");
+        .expect("bash runs scripts/oracle_venv.sh");
     assert!(
         out.status.success(),
         "installing the piper_sdk oracle (python3 -m venv, pip install piper_sdk from PyPI) \
@@ -66,7 +70,7 @@ fn oracle_python() -> PathBuf {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
-    venv.join("bin/python")
+    PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
 }
 
 fn run_oracle(request: &Value) -> Value {

@@ -8,7 +8,7 @@
 //!   inside a network namespace created for the test, with only `lo` up, so no DDS packet can
 //!   leave the loopback interface. Needs root (CI runs as root) and iproute2.
 //!
-//! The oracles are installed from PyPI into a virtual environment by `interop/python_env.sh`;
+//! The oracles are installed from PyPI into a virtual environment by `scripts/oracle_venv.sh`;
 //! a failed installation fails the test with the installer's message.
 
 use std::path::{Path, PathBuf};
@@ -30,10 +30,14 @@ const INTEROP_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/interop");
 fn oracle_python() -> PathBuf {
     let venv = Path::new(env!("CARGO_TARGET_TMPDIR")).join("tita-ros-python");
     let out = Command::new("bash")
-        .arg(Path::new(INTEROP_DIR).join("python_env.sh"))
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../scripts/oracle_venv.sh"
+        ))
         .arg(&venv)
+        .args(["cyclonedds==11.0.1", "rosbags==0.11.9"])
         .output()
-        .expect("bash runs interop/python_env.sh");
+        .expect("bash runs scripts/oracle_venv.sh");
     assert!(
         out.status.success(),
         "installing the Python oracles (cyclonedds, rosbags) from PyPI failed:\n{}",
