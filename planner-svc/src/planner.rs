@@ -13,6 +13,7 @@ use crate::kinematics::{coord, WholeBodyKinematics};
 use crate::model::{ConfigMismatch, ModelError, RobotModel};
 use crate::qp::backend::CycleSolver;
 use crate::qp::bounds::Interval;
+use crate::qp::dump::CycleProblems;
 use crate::qp::problem::DenseQp;
 use crate::qp::record::{QpKind, QpRecord};
 use crate::qp::solver::{QpSolver, SolveReport, SolverError};
@@ -346,19 +347,30 @@ impl Planner {
     }
 
     /// Records of the QPs the last cycle solved (hard, then soft; a relaxed cycle has both),
-    /// labelled `cycle`. Allocates: not for the real-time path.
+    /// labelled `cycle`. Allocates: the real-time path uses [`crate::qp::dump`] instead.
     pub fn last_qp_records(&self, cycle: u64) -> Vec<QpRecord> {
-        let problems = [
-            (QpKind::Hard, &self.hard_qp, &self.hard),
-            (QpKind::Soft, &self.soft_qp, &self.soft),
+        let mut copy = CycleProblems::new();
+        self.copy_last_problems(cycle, &mut copy);
+        copy.records().collect()
+    }
+
+    /// Copies the problems of the last cycle and their solutions into `out` (no allocation).
+    pub fn copy_last_problems(&self, cycle: u64, out: &mut CycleProblems) {
+        out.cycle = cycle;
+        let solved = [
+            (&self.hard_qp, &self.hard, &mut out.hard),
+            (&self.soft_qp, &self.soft, &mut out.soft),
         ];
-        problems
-            .into_iter()
-            .zip(self.last_solves)
-            .filter_map(|((kind, qp, solver), outcome)| {
-                outcome.map(|o| QpRecord::new(cycle, kind, qp, solver.used(), o, solver.x()))
-            })
-            .collect()
+        for ((qp, solver, dst), outcome) in solved.into_iter().zip(self.last_solves) {
+            dst.qp.p.copy_from(&qp.p);
+            dst.qp.c.copy_from(&qp.c);
+            dst.qp.a.copy_from(&qp.a);
+            dst.qp.b.copy_from(&qp.b);
+            dst.qp.n_eq = qp.n_eq;
+            dst.outcome = outcome;
+            dst.solver = solver.used();
+            dst.x = copy7(solver.x());
+        }
     }
 
     /// Sets the accelerations the next cycle treats as q̈_pre (eq. 13), e.g. when a restarted

@@ -252,3 +252,46 @@ fn active_set_solve_alone_allocates_nothing() {
     }
     assert_eq!(allocs(), 0);
 }
+
+/// The QP dump's capture on the real-time path copies into the preallocated pool: no
+/// allocation, also when the pool has run dry (the cycle is dropped and counted).
+#[test]
+fn qp_dump_capture_allocates_nothing() {
+    let cfg = Config::default();
+    let mut planner = Planner::new(&cfg, shared_types::model::BUILTIN_URDF).expect("planner");
+    let q0 = planner_svc::plant::home_configuration(&cfg.robot);
+    let mut plant = KinematicPlant::at_rest(q0, cfg.timing.dt_s);
+    planner
+        .set_task(TaskRequest {
+            id: 1,
+            kind: TaskKind::Reach,
+            target_m: [1.0, 0.0, 2.0],
+            duration_s: 0.0,
+            mode: Some(EeTaskMode::Auto),
+        })
+        .expect("task");
+    let (mut sender, mut receiver) = planner_svc::qp::dump::dump_queue(8);
+    let mut written = Vec::with_capacity(64);
+    for cycle in 1..=40u64 {
+        let o = planner.step(&plant.input()).expect("cycle");
+        plant.apply(&o);
+        reset();
+        COUNTING.with(|c| c.set(true));
+        sender.capture(&planner, cycle);
+        COUNTING.with(|c| c.set(false));
+        assert_eq!(allocs(), 0, "capture of cycle {cycle} allocated");
+        // The writer keeps up with every other cycle only: the pool runs dry.
+        if cycle % 2 == 0 {
+            receiver
+                .take(|c| {
+                    written.extend(c.records());
+                    Ok::<(), ()>(())
+                })
+                .expect("take");
+        }
+    }
+    assert!(sender.dropped() > 0, "the pool never ran dry");
+    assert_eq!(sender.captured() + sender.dropped(), 40);
+    // What was captured is what the planner solved.
+    assert!(written.iter().all(|r| r.status == "solved"));
+}

@@ -142,3 +142,23 @@ pub fn run_columns(v: &Value) -> HashMap<String, Vec<f64>> {
     }
     names.into_iter().zip(cols).collect()
 }
+
+/// The Python of the virtual environment `venv` holding `requirements` from PyPI (test
+/// oracles), created on first use by `scripts/oracle_venv.sh`.
+pub fn oracle_python(venv: &Path, requirements: &[&str]) -> PathBuf {
+    let out = Command::new("bash")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../scripts/oracle_venv.sh"
+        ))
+        .arg(venv)
+        .args(requirements)
+        .output()
+        .expect("bash runs scripts/oracle_venv.sh");
+    assert!(
+        out.status.success(),
+        "installing the Python oracles {requirements:?} from PyPI failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
+}

@@ -28,11 +28,13 @@
 //! Solvers ([`solver`] is their common interface): the dense Goldfarb-Idnani active-set method
 //! ([`active_set`], the default), Clarabel's interior-point method ([`interior_point`], the
 //! reference and the fallback), and the planner's combination of the two ([`backend`]).
-//! [`record`] writes a solved instance for anyone to re-solve.
+//! [`record`] writes a solved instance for anyone to re-solve; [`dump`] hands solved cycles
+//! from the real-time loop to a writer.
 
 pub mod active_set;
 pub mod backend;
 pub mod bounds;
+pub mod dump;
 pub mod interior_point;
 pub mod kkt;
 pub mod problem;

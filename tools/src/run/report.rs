@@ -67,12 +67,27 @@ pub struct PlannerCounters {
 }
 
 /// What is known only when the run has ended.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct RunEnd {
     pub wall_time_s: f64,
     /// The robot side's counters (from its last state).
     pub robot: RobotSummary,
     pub planner: PlannerCounters,
+    /// Services that did not end cleanly when stopped, each as "name: how it ended".
+    pub service_failures: Vec<String>,
+    /// The QP dump, when one was asked for.
+    pub qp_dump: Option<QpDumpSummary>,
+}
+
+/// What the QP dump (`tita run --dump-qp`) holds.
+#[derive(Debug, Clone, Serialize, PartialEq, Eq, Default)]
+pub struct QpDumpSummary {
+    pub file: String,
+    /// Every this many cycles was dumped.
+    pub every: u64,
+    /// Cycles in the file, and the problems they hold (a relaxed cycle has two).
+    pub cycles: u64,
+    pub records: u64,
 }
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -94,6 +109,8 @@ pub struct RobotSummary {
 pub struct Artifacts {
     pub plot: String,
     pub csv: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub qp_dump: Option<QpDumpSummary>,
 }
 
 /// The result JSON of `tita run`.
@@ -417,9 +434,13 @@ impl RunStats {
             artifacts: Artifacts {
                 plot: ctx.plot_path.clone(),
                 csv: ctx.csv_path.clone(),
+                qp_dump: end.qp_dump.clone(),
             },
         };
         summary.problems = problems(&summary, ctx.silence_limit_ms, &ctx.verdict);
+        summary
+            .problems
+            .extend(end.service_failures.iter().cloned());
         summary.verdict = if summary.problems.is_empty() {
             "pass"
         } else {
@@ -464,7 +485,7 @@ mod tests {
         RunEnd {
             wall_time_s,
             robot,
-            planner: PlannerCounters::default(),
+            ..RunEnd::default()
         }
     }
 
@@ -567,6 +588,20 @@ mod tests {
                 "target out of reach"
             ]
         );
+    }
+
+    #[test]
+    fn a_service_that_did_not_stop_cleanly_fails_the_run() {
+        let records: Vec<CycleRecord> = (0..3000)
+            .map(|k| record(k as f64 * 1e-3, [2.0, 0.0, 0.8], [2.0, 0.0, 0.8]))
+            .collect();
+        let ctx = context("reach", "lockstep", Some([2.0, 0.0, 0.8]), 41.0, 2.0);
+        let mut end = end(1.0, RobotSummary::default());
+        let failure = "planner-svc did not stop cleanly (exit status: 1): QP dump incomplete";
+        end.service_failures.push(failure.to_owned());
+        let s = summarize(&records, &ctx, &end).expect("summary");
+        assert_eq!(s.verdict, "fail");
+        assert_eq!(s.problems, [failure]);
     }
 
     #[test]

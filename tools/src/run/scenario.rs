@@ -1,7 +1,8 @@
 //! The scenarios and the run loop.
 
 use std::collections::VecDeque;
-use std::io::IsTerminal;
+use std::fs::File;
+use std::io::{BufRead, BufReader, IsTerminal};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -11,6 +12,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use planner_svc::model::JointRange;
 use planner_svc::plant::paper_reach_target;
+use planner_svc::qp::record::QpRecord;
 use shared_types::config::Config;
 use shared_types::ipc::{Domain, Role};
 use shared_types::msg::{
@@ -20,7 +22,9 @@ use shared_types::msg::{
 
 use super::launch::{deliver_task, service_args, sibling_binary, Service};
 use super::plot::write_plot;
-use super::report::{PlannerCounters, RobotSummary, RunContext, RunEnd, RunStats, RunSummary};
+use super::report::{
+    PlannerCounters, QpDumpSummary, RobotSummary, RunContext, RunEnd, RunStats, RunSummary,
+};
 use super::trace::{CycleRecord, Decimated, TraceWriter};
 
 /// What to run.
@@ -75,6 +79,15 @@ pub struct RunArgs {
     /// Also write the result JSON here.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
+    /// Have the planner write the QPs it solved to FILE, one JSON object per line (keys
+    /// `cycle`, `kind`, `P`, `q`, `A_eq`, `b_eq`, `C`, `l`, `u`, `solver`, `status`, `x`), to
+    /// re-solve a cycle with any QP solver.
+    #[arg(long, value_name = "FILE")]
+    dump_qp: Option<PathBuf>,
+    /// With `--dump-qp`: every Nth cycle only.
+    #[arg(long, value_name = "N", default_value_t = 1, requires = "dump_qp",
+          value_parser = clap::value_parser!(u64).range(1..))]
+    dump_qp_every: u64,
 }
 
 fn parse_target(text: &str) -> Result<[f64; 3]> {
@@ -184,6 +197,14 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     if let Some(p) = &args.json {
         std::fs::File::create(p).with_context(|| format!("--json {}", p.display()))?;
     }
+    // The planner writes the dump; the path it gets is absolute.
+    let dump_path = match &args.dump_qp {
+        Some(p) => {
+            std::fs::File::create(p).with_context(|| format!("--dump-qp {}", p.display()))?;
+            Some(std::path::absolute(p).with_context(|| format!("--dump-qp {}", p.display()))?)
+        }
+        None => None,
+    };
     let target_arg = args.target.as_deref().map(parse_target).transpose()?;
     if args.scenario == Scenario::Stand && target_arg.is_some() {
         bail!("--target applies to the reach scenario only");
@@ -242,10 +263,17 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
 
     // The planner first, the task handed over, then the robot side.
     let common = service_args(&domain_name, config);
+    let mut planner_args = common.clone();
+    if let Some(p) = &dump_path {
+        planner_args.push("--dump-qp".into());
+        planner_args.push(p.display().to_string());
+        planner_args.push("--dump-qp-every".into());
+        planner_args.push(args.dump_qp_every.to_string());
+    }
     let mut planner = Service::start(
         "planner-svc",
         &planner_bin,
-        &common,
+        &planner_args,
         &dir.join("planner-svc.log"),
     )?;
     deliver_task(&mut tasks, &task, &mut planner, &stop, STARTUP_TIMEOUT)?;
@@ -421,6 +449,21 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         solver_fallbacks: s.solver_fallbacks,
         target_unreachable: s.task_flags & task_flags::TARGET_UNREACHABLE != 0,
     });
+    let mut service_failures = Vec::new();
+    for (svc, exit) in [(&planner, planner_exit), (&sim, sim_exit)] {
+        match exit {
+            Some(status) if status.success() => {}
+            Some(status) => service_failures.push(format!(
+                "{} did not stop cleanly ({status}): {}",
+                svc.name(),
+                svc.log_tail(1)
+            )),
+            None => service_failures.push(format!("{} was gone at the end", svc.name())),
+        }
+    }
+    let qp_dump = dump_path
+        .map(|p| qp_dump_summary(&p, args.dump_qp_every))
+        .transpose()?;
     let Sink { trace, stats, plot } = sink;
     trace.finish()?;
     write_plot(plot.points(), &plot_path)?;
@@ -428,6 +471,8 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         wall_time_s,
         robot,
         planner: planner_counters,
+        service_failures,
+        qp_dump,
     })?;
     let text = serde_json::to_string_pretty(&summary)?;
     std::fs::write(dir.join("result.json"), &text)?;
@@ -439,6 +484,29 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         bail!("verdict fail: {}", summary.problems.join(", "));
     }
     Ok(())
+}
+
+/// Counts the cycles and problems of a QP dump, checking that every line is a record.
+fn qp_dump_summary(path: &Path, every: u64) -> Result<QpDumpSummary> {
+    let file =
+        File::open(path).with_context(|| format!("reading the QP dump {}", path.display()))?;
+    let mut summary = QpDumpSummary {
+        file: path.display().to_string(),
+        every,
+        ..QpDumpSummary::default()
+    };
+    let mut last_cycle = None;
+    for (i, line) in BufReader::new(file).lines().enumerate() {
+        let line = line.with_context(|| format!("reading the QP dump {}", path.display()))?;
+        let record = QpRecord::from_json_line(&line)
+            .with_context(|| format!("QP dump {} line {}", path.display(), i + 1))?;
+        summary.records += 1;
+        if last_cycle != Some(record.cycle) {
+            summary.cycles += 1;
+            last_cycle = Some(record.cycle);
+        }
+    }
+    Ok(summary)
 }
 
 /// Where each recorded cycle goes: the files, the summary, the plot.
@@ -558,6 +626,12 @@ fn print_summary(s: &RunSummary, dir: &Path) {
         r.states_unanswered,
         s.planner_silence_max_ms
     );
+    if let Some(d) = &s.artifacts.qp_dump {
+        println!(
+            "  QP dump: {} cycles ({} problems, every {} cycles) in {}",
+            d.cycles, d.records, d.every, d.file
+        );
+    }
     if s.problems.is_empty() {
         println!("  verdict: pass");
     } else {

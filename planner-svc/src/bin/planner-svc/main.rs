@@ -17,12 +17,17 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use planner_svc::node::Answer;
+use planner_svc::qp::dump::dump_queue;
 use planner_svc::{MonotonicClock, PlannerNode};
 use shared_types::config::Config;
 use shared_types::ipc::{monotonic_ns, Domain, Role, WaitOutcome};
 use shared_types::msg::{PlannerStatus, RobotState, Task, WholeBodyCommand};
 use shared_types::service::DEFAULT_DOMAIN;
 use tracing::{info, warn};
+
+use dump_file::{spawn_dump_writer, DUMP_POOL};
+
+mod dump_file;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -44,6 +49,14 @@ struct Cli {
     /// Spin on the state inbox instead of sleeping: lower wake latency, burns a core.
     #[arg(long)]
     busy_poll: bool,
+    /// Write the QPs of every Nth cycle to FILE as JSON lines (see `qp::record` for the keys),
+    /// from a writer thread: the loop never waits for it and counts the cycles it drops.
+    #[arg(long, value_name = "FILE")]
+    dump_qp: Option<PathBuf>,
+    /// Dump every Nth cycle (with `--dump-qp`).
+    #[arg(long, value_name = "N", default_value_t = 1, requires = "dump_qp",
+          value_parser = clap::value_parser!(u64).range(1..))]
+    dump_qp_every: u64,
 }
 
 /// `CLOCK_MONOTONIC`, as in the message headers.
@@ -59,6 +72,13 @@ fn run(cli: &Cli) -> Result<()> {
     let cfg = Config::load(cli.config.as_deref())?;
     let urdf = shared_types::model::urdf_text(cfg.model.urdf_path())?;
     let mut node = PlannerNode::new(&cfg, &urdf).context("building the planner")?;
+    let mut dump = match &cli.dump_qp {
+        Some(path) => {
+            let (sender, receiver) = dump_queue(DUMP_POOL);
+            Some((sender, spawn_dump_writer(path, receiver)?))
+        }
+        None => None,
+    };
 
     let domain = Domain::open_as(&cli.domain, Role::Planner)?;
     if domain.cleaned_at_open() > 0 {
@@ -121,6 +141,12 @@ fn run(cli: &Cli) -> Result<()> {
                     Answer::Answered => {
                         commands.send(&command).context("publishing the command")?;
                         statuses.send(&status).context("publishing the status")?;
+                        let cycle = node.counters().cycles;
+                        if let Some((sender, _)) = dump.as_mut() {
+                            if cycle % cli.dump_qp_every == 0 {
+                                sender.capture(node.planner(), cycle);
+                            }
+                        }
                     }
                     Answer::SkippedNonFinite(coordinate) => {
                         if wake_ns.saturating_sub(skipped_logged_ns) > 1_000_000_000 {
@@ -169,6 +195,25 @@ fn run(cli: &Cli) -> Result<()> {
         reference_reseeds = node.reference_reseeds(),
         "planner-svc stopped"
     );
+    if let Some((sender, writer)) = dump.take() {
+        let (captured, dropped) = (sender.captured(), sender.dropped());
+        drop(sender);
+        let written = writer
+            .join()
+            .map_err(|_| anyhow::anyhow!("the QP dump writer panicked"))??;
+        info!(
+            cycles = captured,
+            records = written,
+            dropped,
+            "QP dump written"
+        );
+        if dropped > 0 {
+            bail!(
+                "QP dump incomplete: {dropped} of {} cycles dropped because the writer fell behind",
+                captured + dropped
+            );
+        }
+    }
     if c.cycles == 0 && c.non_finite_states > 0 {
         bail!("every robot state received was non-finite");
     }
