@@ -14,6 +14,7 @@
 //! * [`reach`]: the EE heights the robot can reach; unreachable targets become the closest
 //!   reachable goal.
 //! * [`reference`]: integrated references and the measured-EE correction for a real robot side.
+//! * [`wake`]: when the service looks for the next robot state (predictive wake-up).
 
 pub mod kinematics;
 pub mod model;
@@ -24,6 +25,7 @@ pub mod qp;
 pub mod reach;
 pub mod reference;
 pub mod trajectory;
+pub mod wake;
 
 pub use node::PlannerNode;
 pub use planner::{

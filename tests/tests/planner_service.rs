@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 use planner_svc::plant::KinematicPlant;
 use planner_svc::Planner;
 use shared_types::config::Config;
-use shared_types::ipc::{Domain, Inbox, Outbox, WaitOutcome};
+use shared_types::ipc::{monotonic_ns, sleep_until_ns, Domain, Inbox, Outbox, WaitOutcome};
 use shared_types::msg::{
     CycleMode, PlannerStatus, RobotState, Task, TaskKind, TaskMode, WholeBodyCommand,
 };
@@ -426,34 +426,76 @@ fn sigterm_and_sigint_exit_cleanly() {
     }
 }
 
+/// The integer after `key=` in the last log line holding `line_tag`.
+fn log_count(log: &str, line_tag: &str, key: &str) -> u64 {
+    let line = log
+        .lines()
+        .rev()
+        .find(|l| l.contains(line_tag))
+        .unwrap_or_else(|| panic!("no {line_tag:?} line; log:\n{log}"));
+    let at = line
+        .find(&format!(" {key}="))
+        .unwrap_or_else(|| panic!("no {key} in {line:?}"));
+    line[at + key.len() + 2..]
+        .split(|c: char| !c.is_ascii_digit())
+        .next()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("{key} in {line:?} is not a count"))
+}
+
+/// Every wake-up mode answers every state of a stream paced like a real-time robot side (on
+/// absolute 1 ms deadlines). With `predict` the service learns the stream's phase: states are
+/// taken in predicted windows, and every state is accounted for in exactly one way.
 #[test]
-fn busy_poll_mode_answers_every_state() {
-    let domain = unique_domain("busy");
-    let cfg = Config::default();
-    let dt = cfg.timing.dt_s;
-    let model = Planner::new(&cfg, shared_types::model::BUILTIN_URDF).expect("planner");
-    let hold = cfg.robot.arm_hold_j456_rad;
-    let mut plant = KinematicPlant::at_rest(home(&cfg), dt);
-    let mut robot = Robot::open(&domain);
-    let mut svc = Service::start(&domain, &["--busy-poll", "--state-timeout-ms", "100"]);
-    robot.handshake(
-        &mut svc,
-        &robot_state(&plant, hold, &model),
-        Duration::from_secs(20),
-    );
-    for k in 0..300 {
-        let h = robot
-            .states
-            .send(&robot_state(&plant, hold, &model))
-            .expect("send state");
-        let cmd = robot
-            .command_for(h.seq, Duration::from_secs(2))
-            .unwrap_or_else(|| panic!("cycle {k}: no command; log:\n{}", svc.log()));
-        apply(&mut plant, &cmd, dt);
+fn every_wake_mode_answers_a_paced_stream() {
+    for mode in ["predict", "event", "poll"] {
+        let domain = unique_domain(&format!("wake{mode}"));
+        let cfg = Config::default();
+        let dt = cfg.timing.dt_s;
+        let model = Planner::new(&cfg, shared_types::model::BUILTIN_URDF).expect("planner");
+        let hold = cfg.robot.arm_hold_j456_rad;
+        let mut plant = KinematicPlant::at_rest(home(&cfg), dt);
+        let mut robot = Robot::open(&domain);
+        let mut svc = Service::start(&domain, &["--wake", mode, "--state-timeout-ms", "100"]);
+        robot.handshake(
+            &mut svc,
+            &robot_state(&plant, hold, &model),
+            Duration::from_secs(20),
+        );
+        let period_ns = (dt * 1e9) as u64;
+        let t0 = monotonic_ns() + period_ns;
+        for k in 0..500 {
+            sleep_until_ns(t0 + k * period_ns);
+            let h = robot
+                .states
+                .send(&robot_state(&plant, hold, &model))
+                .expect("send state");
+            let cmd = robot
+                .command_for(h.seq, Duration::from_secs(2))
+                .unwrap_or_else(|| panic!("{mode}: state {k}: no command; log:\n{}", svc.log()));
+            apply(&mut plant, &cmd, dt);
+        }
+        svc.signal(libc::SIGTERM);
+        let status = svc.wait_exit(Duration::from_secs(5)).expect("exit");
+        let log = svc.log();
+        assert_eq!(status.code(), Some(0), "{mode}: log:\n{log}");
+        if mode == "predict" {
+            let tag = "predictive wake-ups";
+            let [polled, waiting, missed, event] =
+                ["polled", "already_waiting", "windows_missed", "on_event"]
+                    .map(|k| log_count(&log, tag, k));
+            let cycles = log_count(&log, "planner-svc stopped", "cycles");
+            // Each state is taken once: polled, found waiting, or on an event (also after a
+            // window that ended without it).
+            assert_eq!(polled + waiting + event, cycles, "log:\n{log}");
+            assert!(cycles >= 500);
+            // 500 states on a fixed period: the stream is regular most of the time.
+            assert!(
+                polled + waiting + missed > 0,
+                "never predicted; log:\n{log}"
+            );
+        }
     }
-    svc.signal(libc::SIGTERM);
-    let status = svc.wait_exit(Duration::from_secs(5)).expect("exit");
-    assert_eq!(status.code(), Some(0), "log:\n{}", svc.log());
 }
 
 /// Runs the binary to completion with `args`, returning its exit status and stderr.

@@ -49,7 +49,10 @@ fn dump_and_resolve(test: &str, args: &[&str]) -> Vec<String> {
     let cycles = num(&v, &["cycles"]) as u64;
     let d = &v["artifacts"]["qp_dump"];
     let dumped = num(d, &["cycles"]) as u64;
-    assert!(dumped >= cycles / EVERY, "{dumped} cycles dumped of {cycles}: {d}");
+    assert!(
+        dumped >= cycles / EVERY,
+        "{dumped} cycles dumped of {cycles}: {d}"
+    );
     let text = std::fs::read_to_string(&dump).expect("dump");
     let labels: Vec<u64> = text
         .lines()

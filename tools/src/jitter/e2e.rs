@@ -21,7 +21,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use clap::Args;
+use clap::{Args, ValueEnum};
 use hdrhistogram::Histogram;
 use serde::Serialize;
 use shared_types::config::Config;
@@ -33,6 +33,15 @@ use super::rt::{self, ProcessRt, RtFlags};
 use super::stats::{histogram, record, Attribution, MissCause, Misses, Stats};
 use super::{Length, MeasureArgs, DEFAULT_FIFO_PRIORITY};
 use crate::run::launch::{service_args, sibling_binary, wait_until_up, Service};
+
+/// planner-svc's wake-up modes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WakeArg {
+    Predict,
+    Event,
+    Poll,
+}
 
 #[derive(Debug, Args)]
 pub struct E2eArgs {
@@ -48,9 +57,10 @@ pub struct E2eArgs {
     #[arg(long, value_name = "P", default_value_t = DEFAULT_FIFO_PRIORITY,
           value_parser = clap::value_parser!(i32).range(0..=99))]
     fifo_priority: i32,
-    /// planner-svc spins on its state inbox instead of sleeping (burns its CPU).
-    #[arg(long)]
-    busy_poll: bool,
+    /// planner-svc's wake-up (`planner-svc --wake`): predict (its default), event, or poll
+    /// (spins on its state inbox, burning its CPU).
+    #[arg(long, value_enum, value_name = "MODE", default_value_t = WakeArg::Predict)]
+    wake: WakeArg,
     /// A miss whose wake latency exceeded this is blamed on the wake-up, µs (default: half the
     /// period).
     #[arg(long, value_name = "US")]
@@ -218,7 +228,10 @@ struct E2eDetails {
     late_answers: u64,
     answers_without_status: u64,
     recorder_gaps: u64,
-    busy_poll: bool,
+    wake: WakeArg,
+    /// CPU time over wall time of each service during the measurement (1.0: a whole core).
+    planner_cpu_share: Option<f64>,
+    sim_cpu_share: Option<f64>,
     wake_share_us: f64,
     services: Services,
     log_dir: String,
@@ -262,9 +275,8 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
     let mut sim_args = common.clone();
     sim_args.extend(["--pace".to_owned(), "realtime".to_owned()]);
     let mut planner_args = common;
-    if args.busy_poll {
-        planner_args.push("--busy-poll".into());
-    }
+    planner_args.push("--wake".into());
+    planner_args.push(format!("{:?}", args.wake).to_lowercase());
     let mut sim = Service::start("sim-svc", &sim_bin, &sim_args, &log_dir.join("sim-svc.log"))?;
     let sim_pid = sim.pid().and_then(|p| i32::try_from(p).ok());
     let mut planner = Service::start(
@@ -279,7 +291,11 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
     // limit (`sched_rt_runtime_us`, 950 ms per 1 s by default) would stop it for the rest of
     // every second (measured: about 48 wake misses per second). It spins on the normal
     // scheduler instead, alone on its pinned core.
-    let planner_fifo = if args.busy_poll { None } else { fifo_priority };
+    let planner_fifo = if args.wake == WakeArg::Poll {
+        None
+    } else {
+        fifo_priority
+    };
     let set_rt = |pid: Option<i32>, cpu: usize, fifo: Option<i32>| {
         if let Some(pid) = pid {
             for why in rt::apply_to_process(pid, Some(cpu), fifo) {
@@ -330,7 +346,10 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
         commands: Vec::with_capacity(expected),
         computes: Vec::with_capacity(expected),
     };
+    let cpu_s = |pid: Option<i32>| pid.and_then(|p| rt::process_cpu_s(p).ok());
+    let cpu0 = (cpu_s(planner_pid), cpu_s(sim_pid));
     let t0 = Instant::now();
+    let mut cpu_share = (None, None);
     let mut tail_from: Option<Instant> = None;
     loop {
         check_running(&mut [&mut sim, &mut planner], &stop)?;
@@ -359,6 +378,9 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
                     Length::Duration(d) => t0.elapsed() >= d,
                 };
                 if done {
+                    let wall_s = t0.elapsed().as_secs_f64();
+                    let share = |before: Option<f64>, pid| Some((cpu_s(pid)? - before?) / wall_s);
+                    cpu_share = (share(cpu0.0, planner_pid), share(cpu0.1, sim_pid));
                     tail_from = Some(Instant::now());
                 }
             }
@@ -391,16 +413,23 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
             late_answers: a.late,
             answers_without_status: a.without_status,
             recorder_gaps: a.recorder_gaps.max(recorder_seq_gaps),
-            busy_poll: args.busy_poll,
+            wake: args.wake,
+            planner_cpu_share: cpu_share.0,
+            sim_cpu_share: cpu_share.1,
             wake_share_us: attribution.wake_share_ns as f64 / 1000.0,
             services,
             log_dir: log_dir.display().to_string(),
         },
     };
+    let percent = |v: Option<f64>| v.map_or("?".to_owned(), |v| format!("{:.1} %", v * 100.0));
     println!(
-        "unanswered states {}, late answers {}; service logs in {}",
+        "unanswered states {}, late answers {}; CPU of planner-svc ({:?} wake-up) {}, of \
+         sim-svc {}; service logs in {}",
         a.unanswered,
         a.late,
+        args.wake,
+        percent(cpu_share.0),
+        percent(cpu_share.1),
         log_dir.display()
     );
     finish(

@@ -221,9 +221,53 @@ impl ProcessRt {
     }
 }
 
+/// CPU time (user + system) process `pid` has used so far, s, from `/proc/<pid>/stat`.
+pub fn process_cpu_s(pid: i32) -> io::Result<f64> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/stat"))?;
+    // Fields after the command name, which is in parentheses and may hold spaces: state is
+    // field 3, utime and stime are fields 14 and 15 (proc(5)).
+    let rest = text
+        .rsplit_once(')')
+        .map(|(_, r)| r)
+        .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidData, "no command name"))?;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| -> io::Result<f64> {
+        fields
+            .get(i)
+            .and_then(|f| f.parse::<u64>().ok())
+            .map(|v| v as f64)
+            .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidData, "short stat line"))
+    };
+    // Indices in `fields`, which starts at field 3.
+    let used = ticks(11)? + ticks(12)?;
+    // SAFETY: sysconf has no preconditions.
+    let per_s = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    if per_s <= 0 {
+        return Err(io::Error::other("sysconf(_SC_CLK_TCK) failed"));
+    }
+    Ok(used / per_s as f64)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn own_cpu_time_grows_with_work() {
+        let me = std::process::id() as i32;
+        let before = process_cpu_s(me).expect("own /proc/<pid>/stat");
+        // Spin until the kernel has charged at least one clock tick more.
+        let mut x = 0u64;
+        let t0 = std::time::Instant::now();
+        while process_cpu_s(me).expect("stat") <= before {
+            assert!(t0.elapsed().as_secs() < 30, "CPU time did not grow");
+            for i in 0..100_000u64 {
+                x = x.wrapping_add(i ^ x.rotate_left(7));
+            }
+            std::hint::black_box(x);
+        }
+        assert!(before >= 0.0);
+    }
 
     #[test]
     fn own_process_reads_back() {

@@ -26,8 +26,10 @@ use shared_types::service::DEFAULT_DOMAIN;
 use tracing::{info, warn};
 
 use dump_file::{spawn_dump_writer, DUMP_POOL};
+use waiting::{StateWaiter, WakeMode};
 
 mod dump_file;
+mod waiting;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -46,9 +48,11 @@ struct Cli {
     #[arg(long, value_name = "MS", default_value_t = 500,
           value_parser = clap::value_parser!(u64).range(1..=3_600_000))]
     state_timeout_ms: u64,
-    /// Spin on the state inbox instead of sleeping: lower wake latency, burns a core.
-    #[arg(long)]
-    busy_poll: bool,
+    /// How to wait for the next robot state: `predict` sleeps until shortly before a regular
+    /// stream's next state and polls for it (event wake-ups otherwise), `event` sleeps on the
+    /// state's event, `poll` spins (burns a core).
+    #[arg(long, value_enum, value_name = "MODE", default_value_t = WakeMode::Predict)]
+    wake: WakeMode,
     /// Write the QPs of every Nth cycle to FILE as JSON lines (see `qp::record` for the keys),
     /// from a writer thread: the loop never waits for it and counts the cycles it drops.
     #[arg(long, value_name = "FILE")]
@@ -104,19 +108,17 @@ fn run(cli: &Cli) -> Result<()> {
 
     let timeout = Duration::from_millis(cli.state_timeout_ms);
     info!(domain = %cli.domain, dt_s = cfg.timing.dt_s, state_timeout_ms = cli.state_timeout_ms,
-          busy_poll = cli.busy_poll, "planner-svc ready, waiting for robot states");
+          wake = ?cli.wake, "planner-svc ready, waiting for robot states");
 
+    let mut waiter = StateWaiter::new(cli.wake, cfg.timing.dt_s);
     let mut command = WholeBodyCommand::default();
     let mut status = PlannerStatus::default();
     let mut silent = true;
     let mut skipped_logged_ns = 0u64;
     while !stop.load(Ordering::Relaxed) {
-        let outcome = if cli.busy_poll {
-            states.poll_until_ns(monotonic_ns().saturating_add(timeout.as_nanos() as u64))
-        } else {
-            states.wait(timeout)
-        }
-        .context("waiting for robot states")?;
+        let outcome = waiter
+            .wait(&mut states, timeout)
+            .context("waiting for robot states")?;
         match outcome {
             WaitOutcome::Received(state) => {
                 let wake_ns = monotonic_ns();
@@ -195,6 +197,16 @@ fn run(cli: &Cli) -> Result<()> {
         reference_reseeds = node.reference_reseeds(),
         "planner-svc stopped"
     );
+    if cli.wake == WakeMode::Predict {
+        let w = waiter.counters();
+        info!(
+            polled = w.polled,
+            already_waiting = w.waiting,
+            windows_missed = w.missed,
+            on_event = w.event,
+            "predictive wake-ups: how the states were taken"
+        );
+    }
     if let Some((sender, writer)) = dump.take() {
         let (captured, dropped) = (sender.captured(), sender.dropped());
         drop(sender);
