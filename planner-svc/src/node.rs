@@ -17,7 +17,7 @@ use shared_types::contract::CommandLimits;
 use shared_types::msg::{PlannerStatus, RobotState, Task, TaskKind, TaskMode, WholeBodyCommand};
 use shared_types::NQ;
 
-use crate::reference::{BaseFeedback, EeCorrection, ReferenceTracker};
+use crate::reference::{ArmCorrection, BaseFeedback, EeCorrection, ReferenceTracker};
 use crate::{MonotonicClock, Planner, PlannerError, PlannerInput, TaskRequest};
 
 /// Keeps the planner's yaw continuous across the robot side's ±π wrap.
@@ -130,6 +130,8 @@ pub struct PlannerNode {
     source: PlanSource,
     reference: ReferenceTracker,
     correction: EeCorrection,
+    /// `Some`: the correction acts through the arm (`planner.reference.arm_correction`).
+    arm_correction: Option<ArmCorrection>,
     base_feedback: BaseFeedback,
     yaw: YawUnwrap,
     dt_s: f64,
@@ -155,6 +157,10 @@ impl PlannerNode {
             source: r.source,
             reference: ReferenceTracker::new(r.max_divergence),
             correction: EeCorrection::new(r.ee_correction_gain, r.ee_correction_max_m),
+            arm_correction: r.arm_correction.then_some(ArmCorrection {
+                max_rad: r.arm_correction_max_rad,
+                damping_m: r.arm_correction_damping_m,
+            }),
             base_feedback: BaseFeedback {
                 position_gain_per_s: r.base_position_gain,
                 yaw_gain_per_s: r.base_yaw_gain,
@@ -266,6 +272,18 @@ impl PlannerNode {
         if self.source == PlanSource::Reference {
             self.base_feedback
                 .correct(command, &out.q_next, &measured.q);
+            if let Some(arm) = &self.arm_correction {
+                let dtheta = arm.joint_offsets(
+                    self.planner.kinematics(),
+                    &out.q_next,
+                    &measured.q,
+                    &state.torso_rpy_rad,
+                    &self.correction.offset_m(),
+                );
+                for (target, d) in command.arm_q_rad.iter_mut().zip(dtheta) {
+                    *target += d;
+                }
+            }
         }
         // After every correction: the robot side must never reject what the planner sends.
         self.limits
@@ -319,7 +337,9 @@ impl PlannerNode {
             }
             _ => self.correction.reset(),
         }
-        self.planner.set_ee_offset(self.correction.offset_m());
+        if self.arm_correction.is_none() {
+            self.planner.set_ee_offset(self.correction.offset_m());
+        }
     }
 }
 

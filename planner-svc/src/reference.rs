@@ -12,12 +12,12 @@
 //! * corrects the EE target slowly ([`EeCorrection`]), so that the *measured* EE converges to
 //!   the target, not only the reference's.
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 use shared_types::NQ;
 
 use shared_types::msg::WholeBodyCommand;
 
-use crate::kinematics::coord;
+use crate::kinematics::{coord, WholeBodyKinematics};
 use crate::planner::{CycleOutput, PlannerInput};
 
 /// The integrated references and their re-seeding rule.
@@ -136,6 +136,73 @@ impl EeCorrection {
         } else {
             next
         };
+    }
+}
+
+/// The EE correction through the arm's joints (`planner.reference.arm_correction`).
+///
+/// The references are where the robot should be. The wheeled base follows them with a lag of
+/// tens of milliseconds (it must roll back before it can lean forward), the arm's servos within
+/// a few. So each cycle this puts the EE where the plan has it *from the measured torso pose*:
+/// with p(torso, θ) the tool position for a torso pose and the arm angles θ, it finds the offset
+/// Δθ of J1..J3 with
+///
+/// p(measured torso, θ_plan + Δθ) = p(planned torso, θ_plan) + offset,
+///
+/// where `offset` is the slow integral of the remaining measured error ([`EeCorrection`]: arm
+/// sag, model error). Two Gauss-Newton steps with damped least squares on the arm's 3×3
+/// position Jacobian (damping `damping_m`, so a stretched arm near its singularity moves less
+/// rather than far); each joint's offset is clipped to `max_rad`. The QP, its constraints and the
+/// references are untouched: the robot side gets arm targets that cancel the base's tracking
+/// error, bounded afterwards like every command (`CommandLimits::enforce`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmCorrection {
+    pub max_rad: f64,
+    pub damping_m: f64,
+}
+
+impl ArmCorrection {
+    /// The J1..J3 offsets for the planned coordinates `q_plan`, the measured torso pose
+    /// (`q_measured` for position and unwrapped yaw, `torso_rpy_rad` for roll and pitch) and
+    /// the integral `offset_m`. Zero for non-finite inputs.
+    pub fn joint_offsets(
+        &self,
+        kin: &WholeBodyKinematics,
+        q_plan: &[f64; NQ],
+        q_measured: &[f64; NQ],
+        torso_rpy_rad: &[f64; 3],
+        offset_m: &Vector3<f64>,
+    ) -> [f64; 3] {
+        let target = kin.ee_position(q_plan) + offset_m;
+        let torso_m = [
+            q_measured[coord::X],
+            q_measured[coord::Y],
+            q_measured[coord::Z],
+        ];
+        let rpy = [torso_rpy_rad[0], torso_rpy_rad[1], q_measured[coord::YAW]];
+        // The Jacobian of the arm joints on the measured (level) torso at the planned angles.
+        let mut q_lin = *q_plan;
+        q_lin[..=coord::YAW].copy_from_slice(&q_measured[..=coord::YAW]);
+        let jac = kin.evaluate(&q_lin, &[0.0; NQ]).jacobian;
+        let a: Matrix3<f64> = jac.fixed_columns::<3>(coord::J1).into_owned();
+        let damped = a * a.transpose() + Matrix3::identity() * (self.damping_m * self.damping_m);
+        let Some(inv) = damped.try_inverse() else {
+            return [0.0; 3];
+        };
+        let step = a.transpose() * inv;
+        let mut dtheta = Vector3::zeros();
+        for _ in 0..2 {
+            let mut arm = kin.arm_angles(q_plan);
+            for i in 0..3 {
+                arm[i] += dtheta[i];
+            }
+            let here = kin.model().tcp_in_world(&torso_m, &rpy, &arm);
+            dtheta += step * (target - here);
+        }
+        if !dtheta.iter().all(|v| v.is_finite()) {
+            return [0.0; 3];
+        }
+        dtheta.map(|v| v.clamp(-self.max_rad, self.max_rad)).into()
     }
 }
 

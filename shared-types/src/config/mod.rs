@@ -166,6 +166,9 @@ pub struct ReferenceConfig {
     pub max_divergence: [f64; 7],
     pub ee_correction_gain: f64,
     pub ee_correction_max_m: f64,
+    pub arm_correction: bool,
+    pub arm_correction_max_rad: f64,
+    pub arm_correction_damping_m: f64,
     pub base_position_gain: f64,
     pub base_yaw_gain: f64,
     pub base_speed_correction_max_mps: f64,
@@ -488,6 +491,21 @@ impl ReferenceConfig {
         non_negative(
             "planner.reference.ee_correction_max_m",
             self.ee_correction_max_m,
+        )?;
+        non_negative(
+            "planner.reference.arm_correction_max_rad",
+            self.arm_correction_max_rad,
+        )?;
+        if self.arm_correction_max_rad > 0.5 {
+            return invalid(
+                "planner.reference.arm_correction_max_rad",
+                self.arm_correction_max_rad,
+                "must be at most 0.5 rad (a correction, not a second plan)",
+            );
+        }
+        positive(
+            "planner.reference.arm_correction_damping_m",
+            self.arm_correction_damping_m,
         )?;
         non_negative(
             "planner.reference.base_speed_correction_max_mps",

@@ -466,7 +466,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         .transpose()?;
     let Sink { trace, stats, plot } = sink;
     trace.finish()?;
-    write_plot(plot.points(), &plot_path)?;
+    write_plot(plot.points(), ctx.target_m, &plot_path)?;
     let summary = stats.finish(&RunEnd {
         wall_time_s,
         robot,
