@@ -67,10 +67,27 @@ pub mod robot_flags {
     pub const FAULTS: u32 = FALLEN | ARM_FAULT | BASE_FAULT | FEEDBACK_STALE;
 }
 
+/// Indices of [`RobotState::feedback_age_s`]: the feedback streams a robot side assembles its
+/// state from.
+pub mod feedback_stream {
+    /// The arm's joint angles (PiPER 0x2A5..0x2A7; the oldest of the three frames).
+    pub const ARM_JOINTS: usize = 0;
+    /// The base's joint states (TITA `joint_states`).
+    pub const BASE_JOINTS: usize = 1;
+    /// The base's IMU (torso roll, pitch, angular velocity, acceleration).
+    pub const IMU: usize = 2;
+    /// The base's odometry (torso position, heading, velocity).
+    pub const ODOMETRY: usize = 3;
+    /// Number of streams.
+    pub const COUNT: usize = 4;
+    /// Their names, by index.
+    pub const NAMES: [&str; COUNT] = ["arm joints", "base joint states", "IMU", "odometry"];
+}
+
 /// What the robot side (simulator or hardware bridge) reports every control period.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tita::RobotState.v2")]
+#[type_name("tita::RobotState.v3")]
 pub struct RobotState {
     pub header: Header,
     /// Robot clock (simulation time or the robot's own clock), s.
@@ -117,6 +134,12 @@ pub struct RobotState {
     /// Commands rejected because a target jumped further than the joint or base can move in
     /// the elapsed time (a subset of `commands_rejected`).
     pub commands_discontinuous: u64,
+    /// Age of the newest sample of each feedback stream when the state was assembled, indexed by
+    /// [`feedback_stream`], s (a stream never received counts from the robot side's start). A
+    /// simulator measures everything in the period itself and reports zeros; the hardware bridge
+    /// reports how old the arm's and the base's feedback is, and flags
+    /// [`robot_flags::FEEDBACK_STALE`] when an age exceeds its configured limit.
+    pub feedback_age_s: [f64; feedback_stream::COUNT],
     /// [`robot_flags`] bits.
     pub flags: u32,
     /// Reserved, zero.
@@ -197,7 +220,7 @@ impl TaskMode {
 /// rates for the TITA base (its `LocomotionCmd`), joint targets for the PiPER arm.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tita::WholeBodyCommand.v2")]
+#[type_name("tita::WholeBodyCommand.v3")]
 pub struct WholeBodyCommand {
     pub header: Header,
     /// `header.seq` of the [`RobotState`] this command answers.
@@ -257,7 +280,7 @@ impl TaskKind {
 /// An operator's order to the planner.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tita::Task.v2")]
+#[type_name("tita::Task.v3")]
 pub struct Task {
     pub header: Header,
     /// Caller-chosen id, echoed in [`PlannerStatus::task_id`].
@@ -334,7 +357,7 @@ pub mod bound_bits {
 /// What the planner reports about every cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tita::PlannerStatus.v2")]
+#[type_name("tita::PlannerStatus.v3")]
 pub struct PlannerStatus {
     pub header: Header,
     /// `header.seq` of the [`RobotState`] the cycle answered.
@@ -402,11 +425,11 @@ mod tests {
     /// `PROTOCOL_VERSION` and the type names.
     #[test]
     fn layouts_are_pinned() {
-        assert_eq!(PROTOCOL_VERSION, 2);
+        assert_eq!(PROTOCOL_VERSION, 3);
         assert_eq!((size_of::<Header>(), align_of::<Header>()), (24, 8));
         assert_eq!(
             (size_of::<RobotState>(), align_of::<RobotState>()),
-            (488, 8)
+            (520, 8)
         );
         assert_eq!(
             (
