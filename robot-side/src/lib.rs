@@ -9,12 +9,15 @@
 //! * [`shaping`]: the onboard shaping of the base references (bounded acceleration and jerk).
 //! * [`side`]: the [`RobotSide`] trait: what a robot side does each period.
 //! * [`ipc`]: the ports over the iceoryx2 services and the system clock.
+//! * [`service`]: the loop around the driver that every robot side's binary runs (signals,
+//!   rate-limited event log).
 //! * [`driver`]: the loop that runs a [`RobotSide`] against its ports, in lockstep or on
 //!   real-time deadlines, and detects a silent planner.
 #![forbid(unsafe_code)]
 
 pub mod driver;
 pub mod ipc;
+pub mod service;
 pub mod shaping;
 pub mod side;
 pub mod supervisor;

@@ -5,19 +5,18 @@
 //! lockstep and real-time pacing and the silent-planner rule).
 
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
 use clap::{Parser, ValueEnum};
 use robot_side::ipc::SystemClock;
-use robot_side::{Driver, Pace, PeriodEvent};
+use robot_side::service::{EventLog, ServiceLoop};
+use robot_side::{Driver, Pace};
 use shared_types::config::Config;
 use shared_types::ipc::{Domain, Role};
 use shared_types::msg::{RobotState, WholeBodyCommand};
 use sim_svc::Simulator;
-use tracing::{info, warn};
+use tracing::info;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum PaceArg {
@@ -88,9 +87,7 @@ fn run(cli: Cli) -> Result<()> {
         );
     }
     // Registered after the domain is open so that these handlers, not iceoryx2's, are in place.
-    let stop = Arc::new(AtomicBool::new(false));
-    signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&stop))?;
-    signal_hook::flag::register(signal_hook::consts::SIGTERM, Arc::clone(&stop))?;
+    let stop = robot_side::service::stop_on_signals()?;
 
     let mut states = domain.outbox::<RobotState>()?;
     let mut commands = domain.inbox::<WholeBodyCommand>()?;
@@ -102,35 +99,18 @@ fn run(cli: Cli) -> Result<()> {
 
     let timeout = Duration::from_millis(cli.command_timeout_ms);
     let mut driver = Driver::new(sim, pace, cfg.timing.dt_s, timeout);
-    let mut rejected_logged = 0u64;
-    let mut waiting_logged = false;
-    while !stop.load(Ordering::Relaxed) {
-        if cli.duration.is_some_and(|d| driver.robot().time_s() >= d) {
-            break;
-        }
-        for event in driver.period(&mut states, &mut commands, &SystemClock)? {
-            match event {
-                PeriodEvent::Rejected { seq, why } => {
-                    rejected_logged += 1;
-                    // Rate-limited: the first few, then every 1000th.
-                    if rejected_logged <= 5 || rejected_logged.is_multiple_of(1000) {
-                        warn!(rejected = rejected_logged, "command {seq} rejected: {why}");
-                    }
-                }
-                PeriodEvent::PlannerSilent { state_seq } => warn!(
-                    state_seq,
-                    "no command within {} ms: planner silent; holding on real-time pace",
-                    cli.command_timeout_ms
-                ),
-                PeriodEvent::PlannerBack => info!("commands are back: resuming {pace:?} pace"),
-                PeriodEvent::WaitingForFirstCommand if !waiting_logged => {
-                    waiting_logged = true;
-                    info!("waiting for the first command (lockstep: the robot does not advance)");
-                }
-                PeriodEvent::WaitingForFirstCommand | PeriodEvent::LateWake { .. } => {}
-            }
-        }
+    ServiceLoop {
+        stop: &stop,
+        until_s: cli.duration,
+        log: EventLog::new(pace, cli.command_timeout_ms),
     }
+    .run(
+        &mut driver,
+        &mut states,
+        &mut commands,
+        &SystemClock,
+        |_| {},
+    )?;
     let stats = driver.stats();
     let sim = driver.robot();
     let c = sim.supervisor().counters();
