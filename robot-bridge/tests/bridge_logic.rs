@@ -1,0 +1,221 @@
+//! The bridge's per-period logic on simulated time: the in-memory CAN bus with the emulated arm
+//! firmware, a fake base link, a manual clock. Start-up, commands passed on (arm targets on the
+//! bus at the arm's rate, base commands), the assembled state, faults and the reset.
+
+mod support;
+
+use piper_can::arm::{ArmFaults, Phase};
+use piper_can::codec::{self, id, ArmStatusCode, Message};
+use shared_types::config::Config;
+use shared_types::msg::{feedback_stream, robot_flags};
+use support::{command, home_millideg, Rig};
+
+fn mdeg(rad: f64) -> i32 {
+    codec::rad_to_millideg(rad).expect("representable")
+}
+
+/// The body height the bridge measures for the nominal stance (legs kinematics).
+fn standing_body_height(rig: &Rig) -> f64 {
+    rig.bridge.state().torso_position_m[2] - 0.0925
+}
+
+#[test]
+fn start_up_enables_the_arm_and_reports_the_measured_pose() {
+    let mut rig = Rig::new(&Config::default());
+    // The base is not ready yet: the arm enables, but start-up is not over.
+    for _ in 0..200 {
+        rig.tick_world();
+        let r = rig.bridge.startup_step().expect("step");
+        assert!(!r.ready());
+    }
+    assert_eq!(rig.bridge.arm().phase(), Phase::Running);
+    let enables = rig
+        .to_arm
+        .iter()
+        .filter(|(_, f)| f.id() == u32::from(id::MOTOR_ENABLE))
+        .count();
+    assert!(enables >= 1);
+    rig.start();
+    let s = rig.period(None);
+    // Measured: the arm where the firmware is, the torso at the stance's height.
+    let home = home_millideg();
+    for (q, h) in s.arm_q_rad.iter().zip(home) {
+        assert!((q - codec::millideg_to_rad(h)).abs() < 1e-12);
+    }
+    assert!(
+        (s.torso_position_m[2] - 0.371).abs() < 1e-3,
+        "{:?}",
+        s.torso_position_m
+    );
+    assert_eq!(s.flags & robot_flags::FAULTS, 0, "{:#x}", s.flags);
+    // Ages: the arm's feedback is at most 5 ms old, the base's as the fake publishes.
+    assert!(s.feedback_age_s[feedback_stream::ARM_JOINTS] <= 0.005 + 1e-9);
+    assert!(s.feedback_age_s[feedback_stream::ODOMETRY] <= 0.010 + 1e-9);
+    // No command yet: nothing is sent to the base.
+    assert!(rig.bridge.base_mut().commands.is_empty());
+}
+
+#[test]
+fn commands_reach_the_arm_at_its_rate_and_the_base_every_period() {
+    let mut rig = Rig::new(&Config::default());
+    rig.start();
+    let h = standing_body_height(&rig);
+    let from_ms = rig.ms;
+    // J1 ramps at 0.2 rad/s for 0.5 s, the base speeds up at 0.2 m/s².
+    let mut last = command(0, 0.0, 0.0, h);
+    for k in 1..=500u64 {
+        let t = k as f64 * 1e-3;
+        last = command(k, 0.2 * t, 0.2 * t, h);
+        let s = rig.period(Some(&last));
+        assert_eq!(s.flags & robot_flags::FAULTS, 0);
+        assert_eq!(s.last_command_seq, k);
+    }
+    // Targets at 200 Hz (every 5 ms), J1 following the commands, J2/J3 and the held J4..J6.
+    let targets = rig.targets_since(from_ms);
+    assert!(
+        targets.len() >= 99 && targets.len() <= 101,
+        "{}",
+        targets.len()
+    );
+    assert!(targets.windows(2).all(|w| w[1].0 - w[0].0 == 5));
+    let (_, t_last) = *targets.last().expect("targets");
+    // Sent at most one arm period (5 ms) before the last command, one control period of lag.
+    let lag = (t_last[0] - mdeg(last.arm_q_rad[0])).abs();
+    assert!(lag <= mdeg(0.2 * 0.006), "{lag} mdeg");
+    assert_eq!(&t_last[1..], &[mdeg(1.2), mdeg(-1.2), 0, 0, 0]);
+    // The motion mode once, before the first targets.
+    let modes: Vec<u64> = rig
+        .to_arm
+        .iter()
+        .filter(|(_, f)| f.id() == u32::from(id::MOTION_MODE))
+        .map(|(ms, _)| *ms)
+        .collect();
+    assert_eq!(modes.len(), 1);
+    // The base got each period's forward speed and the height.
+    let base = &rig.bridge.base_mut().commands;
+    assert_eq!(base.len(), 500);
+    let (_, c) = base.last().expect("base command");
+    assert_eq!(c.forward_speed_mps, last.forward_speed_mps);
+    assert_eq!(c.body_height_m, h);
+    // The firmware followed: the measured J1 is near the last target.
+    let s = rig.period(Some(&command(501, last.arm_q_rad[0], 0.1, h)));
+    assert!(
+        (s.arm_q_rad[0] - last.arm_q_rad[0]).abs() < 0.01,
+        "{:?}",
+        s.arm_q_rad
+    );
+}
+
+#[test]
+fn an_arm_error_stops_the_base_and_the_arm_until_reset() {
+    let mut rig = Rig::new(&Config::default());
+    rig.start();
+    let h = standing_body_height(&rig);
+    for k in 1..=100u64 {
+        rig.period(Some(&command(k, 0.0, 0.1, h)));
+    }
+    rig.fw.status = ArmStatusCode::COLLISION;
+    let fault_ms = rig.ms;
+    let mut flagged = None;
+    for k in 101..=300u64 {
+        let s = rig.period(Some(&command(k, 0.0, 0.1, h)));
+        if flagged.is_none() && s.flags & robot_flags::ARM_FAULT != 0 {
+            flagged = Some(rig.ms);
+        }
+    }
+    let flagged = flagged.expect("arm fault flagged");
+    assert!(flagged - fault_ms <= 5, "within one feedback period");
+    assert!(rig.bridge.arm().faults().contains(ArmFaults::COLLISION));
+    // Nothing more reached the arm after the fault was seen.
+    assert!(
+        rig.to_arm.iter().all(|(ms, _)| *ms <= flagged),
+        "frames after the fault"
+    );
+    // The base got zero twist at the held height.
+    let (_, c) = *rig.bridge.base_mut().commands.last().expect("command");
+    assert_eq!((c.forward_speed_mps, c.yaw_rate_radps), (0.0, 0.0));
+    assert_eq!(c.body_height_m, h);
+
+    // Reset: resume, enable again, targets flow, the flag clears.
+    rig.bridge.reset();
+    let reset_ms = rig.ms;
+    let mut cleared = false;
+    for k in 301..=600u64 {
+        let s = rig.period(Some(&command(k, 0.0, 0.1, h)));
+        cleared |= s.flags & robot_flags::FAULTS == 0;
+    }
+    assert!(cleared, "{}", rig.bridge.arm().faults());
+    let resumed = rig.to_arm.iter().any(|(ms, f)| {
+        *ms > reset_ms
+            && matches!(codec::decode(f), Ok(Message::MotionControl1(c)) if c == codec::MotionControl1::resume())
+    });
+    assert!(resumed, "resume (0x150) sent after the reset");
+    assert!(!rig.targets_since(reset_ms).is_empty());
+    assert_eq!(rig.bridge.base_mut().resets, 1);
+    let (_, c) = *rig.bridge.base_mut().commands.last().expect("command");
+    assert_eq!(c.forward_speed_mps, 0.1, "the base moves again");
+}
+
+#[test]
+fn stale_base_feedback_is_flagged_and_holds_the_base() {
+    let mut rig = Rig::new(&Config::default());
+    rig.start();
+    let h = standing_body_height(&rig);
+    for k in 1..=50u64 {
+        rig.period(Some(&command(k, 0.0, 0.1, h)));
+    }
+    // Odometry stops; the limit is bridge.base.feedback_stale_s = 0.1 s.
+    rig.base_streams_on[2] = false;
+    let mut first_stale = None;
+    let mut last = None;
+    for k in 51..=250u64 {
+        let s = rig.period(Some(&command(k, 0.0, 0.1, h)));
+        if s.flags & robot_flags::FEEDBACK_STALE != 0 && first_stale.is_none() {
+            first_stale = Some(s);
+            let (_, c) = *rig.bridge.base_mut().commands.last().expect("command");
+            assert_eq!(c.forward_speed_mps, 0.0, "zero twist once stale");
+        }
+        last = Some(s);
+    }
+    let s = first_stale.expect("stale flagged");
+    let age = s.feedback_age_s[feedback_stream::ODOMETRY];
+    assert!(age > 0.1 && age <= 0.102, "{age}");
+    assert!(s.feedback_age_s[feedback_stream::IMU] <= 0.002 + 1e-9);
+    let last = last.expect("states");
+    assert!(last.feedback_age_s[feedback_stream::ODOMETRY] > 0.19);
+    // The arm is frozen but healthy: it holds its target.
+    assert_eq!(rig.bridge.arm().phase(), Phase::Running);
+    // Odometry back: the flag clears (the base link's own latch is its business).
+    rig.base_streams_on[2] = true;
+    let s = (0..20)
+        .map(|k| rig.period(Some(&command(251 + k, 0.0, 0.1, h))))
+        .last()
+        .expect("states");
+    assert_eq!(s.flags & robot_flags::FEEDBACK_STALE, 0);
+}
+
+#[test]
+fn shutdown_holds_the_arm_or_disables_it_on_request() {
+    for disable in [false, true] {
+        let mut rig = Rig::new(&Config::default());
+        rig.start();
+        let h = standing_body_height(&rig);
+        rig.period(Some(&command(1, 0.0, 0.2, h)));
+        let before = rig.to_arm.len();
+        rig.bridge.shutdown(disable);
+        rig.tick_world();
+        let sent: Vec<_> = rig.to_arm[before..].iter().map(|(_, f)| *f).collect();
+        if disable {
+            assert_eq!(sent.len(), 1);
+            assert_eq!(sent[0].id(), u32::from(id::MOTOR_ENABLE));
+            assert_eq!(sent[0].data()[..2], [7, 1]);
+            assert!(rig.fw.enabled.iter().all(|e| !e));
+        } else {
+            assert!(sent.is_empty(), "{sent:?}");
+            assert!(rig.fw.enabled.iter().all(|e| *e), "the arm holds");
+        }
+        assert_eq!(rig.bridge.arm().phase(), Phase::Stopped);
+        let (_, c) = *rig.bridge.base_mut().commands.last().expect("command");
+        assert_eq!((c.forward_speed_mps, c.body_height_m), (0.0, h));
+    }
+}
