@@ -325,7 +325,7 @@ fn run(cli: Cli) -> Result<()> {
         BridgeRobot::new(&cfg, &urdf, bus, base, SystemTime).context("building the bridge")?;
     if !start_up(&mut robot, &cfg, &stop)? {
         info!("stopped during start-up");
-        return finish(robot, &cfg, None, cli.stats, 0.0);
+        return finish(robot, &cfg, None, false, 0.0);
     }
     robot.finish_startup();
 
@@ -342,6 +342,8 @@ fn run(cli: Cli) -> Result<()> {
     let mut compute = hdrhistogram::Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)
         .context("histogram")?;
     let mut faults = FaultLog { flags: 0 };
+    // Traffic is reported from here on (the start-up's enable sequence excluded).
+    let baseline = Traffic::of(driver.robot_mut());
     let began = Instant::now();
     let result = ServiceLoop {
         stop: &stop,
@@ -371,20 +373,47 @@ fn run(cli: Cli) -> Result<()> {
         late_wakes = stats.late_wakes,
         "robot-bridge stopped"
     );
-    let fin = finish(robot, &cfg, Some(&compute), cli.stats, elapsed_s);
+    let fin = finish(
+        robot,
+        &cfg,
+        Some((&compute, baseline)),
+        cli.stats,
+        elapsed_s,
+    );
     result?;
     fin
 }
 
+/// Frames and commands counted since start.
+#[derive(Debug, Clone, Copy, Default)]
+struct Traffic {
+    can_sent: u64,
+    can_received: u64,
+    dds_published: u64,
+}
+
+impl Traffic {
+    fn of(robot: &mut Robot) -> Self {
+        let c = robot.counters();
+        Self {
+            can_sent: c.can_sent,
+            can_received: c.can_received,
+            dds_published: robot.base_feedback().stats.commands_published,
+        }
+    }
+}
+
 /// Stops commanding (zero twist, the arm holds or drops), lets the base link publish the stop,
-/// closes a dry run's log and prints the statistics.
+/// closes a dry run's log and prints the statistics of the run since `baseline`.
 fn finish(
     mut robot: Robot,
     cfg: &Config,
-    compute: Option<&hdrhistogram::Histogram<u64>>,
+    run: Option<(&hdrhistogram::Histogram<u64>, Traffic)>,
     print_stats: bool,
     elapsed_s: f64,
 ) -> Result<()> {
+    // Before the shutdown's own frames and commands.
+    let end = Traffic::of(&mut robot);
     let disable = cfg.bridge.arm.disable_on_exit;
     robot.shutdown(disable);
     if disable {
@@ -404,7 +433,7 @@ fn finish(
         ArmBus::DryRun(d) => d.finish().context("--dry-run: writing the candump log")?,
         _ => can,
     };
-    if print_stats {
+    if let (true, Some((h, baseline))) = (print_stats, run) {
         let per_s = |n: u64| {
             if elapsed_s > 0.0 {
                 n as f64 / elapsed_s
@@ -416,7 +445,7 @@ fn finish(
             "robot-bridge: {:.2} s, {} periods",
             elapsed_s, counters.periods
         );
-        if let Some(h) = compute.filter(|h| !h.is_empty()) {
+        if !h.is_empty() {
             let us = |q: f64| h.value_at_quantile(q) as f64 / 1e3;
             println!(
                 "  compute per period: p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs",
@@ -426,19 +455,22 @@ fn finish(
                 h.max() as f64 / 1e3
             );
         }
+        let sent = end.can_sent - baseline.can_sent;
+        let received = end.can_received - baseline.can_received;
+        let published = end.dds_published - baseline.dds_published;
         println!(
-            "  CAN: sent {} frames ({:.0} frames/s), received {} ({:.0} frames/s), {} send overflows, {} send failures",
+            "  CAN: sent {sent} frames ({:.0} frames/s), received {received} ({:.0} frames/s); \
+             since start {} sent, {} send overflows, {} send failures",
+            per_s(sent),
+            per_s(received),
             can.sent,
-            per_s(can.sent),
-            can.received,
-            per_s(can.received),
             can.send_overflow,
             counters.can_send_failures
         );
         println!(
-            "  DDS: LocomotionCmd published {} ({:.0}/s), {} failed; base commands rejected {}",
-            base.stats.commands_published,
-            per_s(base.stats.commands_published),
+            "  DDS: LocomotionCmd published {published} ({:.0}/s), {} failed; base commands \
+             rejected {}",
+            per_s(published),
             base.stats.publish_failures,
             counters.base_commands_rejected
         );
