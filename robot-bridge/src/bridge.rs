@@ -227,6 +227,11 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
         &self.state
     }
 
+    /// What the state of the last period was assembled from.
+    pub fn last_feeds(&mut self) -> Feeds {
+        self.feeds(self.now)
+    }
+
     /// Compute time of the last [`RobotSide::advance`], ns (the bridge's clock).
     pub fn last_compute_ns(&self) -> u64 {
         self.last_compute_ns
