@@ -7,11 +7,12 @@
 //! `CLOCK_MONOTONIC`), so the service can sleep on an absolute timer until shortly before the
 //! next state is due, then poll for a short window, and only then fall back to the listener.
 //!
-//! The prediction is used only while the stream is regular: a run of intervals within a
-//! tolerance of the period. A lockstep simulator (states come as fast as it steps), a restart
-//! (sequence and phase change) or a stall breaks the run and the service waits on events until
-//! the stream is regular again; a wrong prediction can therefore only delay a state by the poll
-//! lead, never lose it.
+//! The prediction is used only while the stream is regular: a run of states stamped within a
+//! tolerance of their expected time (a publication delayed by less than half a period does not
+//! break it). A lockstep simulator (states come as fast as it steps), a restart (sequence and
+//! phase change) or a stall breaks the run and the service waits on events until the stream is
+//! regular again; a wrong prediction can therefore only delay a state by the poll lead, never
+//! lose it.
 //!
 //! The phase estimate tracks the earliest arrival: a publisher paced on absolute deadlines
 //! stamps at its deadline plus a delay (its wake-up and work) that is never negative, so an
@@ -21,9 +22,8 @@
 #[derive(Debug, Clone, PartialEq)]
 pub struct ArrivalPredictor {
     params: WakeParams,
-    /// Regular intervals in a row (up to `params.regular_needed`).
+    /// States on time in a row (up to `params.regular_needed`; delayed ones do not break it).
     regular: u32,
-    last_stamp_ns: Option<u64>,
     /// Expected stamp of the next state.
     next_ns: Option<u64>,
 }
@@ -33,9 +33,9 @@ pub struct ArrivalPredictor {
 pub struct WakeParams {
     /// The robot side's period, ns.
     pub period_ns: u64,
-    /// An interval within `period_ns ± tolerance_ns` is regular.
+    /// A state within `tolerance_ns` of its expected stamp is on time.
     pub tolerance_ns: u64,
-    /// Regular intervals in a row before predictions are made.
+    /// States on time in a row before predictions are made.
     pub regular_needed: u32,
     /// Wake this long before the expected stamp (covers the timer's own wake-up latency), ns.
     pub lead_ns: u64,
@@ -44,14 +44,14 @@ pub struct WakeParams {
 }
 
 impl WakeParams {
-    /// Defaults for a period: tolerance 10 % of it, 8 regular intervals, lead 100 µs and a poll
-    /// window of 150 µs (both at most a quarter of the period).
-    pub fn for_period(period_ns: u64) -> Self {
+    /// For a period and a lead: tolerance 10 % of the period, 8 regular intervals, a poll
+    /// window of 150 µs; lead and window at most a quarter of the period.
+    pub fn for_period(period_ns: u64, lead_ns: u64) -> Self {
         Self {
             period_ns,
             tolerance_ns: period_ns / 10,
             regular_needed: 8,
-            lead_ns: 100_000.min(period_ns / 4),
+            lead_ns: lead_ns.min(period_ns / 4),
             window_ns: 150_000.min(period_ns / 4),
         }
     }
@@ -77,36 +77,43 @@ impl ArrivalPredictor {
         Self {
             params,
             regular: 0,
-            last_stamp_ns: None,
             next_ns: None,
         }
     }
 
     /// A state stamped `stamp_ns` was received.
+    ///
+    /// Against the expected stamp: up to `tolerance_ns` off is on time (the run of regular
+    /// states grows); later, up to half a period, is a delayed publication (the run stays, the
+    /// phase barely moves); earlier, or later still, means the phase changed (lockstep, a
+    /// restart, a stall): the run starts again from this stamp.
     pub fn observe(&mut self, stamp_ns: u64) {
         let p = &self.params;
-        let regular = self.last_stamp_ns.is_some_and(|last| {
-            stamp_ns > last && (stamp_ns - last).abs_diff(p.period_ns) <= p.tolerance_ns
-        });
-        let base = match (regular, self.next_ns) {
-            (true, Some(expected)) if stamp_ns >= expected => {
-                expected + ((stamp_ns - expected) >> LATE_FOLLOW_SHIFT)
+        let (regular, base) = match self.next_ns {
+            Some(expected) if stamp_ns + p.tolerance_ns >= expected => {
+                let late_ns = stamp_ns.saturating_sub(expected);
+                let follow = expected + (late_ns >> LATE_FOLLOW_SHIFT);
+                if late_ns <= p.tolerance_ns {
+                    // On time; an early stamp moves the phase at once.
+                    (
+                        (self.regular + 1).min(p.regular_needed),
+                        stamp_ns.min(follow),
+                    )
+                } else if late_ns <= p.period_ns / 2 {
+                    (self.regular, follow)
+                } else {
+                    (0, stamp_ns)
+                }
             }
-            _ => stamp_ns,
+            _ => (0, stamp_ns),
         };
-        self.regular = if regular {
-            (self.regular + 1).min(p.regular_needed)
-        } else {
-            0
-        };
-        self.last_stamp_ns = Some(stamp_ns);
+        self.regular = regular;
         self.next_ns = Some(base + p.period_ns);
     }
 
     /// The stream went silent (a timeout): predictions stop until it is regular again.
     pub fn reset(&mut self) {
         self.regular = 0;
-        self.last_stamp_ns = None;
         self.next_ns = None;
     }
 
@@ -143,7 +150,7 @@ mod tests {
     const MS: u64 = 1_000_000;
 
     fn predictor() -> ArrivalPredictor {
-        ArrivalPredictor::new(WakeParams::for_period(MS))
+        ArrivalPredictor::new(WakeParams::for_period(MS, 100_000))
     }
 
     #[test]
@@ -184,6 +191,33 @@ mod tests {
             panic!("not predicted");
         };
         assert_eq!(sleep_until_ns, t0 + 21 * MS + 20_000 + 10_000 - 100_000);
+    }
+
+    #[test]
+    fn a_delayed_publication_keeps_the_prediction() {
+        let mut p = predictor();
+        let t0 = 5_000 * MS;
+        for k in 0..20 {
+            p.observe(t0 + k * MS + 20_000);
+        }
+        // 300 µs late: still predicted, the phase moved by an eighth of the lateness.
+        p.observe(t0 + 20 * MS + 320_000);
+        assert_eq!(
+            p.next_wake(),
+            NextWake::Predicted {
+                sleep_until_ns: t0 + 21 * MS + 20_000 + 37_500 - 100_000,
+                poll_until_ns: t0 + 21 * MS + 20_000 + 37_500 + 150_000,
+            }
+        );
+        // The next one on time restores the phase.
+        p.observe(t0 + 21 * MS + 20_000);
+        let NextWake::Predicted { sleep_until_ns, .. } = p.next_wake() else {
+            panic!("not predicted");
+        };
+        assert_eq!(sleep_until_ns, t0 + 22 * MS + 20_000 - 100_000);
+        // Later than half a period: the phase changed.
+        p.observe(t0 + 22 * MS + 700_000);
+        assert_eq!(p.next_wake(), NextWake::Event);
     }
 
     #[test]

@@ -53,6 +53,12 @@ struct Cli {
     /// state's event, `poll` spins (burns a core).
     #[arg(long, value_enum, value_name = "MODE", default_value_t = WakeMode::Predict)]
     wake: WakeMode,
+    /// With `--wake predict`: wake this long before the next state is due (covers the timer's
+    /// own wake-up latency on this machine: `tita jitter baseline` measures it), µs. At most a
+    /// quarter of the period is used.
+    #[arg(long, value_name = "US", default_value_t = 100,
+          value_parser = clap::value_parser!(u64).range(0..=100_000))]
+    wake_lead_us: u64,
     /// Write the QPs of every Nth cycle to FILE as JSON lines (see `qp::record` for the keys),
     /// from a writer thread: the loop never waits for it and counts the cycles it drops.
     #[arg(long, value_name = "FILE")]
@@ -110,7 +116,7 @@ fn run(cli: &Cli) -> Result<()> {
     info!(domain = %cli.domain, dt_s = cfg.timing.dt_s, state_timeout_ms = cli.state_timeout_ms,
           wake = ?cli.wake, "planner-svc ready, waiting for robot states");
 
-    let mut waiter = StateWaiter::new(cli.wake, cfg.timing.dt_s);
+    let mut waiter = StateWaiter::new(cli.wake, cfg.timing.dt_s, cli.wake_lead_us * 1000);
     let mut command = WholeBodyCommand::default();
     let mut status = PlannerStatus::default();
     let mut silent = true;

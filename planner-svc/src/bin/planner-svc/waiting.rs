@@ -25,15 +25,22 @@ pub struct StateWaiter {
     mode: WakeMode,
     predictor: ArrivalPredictor,
     counters: WakeCounters,
+    /// Predicted windows in a row that ended without a state.
+    missed_in_row: u32,
 }
 
+/// Missed windows in a row after which the prediction starts again from the next state (a
+/// stream whose phase drifts later, e.g. a lockstep robot side slightly slower than real time).
+const MISSED_WINDOWS_RESET: u32 = 3;
+
 impl StateWaiter {
-    pub fn new(mode: WakeMode, period_s: f64) -> Self {
+    pub fn new(mode: WakeMode, period_s: f64, lead_ns: u64) -> Self {
         let period_ns = (period_s * 1e9).round() as u64;
         Self {
             mode,
-            predictor: ArrivalPredictor::new(WakeParams::for_period(period_ns)),
+            predictor: ArrivalPredictor::new(WakeParams::for_period(period_ns, lead_ns)),
             counters: WakeCounters::default(),
+            missed_in_row: 0,
         }
     }
 
@@ -84,9 +91,15 @@ impl StateWaiter {
             }
             if let WaitOutcome::Received(s) = states.poll_until_ns(poll_until_ns)? {
                 self.counters.polled += 1;
+                self.missed_in_row = 0;
                 return Ok(WaitOutcome::Received(s));
             }
             self.counters.missed += 1;
+            self.missed_in_row += 1;
+            if self.missed_in_row >= MISSED_WINDOWS_RESET {
+                self.missed_in_row = 0;
+                self.predictor.reset();
+            }
         }
         let spent = Duration::from_nanos(monotonic_ns().saturating_sub(start_ns));
         let outcome = states.wait(timeout.saturating_sub(spent))?;
