@@ -5,7 +5,7 @@
 //! * `ipc/roundtrip_wait`: both ends sleep in [`Inbox::wait`] (event wake-ups), as the services
 //!   do by default.
 //! * `ipc/roundtrip_busy_poll`: both ends spin in [`Inbox::poll_until_ns`], as `planner-svc
-//!   --busy-poll` does: the floor of the shared-memory path.
+//!   --wake poll` does: the floor of the shared-memory path.
 //!
 //! One round trip = two one-way deliveries and two wake-ups.
 
