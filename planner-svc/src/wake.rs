@@ -44,15 +44,15 @@ pub struct WakeParams {
 }
 
 impl WakeParams {
-    /// For a period and a lead: tolerance 10 % of the period, 8 regular intervals, a poll
-    /// window of 150 µs; lead and window at most a quarter of the period.
-    pub fn for_period(period_ns: u64, lead_ns: u64) -> Self {
+    /// For a period, a lead and a poll window: tolerance 10 % of the period, 8 regular states;
+    /// lead and window at most a quarter of the period each.
+    pub fn for_period(period_ns: u64, lead_ns: u64, window_ns: u64) -> Self {
         Self {
             period_ns,
             tolerance_ns: period_ns / 10,
             regular_needed: 8,
             lead_ns: lead_ns.min(period_ns / 4),
-            window_ns: 150_000.min(period_ns / 4),
+            window_ns: window_ns.min(period_ns / 4),
         }
     }
 }
@@ -150,7 +150,7 @@ mod tests {
     const MS: u64 = 1_000_000;
 
     fn predictor() -> ArrivalPredictor {
-        ArrivalPredictor::new(WakeParams::for_period(MS, 100_000))
+        ArrivalPredictor::new(WakeParams::for_period(MS, 100_000, 150_000))
     }
 
     #[test]

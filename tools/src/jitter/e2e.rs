@@ -64,6 +64,9 @@ pub struct E2eArgs {
     /// With `--wake predict`: planner-svc's `--wake-lead-us` (its default when not given).
     #[arg(long, value_name = "US")]
     wake_lead_us: Option<u64>,
+    /// With `--wake predict`: planner-svc's `--wake-window-us` (its default when not given).
+    #[arg(long, value_name = "US")]
+    wake_window_us: Option<u64>,
     /// A miss whose wake latency exceeded this is blamed on the wake-up, µs (default: half the
     /// period).
     #[arg(long, value_name = "US")]
@@ -280,9 +283,14 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
     let mut planner_args = common;
     planner_args.push("--wake".into());
     planner_args.push(format!("{:?}", args.wake).to_lowercase());
-    if let Some(us) = args.wake_lead_us {
-        planner_args.push("--wake-lead-us".into());
-        planner_args.push(us.to_string());
+    for (flag, value) in [
+        ("--wake-lead-us", args.wake_lead_us),
+        ("--wake-window-us", args.wake_window_us),
+    ] {
+        if let Some(us) = value {
+            planner_args.push(flag.into());
+            planner_args.push(us.to_string());
+        }
     }
     let mut sim = Service::start("sim-svc", &sim_bin, &sim_args, &log_dir.join("sim-svc.log"))?;
     let sim_pid = sim.pid().and_then(|p| i32::try_from(p).ok());

@@ -56,9 +56,15 @@ struct Cli {
     /// With `--wake predict`: wake this long before the next state is due (covers the timer's
     /// own wake-up latency on this machine: `tita jitter baseline` measures it), µs. At most a
     /// quarter of the period is used.
-    #[arg(long, value_name = "US", default_value_t = 100,
+    #[arg(long, value_name = "US", default_value_t = 150,
           value_parser = clap::value_parser!(u64).range(0..=100_000))]
     wake_lead_us: u64,
+    /// With `--wake predict`: poll this long after the state is due before waiting on its
+    /// event (covers the robot side's own publication delay), µs. At most a quarter of the
+    /// period is used.
+    #[arg(long, value_name = "US", default_value_t = 250,
+          value_parser = clap::value_parser!(u64).range(0..=100_000))]
+    wake_window_us: u64,
     /// Write the QPs of every Nth cycle to FILE as JSON lines (see `qp::record` for the keys),
     /// from a writer thread: the loop never waits for it and counts the cycles it drops.
     #[arg(long, value_name = "FILE")]
@@ -116,7 +122,12 @@ fn run(cli: &Cli) -> Result<()> {
     info!(domain = %cli.domain, dt_s = cfg.timing.dt_s, state_timeout_ms = cli.state_timeout_ms,
           wake = ?cli.wake, "planner-svc ready, waiting for robot states");
 
-    let mut waiter = StateWaiter::new(cli.wake, cfg.timing.dt_s, cli.wake_lead_us * 1000);
+    let mut waiter = StateWaiter::new(
+        cli.wake,
+        cfg.timing.dt_s,
+        cli.wake_lead_us * 1000,
+        cli.wake_window_us * 1000,
+    );
     let mut command = WholeBodyCommand::default();
     let mut status = PlannerStatus::default();
     let mut silent = true;

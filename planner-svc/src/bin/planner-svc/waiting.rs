@@ -34,11 +34,11 @@ pub struct StateWaiter {
 const MISSED_WINDOWS_RESET: u32 = 3;
 
 impl StateWaiter {
-    pub fn new(mode: WakeMode, period_s: f64, lead_ns: u64) -> Self {
+    pub fn new(mode: WakeMode, period_s: f64, lead_ns: u64, window_ns: u64) -> Self {
         let period_ns = (period_s * 1e9).round() as u64;
         Self {
             mode,
-            predictor: ArrivalPredictor::new(WakeParams::for_period(period_ns, lead_ns)),
+            predictor: ArrivalPredictor::new(WakeParams::for_period(period_ns, lead_ns, window_ns)),
             counters: WakeCounters::default(),
             missed_in_row: 0,
         }
