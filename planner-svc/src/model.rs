@@ -80,7 +80,7 @@ pub struct RobotModel {
 }
 
 /// Rigid transform of a URDF `<origin>`: translation, then fixed-axis roll-pitch-yaw.
-fn urdf_pose(pose: &urdf_rs::Pose) -> Isometry3<f64> {
+pub fn urdf_pose(pose: &urdf_rs::Pose) -> Isometry3<f64> {
     let [x, y, z] = *pose.xyz;
     let [roll, pitch, yaw] = *pose.rpy;
     Isometry3::from_parts(

@@ -9,7 +9,8 @@
 //! `-(R p_wheel).z` above each wheel centre and a wheel radius more above the ground; the
 //! height is the mean over both wheels.
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, UnitVector3, Vector3};
+use nalgebra::{Isometry3, UnitQuaternion, UnitVector3, Vector3};
+use planner_svc::model::urdf_pose;
 use shared_types::model::{LEG_JOINTS, TORSO_LINK};
 use shared_types::N_LEG;
 
@@ -43,15 +44,6 @@ pub struct Legs {
     /// Per side (left, right): hip abduction, hip pitch, knee, then the wheel joint (origin
     /// only: the wheel's own rotation does not move its centre).
     joints: [[LegJoint; 4]; 2],
-}
-
-fn urdf_pose(pose: &urdf_rs::Pose) -> Isometry3<f64> {
-    let [x, y, z] = *pose.xyz;
-    let [roll, pitch, yaw] = *pose.rpy;
-    Isometry3::from_parts(
-        Translation3::new(x, y, z),
-        UnitQuaternion::from_euler_angles(roll, pitch, yaw),
-    )
 }
 
 impl Legs {
