@@ -54,23 +54,7 @@ fn oracle_dir() -> PathBuf {
 /// The virtual environment's python, created on first use.
 fn oracle_python() -> PathBuf {
     let venv = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("piper-sdk-venv");
-    let out = Command::new("bash")
-        .arg(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../scripts/oracle_venv.sh"
-        ))
-        .arg(&venv)
-        .arg("piper_sdk==0.6.2")
-        .output()
-        .expect("bash runs scripts/oracle_venv.sh");
-    assert!(
-        out.status.success(),
-        "installing the piper_sdk oracle (python3 -m venv, pip install piper_sdk from PyPI) \
-         failed; this test needs it:\n{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
+    tests::oracle_python(&venv, &["piper_sdk==0.6.2"])
 }
 
 fn run_oracle(request: &Value) -> Value {

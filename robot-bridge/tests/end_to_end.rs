@@ -21,6 +21,7 @@ use piper_can::transport::candump;
 use shared_types::config::Config;
 use shared_types::ipc::{Domain, Role, WaitOutcome};
 use shared_types::msg::{feedback_stream, robot_flags, RobotState, WholeBodyCommand};
+use tests::NetNs;
 use tita_ros::feedback::JointSample;
 use tita_ros::{EmulatedBase, FsmMode, RobotFeedback, Stream};
 
@@ -35,42 +36,6 @@ fn unique_nanos() -> u128 {
         .unwrap_or(0)
 }
 
-struct NetNs(String);
-
-impl NetNs {
-    fn create() -> Self {
-        let name = format!(
-            "robot-bridge-{}-{}",
-            std::process::id(),
-            unique_nanos() % 1_000_000_000
-        );
-        let run = |args: &[&str]| {
-            let out = Command::new("ip")
-                .args(args)
-                .output()
-                .expect("the end-to-end test needs iproute2 (`ip`)");
-            assert!(
-                out.status.success(),
-                "`ip {}` failed (the test needs root to create a network namespace): {}",
-                args.join(" "),
-                String::from_utf8_lossy(&out.stderr)
-            );
-        };
-        run(&["netns", "add", &name]);
-        let ns = NetNs(name);
-        run(&["-n", &ns.0, "link", "set", "lo", "up"]);
-        ns
-    }
-}
-
-impl Drop for NetNs {
-    fn drop(&mut self) {
-        let _ = Command::new("ip")
-            .args(["netns", "delete", &self.0])
-            .status();
-    }
-}
-
 #[test]
 fn bridge_binary_end_to_end_in_a_private_network_namespace() {
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!(
@@ -79,9 +44,9 @@ fn bridge_binary_end_to_end_in_a_private_network_namespace() {
         unique_nanos()
     ));
     std::fs::create_dir_all(&dir).expect("scratch dir");
-    let ns = NetNs::create();
+    let ns = NetNs::create("robot-bridge");
     let links = Command::new("ip")
-        .args(["-n", &ns.0, "-o", "link", "show"])
+        .args(["-n", ns.name(), "-o", "link", "show"])
         .output()
         .expect("ip link");
     let links = String::from_utf8_lossy(&links.stdout);
@@ -91,7 +56,7 @@ fn bridge_binary_end_to_end_in_a_private_network_namespace() {
         "only lo in the namespace: {links}"
     );
     let out = Command::new("ip")
-        .args(["netns", "exec", &ns.0])
+        .args(["netns", "exec", ns.name()])
         .arg(std::env::current_exe().expect("test binary"))
         .args([
             "bridge_binary_inside_the_namespace",

@@ -162,3 +162,54 @@ pub fn oracle_python(venv: &Path, requirements: &[&str]) -> PathBuf {
     );
     PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
 }
+
+/// A network namespace of its own with only `lo` up, deleted on drop: the DDS tests run their
+/// participants inside one, so no packet leaves the loopback interface. Needs root and iproute2;
+/// panics naming what is missing.
+#[derive(Debug)]
+pub struct NetNs(String);
+
+impl NetNs {
+    /// A new namespace named after `prefix`, this process and the clock.
+    pub fn create(prefix: &str) -> Self {
+        let ip_ok = Command::new("ip")
+            .arg("-V")
+            .output()
+            .is_ok_and(|o| o.status.success());
+        assert!(
+            ip_ok,
+            "the test needs iproute2 (`ip`) to create a network namespace"
+        );
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos())
+            .unwrap_or(0);
+        let name = format!("{prefix}-{}-{}", std::process::id(), nanos % 1_000_000_000);
+        let run = |args: &[&str]| {
+            let out = Command::new("ip").args(args).output().expect("ip runs");
+            assert!(
+                out.status.success(),
+                "`ip {}` failed (the test needs root to create a network namespace): {}",
+                args.join(" "),
+                String::from_utf8_lossy(&out.stderr)
+            );
+        };
+        run(&["netns", "add", &name]);
+        let ns = NetNs(name);
+        run(&["-n", ns.name(), "link", "set", "lo", "up"]);
+        ns
+    }
+
+    /// The namespace's name (for `ip -n NAME`, `ip netns exec NAME`).
+    pub fn name(&self) -> &str {
+        &self.0
+    }
+}
+
+impl Drop for NetNs {
+    fn drop(&mut self) {
+        let _ = Command::new("ip")
+            .args(["netns", "delete", &self.0])
+            .status();
+    }
+}

@@ -17,6 +17,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::json;
 use shared_types::config::Config;
+use tests::NetNs;
 use tita_ros::attitude::quaternion_from_roll_pitch_yaw;
 use tita_ros::msg::{
     to_cdr_le, Covariance6, Header, Imu, JointState, LocomotionCmd, Odometry, Point, Pose,
@@ -29,21 +30,7 @@ const INTEROP_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/interop");
 /// The oracles' Python, installing them on first use. Panics with the installer's message.
 fn oracle_python() -> PathBuf {
     let venv = Path::new(env!("CARGO_TARGET_TMPDIR")).join("tita-ros-python");
-    let out = Command::new("bash")
-        .arg(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../scripts/oracle_venv.sh"
-        ))
-        .arg(&venv)
-        .args(["cyclonedds==11.0.1", "rosbags==0.11.9"])
-        .output()
-        .expect("bash runs scripts/oracle_venv.sh");
-    assert!(
-        out.status.success(),
-        "installing the Python oracles (cyclonedds, rosbags) from PyPI failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
+    tests::oracle_python(&venv, &["cyclonedds==11.0.1", "rosbags==0.11.9"])
 }
 
 fn scratch_dir(tag: &str) -> PathBuf {
@@ -205,58 +192,16 @@ fn cdr_bytes_match_rosbags() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// A network namespace of its own, deleted on drop.
-struct NetNs(String);
-
-impl NetNs {
-    fn create() -> Self {
-        let ip_ok = Command::new("ip")
-            .arg("-V")
-            .output()
-            .is_ok_and(|o| o.status.success());
-        assert!(
-            ip_ok,
-            "the DDS interoperability test needs iproute2 (`ip`) to create a network namespace"
-        );
-        let name = format!(
-            "tita-ros-{}-{}",
-            std::process::id(),
-            unique_nanos() % 1_000_000_000
-        );
-        let run = |args: &[&str]| {
-            let out = Command::new("ip").args(args).output().expect("ip runs");
-            assert!(
-                out.status.success(),
-                "`ip {}` failed (the test needs root to create a network namespace): {}",
-                args.join(" "),
-                String::from_utf8_lossy(&out.stderr)
-            );
-        };
-        run(&["netns", "add", &name]);
-        let ns = NetNs(name);
-        run(&["-n", &ns.0, "link", "set", "lo", "up"]);
-        ns
-    }
-}
-
-impl Drop for NetNs {
-    fn drop(&mut self) {
-        let _ = Command::new("ip")
-            .args(["netns", "delete", &self.0])
-            .status();
-    }
-}
-
 const INNER_ENV: &str = "TITA_ROS_INTEROP_INNER";
 
 #[test]
 fn cyclonedds_peer_in_a_private_network_namespace() {
     let python = oracle_python();
     let dir = scratch_dir("dds");
-    let ns = NetNs::create();
+    let ns = NetNs::create("tita-ros");
     // Only `lo` exists in the namespace: nothing can leave it.
     let links = Command::new("ip")
-        .args(["-n", &ns.0, "-o", "link", "show"])
+        .args(["-n", ns.name(), "-o", "link", "show"])
         .output()
         .expect("ip link");
     let links = String::from_utf8_lossy(&links.stdout);
@@ -265,7 +210,7 @@ fn cyclonedds_peer_in_a_private_network_namespace() {
 
     let exe = std::env::current_exe().expect("test binary path");
     let out = Command::new("ip")
-        .args(["netns", "exec", &ns.0])
+        .args(["netns", "exec", ns.name()])
         .arg(exe)
         .args([
             "cyclonedds_peer_inside_the_namespace",
