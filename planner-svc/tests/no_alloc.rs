@@ -78,12 +78,17 @@ struct Counts {
     fallbacks: u64,
 }
 
-fn measure(backend: SolverBackend, target: [f64; 3], mode: EeTaskMode, cycles: usize) -> Counts {
+/// A planner of `backend` with a reach to `target` queued, and the plant at home.
+fn reaching(
+    backend: SolverBackend,
+    target: [f64; 3],
+    mode: EeTaskMode,
+) -> (Planner, KinematicPlant) {
     let mut cfg = Config::default();
     cfg.planner.solver.backend = backend;
     let mut planner = Planner::new(&cfg, shared_types::model::BUILTIN_URDF).expect("planner");
     let q0 = planner_svc::plant::home_configuration(&cfg.robot);
-    let mut plant = KinematicPlant::at_rest(q0, cfg.timing.dt_s);
+    let plant = KinematicPlant::at_rest(q0, cfg.timing.dt_s);
     planner
         .set_task(TaskRequest {
             id: 1,
@@ -93,6 +98,11 @@ fn measure(backend: SolverBackend, target: [f64; 3], mode: EeTaskMode, cycles: u
             mode: Some(mode),
         })
         .expect("task");
+    (planner, plant)
+}
+
+fn measure(backend: SolverBackend, target: [f64; 3], mode: EeTaskMode, cycles: usize) -> Counts {
+    let (mut planner, mut plant) = reaching(backend, target, mode);
     // Warm up (first cycles start the task).
     for _ in 0..100 {
         let o = planner.step(&plant.input()).expect("cycle");
@@ -257,19 +267,8 @@ fn active_set_solve_alone_allocates_nothing() {
 /// allocation, also when the pool has run dry (the cycle is dropped and counted).
 #[test]
 fn qp_dump_capture_allocates_nothing() {
-    let cfg = Config::default();
-    let mut planner = Planner::new(&cfg, shared_types::model::BUILTIN_URDF).expect("planner");
-    let q0 = planner_svc::plant::home_configuration(&cfg.robot);
-    let mut plant = KinematicPlant::at_rest(q0, cfg.timing.dt_s);
-    planner
-        .set_task(TaskRequest {
-            id: 1,
-            kind: TaskKind::Reach,
-            target_m: [1.0, 0.0, 2.0],
-            duration_s: 0.0,
-            mode: Some(EeTaskMode::Auto),
-        })
-        .expect("task");
+    let (mut planner, mut plant) =
+        reaching(SolverBackend::ActiveSet, [1.0, 0.0, 2.0], EeTaskMode::Auto);
     let (mut sender, mut receiver) = planner_svc::qp::dump::dump_queue(8);
     let mut written = Vec::with_capacity(64);
     for cycle in 1..=40u64 {
