@@ -113,8 +113,11 @@ impl Motor {
 
     /// All six motors in order.
     pub fn all() -> impl Iterator<Item = Motor> {
-        (1..=6).map(Motor)
+        Self::ALL.into_iter()
     }
+
+    /// All six motors in order, as an array.
+    pub const ALL: [Motor; 6] = [Motor(1), Motor(2), Motor(3), Motor(4), Motor(5), Motor(6)];
 }
 
 /// Which motors a 0x471 command addresses.

@@ -4,8 +4,11 @@
 //! angle-limit bit), and writes the feedback frames (0x2A1, 0x2A5..0x2A7, 0x251..0x256,
 //! 0x261..0x266). No physics.
 //!
-//! Used by the tests of the arm state machine, and by the bridge's dry run, where it answers
-//! the frames that are written to a log instead of a bus. Allocation-free after construction.
+//! Used by the tests of the arm state machine, by the bridge's dry run, where it answers the
+//! frames that are written to a log instead of a bus, and by the emulated robot, which keeps
+//! the protocol here and moves a simulated arm instead of [`EmulatedArm::step`] (it builds the
+//! feedback groups from the simulated joints: [`EmulatedArm::joint_frames`] and the others).
+//! Allocation-free after construction.
 
 use crate::codec::{
     self, ArmErrorBits, ArmStatus, ArmStatusCode, CtrlMode, DriverStatus, JointAngles, Message,
@@ -46,6 +49,8 @@ pub struct EmulatedArm {
     pub driver_bits: u8,
     /// Joint speed, 0.001 degree per second.
     pub speed_millideg_per_s: f64,
+    /// The MOVE J speed of the last motion-mode frame (0x151), percent of the maximum.
+    pub speed_percent: u8,
 }
 
 impl EmulatedArm {
@@ -63,6 +68,7 @@ impl EmulatedArm {
             errors: ArmErrorBits(0),
             driver_bits: 0,
             speed_millideg_per_s: 180_000.0,
+            speed_percent: 100,
         }
     }
 
@@ -95,6 +101,7 @@ impl EmulatedArm {
             Message::MotionMode(mm) => {
                 self.ctrl_mode = mm.ctrl_mode;
                 self.move_mode = mm.move_mode;
+                self.speed_percent = mm.speed_percent;
             }
             Message::JointTarget(j) => {
                 let i = j.pair.first_index();
@@ -126,9 +133,9 @@ impl EmulatedArm {
         }
     }
 
-    /// One full set of feedback frames (status, joints, high- and low-speed of every motor).
-    pub fn feedback(&self) -> [CanFrame; FEEDBACK_FRAMES] {
-        let status = Message::ArmStatus(ArmStatus {
+    /// The status frame 0x2A1.
+    pub fn status_frame(&self) -> CanFrame {
+        codec::encode(&Message::ArmStatus(ArmStatus {
             ctrl_mode: self.ctrl_mode,
             status: self.status,
             mode_feed: self.move_mode,
@@ -136,38 +143,62 @@ impl EmulatedArm {
             motion_status: u8::from(self.q_millideg != self.target_millideg),
             trajectory_number: 0,
             errors: self.errors,
-        });
-        let mut out = [codec::encode(&status); FEEDBACK_FRAMES];
-        let mut n = 1;
-        for pair in codec::JointPair::ALL {
+        }))
+    }
+
+    /// The joint-angle frames 0x2A5..0x2A7 reporting `q_millideg`.
+    pub fn joint_frames(&self, q_millideg: &[i32; 6]) -> [CanFrame; 3] {
+        codec::JointPair::ALL.map(|pair| {
             let i = pair.first_index();
-            out[n] = codec::encode(&Message::JointFeedback(JointAngles {
+            codec::encode(&Message::JointFeedback(JointAngles {
                 pair,
-                millideg: [self.q_millideg[i], self.q_millideg[i + 1]],
-            }));
-            n += 1;
-        }
-        for motor in codec::Motor::all() {
-            out[n] = codec::encode(&Message::MotorHighSpeed(MotorHighSpeed {
+                millideg: [q_millideg[i], q_millideg[i + 1]],
+            }))
+        })
+    }
+
+    /// The high-speed motor frames 0x251..0x256 reporting `speed_mradps` (0.001 rad/s).
+    pub fn high_speed_frames(&self, speed_mradps: &[i16; 6]) -> [CanFrame; 6] {
+        codec::Motor::ALL.map(|motor| {
+            codec::encode(&Message::MotorHighSpeed(MotorHighSpeed {
                 motor,
-                speed_mradps: 0,
+                speed_mradps: speed_mradps[motor.index()],
                 current_ma: 100,
                 position_raw: 0,
-            }));
+            }))
+        })
+    }
+
+    /// The low-speed motor frames 0x261..0x266 (enabled bit, injected driver bits).
+    pub fn low_speed_frames(&self) -> [CanFrame; 6] {
+        codec::Motor::ALL.map(|motor| {
             let enabled = if self.enabled[motor.index()] {
                 DriverStatus::ENABLED
             } else {
                 0
             };
-            out[n + 1] = codec::encode(&Message::MotorLowSpeed(MotorLowSpeed {
+            codec::encode(&Message::MotorLowSpeed(MotorLowSpeed {
                 motor,
                 voltage_dv: 480,
                 driver_temp_c: 30,
                 motor_temp_c: 30,
                 status: DriverStatus(enabled | self.driver_bits),
                 bus_current_ma: 200,
-            }));
-            n += 2;
+            }))
+        })
+    }
+
+    /// One full set of feedback frames (status, joints, high- and low-speed of every motor)
+    /// reporting the emulator's own joints at rest.
+    pub fn feedback(&self) -> [CanFrame; FEEDBACK_FRAMES] {
+        let mut out = [self.status_frame(); FEEDBACK_FRAMES];
+        let groups = [
+            &self.joint_frames(&self.q_millideg)[..],
+            &self.high_speed_frames(&[0; 6])[..],
+            &self.low_speed_frames()[..],
+        ];
+        for (n, f) in (1..).zip(groups.into_iter().flatten()) {
+            out[n] = *f;
         }
         out
     }

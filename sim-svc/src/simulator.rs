@@ -353,8 +353,34 @@ impl Simulator {
                 )
             }
         };
+        self.advance(&target, accel_max);
+    }
+
+    /// One period driven by references given directly instead of by the supervised command:
+    /// what the emulated robot's firmware does with the commands of the robot's own interfaces
+    /// (the base's twist and height, the arm's interpolated joint targets). No validation and
+    /// no watchdog here: the firmware's rules apply before. `accel_max_mps2` bounds the shaped
+    /// forward acceleration ([`Self::base_accel_max_mps2`] driving, [`Self::hold_decel_mps2`]
+    /// stopping).
+    pub fn step_with(&mut self, target: &BaseTarget, accel_max_mps2: f64, arm: &[JointRef; N_ARM]) {
+        self.arm_ref = *arm;
+        self.advance(target, accel_max_mps2);
+    }
+
+    /// The shaped forward acceleration bound while driving, m/s².
+    pub fn base_accel_max_mps2(&self) -> f64 {
+        self.shaping.accel_max_mps2
+    }
+
+    /// The deceleration of a hold (watchdog, stop), m/s².
+    pub fn hold_decel_mps2(&self) -> f64 {
+        self.hold_decel_mps2
+    }
+
+    /// Shaping, onboard control, physics, measurement.
+    fn advance(&mut self, target: &BaseTarget, accel_max: f64) {
         self.base_ref
-            .step(&target, &self.shaping, accel_max, self.dt_s);
+            .step(target, &self.shaping, accel_max, self.dt_s);
 
         self.torques =
             self.onboard

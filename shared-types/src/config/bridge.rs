@@ -59,6 +59,15 @@ pub struct ArmBusConfig {
     pub joint_offset_rad: [f64; 6],
     /// On exit, disable the motors (the arm drops) instead of holding the last position.
     pub disable_on_exit: bool,
+    /// The emulated arm: the firmware's joint speed cap at 100 % MOVE J speed, rad/s.
+    pub robot_max_joint_speed_radps: f64,
+    /// The emulated arm: natural frequency of the firmware's setpoint smoother (critically
+    /// damped), Hz.
+    pub robot_smoothing_hz: f64,
+    /// The emulated arm's feedback rates, Hz: status 0x2A1, joint angles 0x2A5..0x2A7 and
+    /// high-speed motor frames 0x251..0x256; low-speed motor frames 0x261..0x266.
+    pub robot_feedback_rate_hz: f64,
+    pub robot_motor_state_rate_hz: f64,
 }
 
 /// Highest joint-target rate accepted, Hz: at 1 kHz the targets alone take ~3000 frames/s,
@@ -115,6 +124,37 @@ impl ArmBusConfig {
             return invalid("bridge.arm.joint_sign", s, "each must be 1 or -1");
         }
         finite_all("bridge.arm.joint_offset_rad", &a.joint_offset_rad)?;
+        positive(
+            "bridge.arm.robot_max_joint_speed_radps",
+            a.robot_max_joint_speed_radps,
+        )?;
+        for (key, hz) in [
+            (
+                "bridge.arm.robot_feedback_rate_hz",
+                a.robot_feedback_rate_hz,
+            ),
+            (
+                "bridge.arm.robot_motor_state_rate_hz",
+                a.robot_motor_state_rate_hz,
+            ),
+        ] {
+            positive(key, hz)?;
+            if hz > 1000.0 {
+                return invalid(
+                    key,
+                    hz,
+                    "must be at most 1000 Hz (one set per control period)",
+                );
+            }
+        }
+        if a.feedback_timeout_s <= 1.0 / a.robot_feedback_rate_hz {
+            return invalid(
+                "bridge.arm.feedback_timeout_s",
+                a.feedback_timeout_s,
+                "must be longer than the period of the arm's joint feedback \
+                 (1 / bridge.arm.robot_feedback_rate_hz)",
+            );
+        }
         if let Some(o) = a
             .joint_offset_rad
             .iter()
@@ -182,6 +222,11 @@ pub struct BaseLinkConfig {
     pub robot_fsm_mode_rate_hz: f64,
     /// The robot stops (zero twist) when no command arrived for this long, s.
     pub robot_command_silence_s: f64,
+    /// Time constant of the base's response to its twist and height command, s: the bridge
+    /// sends the plan's value plus this times its rate of change (speed + lead · acceleration,
+    /// likewise yaw rate and height), so that a first-order response follows the plan instead
+    /// of lagging it. 0 sends the plan's values unchanged.
+    pub reference_lead_s: f64,
 }
 
 impl BaseLinkConfig {
@@ -238,6 +283,13 @@ impl BaseLinkConfig {
         }
         duration("bridge.base.feedback_stale_s", self.feedback_stale_s)?;
         duration("bridge.base.command_timeout_s", self.command_timeout_s)?;
+        if !(self.reference_lead_s.is_finite() && (0.0..=1.0).contains(&self.reference_lead_s)) {
+            return invalid(
+                "bridge.base.reference_lead_s",
+                self.reference_lead_s,
+                "must be in [0, 1] s",
+            );
+        }
         duration("bridge.base.startup_timeout_s", self.startup_timeout_s)?;
         if self.command_timeout_s < 1.0 / self.command_rate_hz {
             return invalid(
