@@ -112,6 +112,46 @@ pub struct BridgeCounters {
     pub resets: u64,
 }
 
+/// The plan's base references led by the base's response time (`bridge.base.reference_lead_s`):
+/// a base that follows its command like `ẋ = (u - x) / τ` follows the plan `x_p` exactly when
+/// sent `u = x_p + τ ẋ_p`. The paper's planner (eq. 7-10) commands accelerations the
+/// robot's twist interface cannot carry; this is how they reach the base. Clamped into what the
+/// base accepts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReferenceLead {
+    pub lead_s: f64,
+    pub max_forward_speed_mps: f64,
+    pub max_yaw_rate_radps: f64,
+    pub body_height_range_m: [f64; 2],
+}
+
+impl ReferenceLead {
+    pub fn from_config(cfg: &Config) -> Self {
+        let b = &cfg.bridge.base;
+        Self {
+            lead_s: b.reference_lead_s,
+            max_forward_speed_mps: b.max_forward_speed_mps,
+            max_yaw_rate_radps: b.max_yaw_rate_radps,
+            body_height_range_m: b.body_height_range_m,
+        }
+    }
+
+    /// The base command for a validated whole-body command.
+    pub fn base_command(&self, cmd: &WholeBodyCommand) -> BaseCommand {
+        let t = self.lead_s;
+        let v = self.max_forward_speed_mps;
+        let r = self.max_yaw_rate_radps;
+        let [h0, h1] = self.body_height_range_m;
+        BaseCommand {
+            forward_speed_mps: (cmd.forward_speed_mps + t * cmd.forward_accel_mps2).clamp(-v, v),
+            yaw_rate_radps: (cmd.yaw_rate_radps + t * cmd.yaw_accel_radps2).clamp(-r, r),
+            // The plan's height stays inside the range; only the lead is clamped.
+            body_height_m: (cmd.body_height_m + t * cmd.body_height_rate_mps)
+                .clamp(h0.min(cmd.body_height_m), h1.max(cmd.body_height_m)),
+        }
+    }
+}
+
 /// Where the start-up stands ([`BridgeRobot::startup_step`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Readiness {
@@ -144,6 +184,7 @@ pub struct BridgeRobot<T: CanTransport, B: BaseLink, C: BridgeClock> {
     fault_hold: Option<BaseCommand>,
     /// Compute time of the last `advance`, ns.
     last_compute_ns: u64,
+    lead: ReferenceLead,
     counters: BridgeCounters,
 }
 
@@ -193,6 +234,7 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
             state: RobotState::default(),
             fault_hold: None,
             last_compute_ns: 0,
+            lead: ReferenceLead::from_config(cfg),
             counters: BridgeCounters::default(),
         })
     }
@@ -412,11 +454,7 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
             Directive::Hold(_) => Some(hold),
             Directive::Track(cmd) => {
                 let j123 = [cmd.arm_q_rad[0], cmd.arm_q_rad[1], cmd.arm_q_rad[2]];
-                let base = BaseCommand {
-                    forward_speed_mps: cmd.forward_speed_mps,
-                    yaw_rate_radps: cmd.yaw_rate_radps,
-                    body_height_m: cmd.body_height_m,
-                };
+                let base = self.lead.base_command(cmd);
                 if self.arm.command(j123).is_err() {
                     self.counters.arm_targets_rejected += 1;
                 }
