@@ -66,6 +66,8 @@ pub fn tita() -> PathBuf {
     // `tita run` starts the services found next to it: build them too.
     workspace_binary("planner-svc", "planner-svc");
     workspace_binary("sim-svc", "sim-svc");
+    workspace_binary("robot-bridge", "robot-bridge");
+    workspace_binary("robot-emulator", "robot-emulator");
     workspace_binary("tools", "tita")
 }
 
@@ -77,10 +79,40 @@ pub fn scratch(test: &str) -> PathBuf {
 
 /// Runs `tita run` with `args` and returns its result JSON.
 pub fn tita_run(test: &str, args: &[&str]) -> Value {
+    let run = tita_run_in(None, test, args);
+    assert!(
+        run.success,
+        "tita run failed:\n{}\n{}",
+        run.stdout, run.stderr
+    );
+    run.result
+}
+
+/// What a `tita run` gave.
+#[derive(Debug)]
+pub struct TitaRun {
+    pub success: bool,
+    pub stdout: String,
+    pub stderr: String,
+    /// The result JSON (written for a failed verdict too).
+    pub result: Value,
+}
+
+/// Runs `tita run` with `args`, inside the network namespace `netns` if given, and returns
+/// its exit, output and result JSON (which must exist, with its artifacts).
+pub fn tita_run_in(netns: Option<&NetNs>, test: &str, args: &[&str]) -> TitaRun {
     let dir = scratch(test);
     let json = dir.join("result.json");
     let domain = format!("e2e{}-{test}", std::process::id());
-    let out = Command::new(tita())
+    let mut cmd = match netns {
+        Some(ns) => {
+            let mut c = Command::new("ip");
+            c.args(["netns", "exec", ns.name()]).arg(tita());
+            c
+        }
+        None => Command::new(tita()),
+    };
+    let out = cmd
         .arg("run")
         .args(args)
         .args(["--domain", &domain, "--out"])
@@ -89,11 +121,11 @@ pub fn tita_run(test: &str, args: &[&str]) -> Value {
         .arg(&json)
         .output()
         .expect("tita runs");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     println!("{stdout}");
-    assert!(out.status.success(), "tita run failed:\n{stdout}\n{stderr}");
-    let text = std::fs::read_to_string(&json).expect("result JSON");
+    let text = std::fs::read_to_string(&json)
+        .unwrap_or_else(|e| panic!("no result JSON ({e}):\n{stdout}\n{stderr}"));
     let v: Value = serde_json::from_str(&text).expect("valid JSON");
     for key in ["plot", "csv"] {
         let p = v["artifacts"][key].as_str().expect("artifact path");
@@ -102,7 +134,12 @@ pub fn tita_run(test: &str, args: &[&str]) -> Value {
             "{key}: {p}"
         );
     }
-    v
+    TitaRun {
+        success: out.status.success(),
+        stdout,
+        stderr,
+        result: v,
+    }
 }
 
 pub fn num(v: &Value, path: &[&str]) -> f64 {

@@ -3,12 +3,16 @@
 //! Both services are started as child processes (the sibling binaries of `tita`), in their own
 //! iceoryx2 domain. `tita` itself is a third, passive participant: it sends the [`Task`] and
 //! records every `RobotState`, `WholeBodyCommand` and `PlannerStatus` from shared memory; it
-//! never sits in the control loop. At the end (or on an error or Ctrl-C) it stops and reaps both
+//! never sits in the control loop. At the end (or on an error or Ctrl-C) it stops and reaps the
 //! children, then writes the result JSON, a CSV of the per-cycle signals and a plot.
+//!
+//! The robot side ([`robot`]) is `sim-svc`, or with `--robot bridge` the real-robot chain:
+//! `robot-bridge` driving `robot-emulator` through the robot's own interfaces.
 
 pub mod launch;
 pub mod plot;
 pub mod report;
+pub mod robot;
 pub mod scenario;
 pub mod trace;
 

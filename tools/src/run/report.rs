@@ -9,7 +9,7 @@ use anyhow::Result;
 use hdrhistogram::Histogram;
 use serde::Serialize;
 use shared_types::config::VerdictConfig;
-use shared_types::msg::CycleMode;
+use shared_types::msg::{robot_flags, CycleMode};
 
 use super::trace::CycleRecord;
 
@@ -77,6 +77,31 @@ pub struct RunEnd {
     pub service_failures: Vec<String>,
     /// The QP dump, when one was asked for.
     pub qp_dump: Option<QpDumpSummary>,
+    /// What stood in for the robot, and its own report (the emulated robot's).
+    pub robot_side: RobotSideSummary,
+}
+
+/// What stood in for the robot in a run.
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
+pub struct RobotSideSummary {
+    /// `sim` (sim-svc) or `bridge` (robot-bridge in front of the emulated robot).
+    pub kind: String,
+    /// The services that made it up.
+    pub services: Vec<String>,
+    /// The emulated robot's own report (`robot-emulator --report`), for a bridge run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub emulator: Option<serde_json::Value>,
+}
+
+/// Cycles in which the robot side flagged a fault (the bridge: the arm's or the base's error,
+/// stale feedback; it then stops the base and freezes the arm).
+#[derive(Debug, Clone, Copy, Serialize, PartialEq, Default)]
+pub struct FaultSummary {
+    pub arm_fault_cycles: u64,
+    pub base_fault_cycles: u64,
+    pub stale_feedback_cycles: u64,
+    /// Robot time of the first faulted cycle since the run's start, s.
+    pub first_fault_s: Option<f64>,
 }
 
 /// What the QP dump (`tita run --dump-qp`) holds.
@@ -134,6 +159,8 @@ pub struct RunSummary {
     pub planner: PlannerSummary,
     pub limits: LimitsSummary,
     pub robot: RobotSummary,
+    pub robot_side: RobotSideSummary,
+    pub faults: FaultSummary,
     /// Longest stretch of robot time without an answered cycle, ms.
     pub planner_silence_max_ms: f64,
     /// `"pass"` or `"fail"`; a failed run names its problems and `tita run` exits non-zero.
@@ -175,6 +202,21 @@ fn problems(s: &RunSummary, silence_limit_ms: f64, also: &VerdictConfig) -> Vec<
     let mut p = Vec::new();
     if s.fell {
         p.push("robot fell".to_owned());
+    }
+    let f = &s.faults;
+    let from = f
+        .first_fault_s
+        .map_or(String::new(), |t| format!(", from {t:.3} s"));
+    for (n, what) in [
+        (f.arm_fault_cycles, "arm fault"),
+        (f.base_fault_cycles, "base fault"),
+        (f.stale_feedback_cycles, "stale feedback"),
+    ] {
+        if n > 0 {
+            p.push(format!(
+                "{what} reported by the robot side ({n} cycles{from})"
+            ));
+        }
     }
     let r = &s.robot;
     if r.commands_rejected > 0 {
@@ -256,6 +298,7 @@ pub struct RunStats {
     misses: u64,
     violations: u64,
     fell: bool,
+    faults: FaultSummary,
     first: Option<CycleRecord>,
     last: Option<CycleRecord>,
     /// The target the errors are taken against (see [`RunContext::target_m`]).
@@ -292,6 +335,7 @@ impl RunStats {
             misses: 0,
             violations: 0,
             fell: false,
+            faults: FaultSummary::default(),
             first: None,
             last: None,
             steady: VecDeque::with_capacity(window as usize + 2),
@@ -328,6 +372,13 @@ impl RunStats {
             .push_back((r.time_s, [d[0].abs(), d[1].abs(), d[2].abs()]));
         self.violations += u64::from(r.joint_limit_violation);
         self.fell |= r.fallen;
+        if r.faults != 0 {
+            let f = &mut self.faults;
+            f.first_fault_s.get_or_insert(r.time_s - t_start);
+            f.arm_fault_cycles += u64::from(r.faults & robot_flags::ARM_FAULT != 0);
+            f.base_fault_cycles += u64::from(r.faults & robot_flags::BASE_FAULT != 0);
+            f.stale_feedback_cycles += u64::from(r.faults & robot_flags::FEEDBACK_STALE != 0);
+        }
         if !r.answered {
             self.unanswered += 1;
             return;
@@ -399,6 +450,8 @@ impl RunStats {
             cycles: self.cycles,
             cycles_unanswered: self.unanswered,
             fell: self.fell,
+            faults: self.faults,
+            robot_side: end.robot_side.clone(),
             ee: EeSummary {
                 final_error_m: sub3(self.target_m, last.ee_actual_m),
                 steady_error_max_m: steady,

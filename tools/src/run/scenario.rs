@@ -25,6 +25,7 @@ use super::plot::write_plot;
 use super::report::{
     PlannerCounters, QpDumpSummary, RobotSummary, RunContext, RunEnd, RunStats, RunSummary,
 };
+use super::robot::{RobotKind, RobotSide};
 use super::trace::{CycleRecord, Decimated, TraceWriter};
 
 /// What to run.
@@ -64,9 +65,21 @@ pub struct RunArgs {
     /// Simulated duration after the task starts, s.
     #[arg(long, default_value_t = 12.0)]
     duration: f64,
-    /// Pacing of the simulator.
-    #[arg(long, value_enum, default_value_t = Pace::Lockstep)]
-    pace: Pace,
+    /// Pacing of the robot side (default: lockstep with `--robot sim`, real time with
+    /// `--robot bridge`, which has no lockstep).
+    #[arg(long, value_enum)]
+    pace: Option<Pace>,
+    /// What stands in for the robot: the simulator on the stack's services, or the bridge to
+    /// the real robot driving the emulated robot through the robot's own interfaces (ROS 2 on
+    /// 127.0.0.1, CAN frames over UDP).
+    #[arg(long, value_enum, default_value_t = RobotKind::Sim)]
+    robot: RobotKind,
+    /// With `--robot bridge`: have the emulated robot inject a fault at a time on its clock,
+    /// KIND@SECONDS (`robot-emulator --inject`: arm-over-limit[:J1..J6], arm-feedback-silence,
+    /// joint-states-silence, imu-silence, odometry-silence; repeatable). The robot starts its
+    /// clock before the run's first cycle (the bridge's start-up comes first).
+    #[arg(long, value_name = "KIND@S")]
+    inject: Vec<robot_emulator::Injection>,
     /// EE-task mode (default: the configuration's `planner.mode`).
     #[arg(long, value_enum)]
     mode: Option<ModeArg>,
@@ -205,6 +218,19 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         }
         None => None,
     };
+    let pace = args.pace.unwrap_or(match args.robot {
+        RobotKind::Sim => Pace::Lockstep,
+        RobotKind::Bridge => Pace::Realtime,
+    });
+    if args.robot == RobotKind::Bridge && pace == Pace::Lockstep {
+        bail!(
+            "--pace lockstep is not possible with --robot bridge: the robot's interfaces do not \
+             wait for the planner (use --pace realtime, the default there)"
+        );
+    }
+    if !args.inject.is_empty() && args.robot != RobotKind::Bridge {
+        bail!("--inject needs --robot bridge (the emulated robot injects the faults)");
+    }
     let target_arg = args.target.as_deref().map(parse_target).transpose()?;
     if args.scenario == Scenario::Stand && target_arg.is_some() {
         bail!("--target applies to the reach scenario only");
@@ -221,7 +247,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     shared_types::service::validate_domain(&domain_name)
         .with_context(|| format!("--domain {domain_name:?}"))?;
     let planner_bin = sibling_binary("planner-svc")?;
-    let sim_bin = sibling_binary("sim-svc")?;
+    RobotSide::check(args.robot)?;
     let dir = out_dir(args)?;
 
     let domain = Domain::open_as(&domain_name, Role::Launcher)?;
@@ -277,14 +303,17 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         &dir.join("planner-svc.log"),
     )?;
     deliver_task(&mut tasks, &task, &mut planner, &stop, STARTUP_TIMEOUT)?;
-    let mut sim_args = common.clone();
-    sim_args.push("--pace".into());
-    sim_args.push(format!("{:?}", args.pace).to_lowercase());
-    let mut sim = Service::start("sim-svc", &sim_bin, &sim_args, &dir.join("sim-svc.log"))?;
+    let mut robot_side = RobotSide::start(
+        args.robot,
+        pace == Pace::Lockstep,
+        &common,
+        &args.inject,
+        &dir,
+    )?;
     println!(
-        "tita run: domain {domain_name}: planner-svc (pid {}), sim-svc (pid {})",
+        "tita run: domain {domain_name}: planner-svc (pid {}), {}",
         planner.pid().unwrap_or(0),
-        sim.pid().unwrap_or(0)
+        robot_side.describe()
     );
 
     let progress = std::io::stdout().is_terminal().then(|| {
@@ -303,7 +332,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     let plot_path = dir.join("run.png");
     let ctx = RunContext {
         scenario: format!("{:?}", args.scenario).to_lowercase(),
-        pace: format!("{:?}", args.pace).to_lowercase(),
+        pace: format!("{pace:?}").to_lowercase(),
         mode: format!("{mode:?}").to_lowercase(),
         // A stand holds the EE where it is at the first cycle.
         target_m: (args.scenario == Scenario::Reach).then_some(target_m),
@@ -335,6 +364,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     let cycles_wanted = (args.duration / cfg.timing.dt_s).round() as u64 + 1;
     let mut last_progress = Instant::now();
     let mut last_state_wall = Instant::now();
+    let mut first_state_seen = false;
     let mut interrupted = false;
     let run_wall = Instant::now();
     let unanswered = |s: &RobotState| record(s, None, f64::NAN, &leg_ranges, &arm_ranges);
@@ -343,7 +373,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
             interrupted = true;
             break;
         }
-        for svc in [&mut sim, &mut planner] {
+        for svc in std::iter::once(&mut planner).chain(robot_side.services_mut()) {
             if let Some(status) = svc.exited()? {
                 if stop.load(Ordering::Relaxed) {
                     // The signal reached the service too (sent to the whole group).
@@ -406,8 +436,17 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         }
         if got > 0 {
             last_state_wall = Instant::now();
-        } else if last_state_wall.elapsed() > Duration::from_secs(5) {
-            bail!("no state from sim-svc for 5 s");
+            first_state_seen = true;
+        } else if !first_state_seen && last_state_wall.elapsed() > STARTUP_TIMEOUT {
+            let source = robot_side.state_source();
+            bail!(
+                "no state from {} within {} s of the start:\n{}",
+                source.name(),
+                STARTUP_TIMEOUT.as_secs(),
+                source.log_tail(20)
+            );
+        } else if first_state_seen && last_state_wall.elapsed() > Duration::from_secs(5) {
+            bail!("no state from {} for 5 s", robot_side.state_source().name());
         }
         if let Some(bar) = &progress {
             if last_progress.elapsed() > Duration::from_millis(100) {
@@ -425,15 +464,18 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         bar.finish_and_clear();
     }
     let planner_exit = planner.stop(Duration::from_secs(3))?;
-    let sim_exit = sim.stop(Duration::from_secs(3))?;
+    let mut exits = vec![(planner.name().to_owned(), planner_exit)];
+    exits.extend(robot_side.stop(Duration::from_secs(3))?);
     if interrupted {
-        let show = |e: Option<std::process::ExitStatus>| {
-            e.map_or("already gone".to_owned(), |s| s.to_string())
+        let show = |(name, e): &(String, Option<std::process::ExitStatus>)| {
+            format!(
+                "{name}: {}",
+                e.map_or("already gone".to_owned(), |s| s.to_string())
+            )
         };
         bail!(
-            "interrupted; services stopped (planner-svc: {}, sim-svc: {})",
-            show(planner_exit),
-            show(sim_exit)
+            "interrupted; services stopped ({})",
+            exits.iter().map(show).collect::<Vec<_>>().join(", ")
         );
     }
 
@@ -450,15 +492,18 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         target_unreachable: s.task_flags & task_flags::TARGET_UNREACHABLE != 0,
     });
     let mut service_failures = Vec::new();
-    for (svc, exit) in [(&planner, planner_exit), (&sim, sim_exit)] {
+    for (name, exit) in &exits {
+        let tail = if name == planner.name() {
+            planner.log_tail(1)
+        } else {
+            robot_side.log_tail(name, 1)
+        };
         match exit {
             Some(status) if status.success() => {}
-            Some(status) => service_failures.push(format!(
-                "{} did not stop cleanly ({status}): {}",
-                svc.name(),
-                svc.log_tail(1)
-            )),
-            None => service_failures.push(format!("{} was gone at the end", svc.name())),
+            Some(status) => {
+                service_failures.push(format!("{name} did not stop cleanly ({status}): {tail}"))
+            }
+            None => service_failures.push(format!("{name} was gone at the end")),
         }
     }
     let qp_dump = dump_path
@@ -473,6 +518,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         planner: planner_counters,
         service_failures,
         qp_dump,
+        robot_side: robot_side.summary(),
     })?;
     let text = serde_json::to_string_pretty(&summary)?;
     std::fs::write(dir.join("result.json"), &text)?;
@@ -562,6 +608,7 @@ fn record(
             .unwrap_or(CycleMode::Idle),
         joint_limit_violation: violation,
         fallen: state.flags & robot_flags::FALLEN != 0,
+        faults: state.flags & robot_flags::FAULTS & !robot_flags::FALLEN,
     }
 }
 

@@ -39,11 +39,14 @@ pub struct CycleRecord {
     pub joint_limit_violation: bool,
     /// The robot side reported a fall.
     pub fallen: bool,
+    /// The fault bits of the state (`robot_flags::ARM_FAULT`, `BASE_FAULT`,
+    /// `FEEDBACK_STALE`): the robot side is not following commands.
+    pub faults: u32,
 }
 
 const RUN_HEADER: &str = "time_s,answered,ee_des_x,ee_des_y,ee_des_z,ee_x,ee_y,ee_z,\
                           torso_x,torso_y,torso_z,v_fwd_planned,v_fwd_measured,v_lat,pitch,roll,\
-                          mode,joint_limit_violation,fallen";
+                          mode,joint_limit_violation,fallen,faults";
 
 /// Streams records to `run.csv` (what the robot and the planner did: reproducible in lockstep)
 /// and `timing.csv` (the wall-clock compute time of each cycle).
@@ -75,7 +78,7 @@ impl TraceWriter {
         writeln!(self.timing, "{:.4},{:.2}", r.time_s, r.compute_us)?;
         writeln!(
             self.run,
-            "{:.4},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.5},{:.5},{:.5},{:.6},{:.6},{},{},{}",
+            "{:.4},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.5},{:.5},{:.5},{:.6},{:.6},{},{},{},{}",
             r.time_s,
             u8::from(r.answered),
             r.ee_desired_m[0],
@@ -95,6 +98,7 @@ impl TraceWriter {
             r.mode as u32,
             u8::from(r.joint_limit_violation),
             u8::from(r.fallen),
+            r.faults,
         )?;
         self.rows += 1;
         Ok(())
@@ -181,6 +185,7 @@ pub(crate) mod tests {
             },
             joint_limit_violation: false,
             fallen: false,
+            faults: 0,
         }
     }
 

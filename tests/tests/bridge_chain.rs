@@ -1,0 +1,431 @@
+//! The real-robot chain on this machine: planner-svc → iceoryx2 → robot-bridge → DDS
+//! (LocomotionCmd) + CAN frames over UDP → robot-emulator (the Rapier robot behind the robot's
+//! own interfaces) → back. Every process is the real binary; DDS runs inside a network
+//! namespace of the test's own with only `lo`, so no packet leaves the loopback interface
+//! (root and iproute2 needed; CI runs as root).
+//!
+//! * the paper's reach through the bridge meets the paper's numbers;
+//! * the emulated arm reports a joint over its limit: the bridge raises the fault, stops the
+//!   base, the run's verdict names it;
+//! * the emulated base stops publishing odometry: stale feedback, zero twist;
+//! * the bridge is killed: the robot stops by its own silence rule and the planner reports a
+//!   silent robot side; a restarted bridge carries on without a jump.
+//!
+//! The runs are real time (three processes and their DDS threads on a small machine): they run
+//! one at a time.
+
+use std::io::Read;
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use shared_types::ipc::{Domain, Role};
+use shared_types::msg::{robot_flags, RobotState, Task, TaskKind};
+use tests::{num, run_columns, scratch, tita_run_in, workspace_binary, NetNs};
+
+/// One real-time chain at a time.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn emulator_report(v: &Value) -> &Value {
+    let e = &v["robot_side"]["emulator"];
+    assert!(e.is_object(), "no emulator report: {}", v["robot_side"]);
+    e
+}
+
+#[test]
+fn the_papers_reach_through_the_bridge_meets_the_papers_numbers() {
+    let _one = serial();
+    let ns = NetNs::create("chain-reach");
+    let run = tita_run_in(Some(&ns), "chain-reach", &["reach", "--robot", "bridge"]);
+    assert!(run.success, "{}\n{}", run.stdout, run.stderr);
+    let v = &run.result;
+    assert_eq!(v["robot_side"]["kind"], "bridge");
+    assert_eq!(v["pace"], "realtime");
+    assert_eq!(v["fell"], false);
+    // The paper's numbers: steady EE error within ±1 mm in x and z, torso forward-speed error
+    // within ±0.05 m/s, attitude below 0.0025 rad, nothing rejected.
+    for k in [0, 2] {
+        let e = v["ee"]["steady_error_max_m"][k].as_f64().expect("number");
+        assert!(e <= 1e-3, "steady error [{k}] {e} m");
+    }
+    let speed = num(v, &["torso", "velocity_error_max_mps"]);
+    assert!(speed <= 0.05, "speed error {speed} m/s");
+    for key in ["pitch_max_rad", "roll_max_rad"] {
+        let a = num(v, &["torso", key]);
+        assert!(a < 0.0025, "{key} {a}");
+    }
+    assert_eq!(num(v, &["robot", "commands_rejected"]), 0.0);
+    for key in [
+        "arm_fault_cycles",
+        "base_fault_cycles",
+        "stale_feedback_cycles",
+    ] {
+        assert_eq!(num(v, &["faults", key]), 0.0, "{key}");
+    }
+    // The commands reached the robot through its own interfaces.
+    let e = emulator_report(v);
+    assert!(num(e, &["locomotion_cmds_received"]) > 500.0, "{e}");
+    assert!(num(e, &["arm_targets_received"]) > 2000.0, "{e}");
+    assert_eq!(num(e, &["arm_targets_over_limit"]), 0.0);
+    assert_eq!(num(e, &["can_send_failures"]), 0.0);
+    assert!(e["fell_at_s"].is_null());
+    // The torso drove the paper's distance (the EE is at x = 2.0 from about 0.56).
+    let travel = num(v, &["torso", "travel_m"]);
+    assert!((1.3..1.6).contains(&travel), "travel {travel} m");
+}
+
+/// The run's time of its first faulted cycle, checked against the injection's time (on the
+/// robot's clock, which starts before the run's first cycle).
+fn first_fault_s(v: &Value, injected_at_s: f64) -> f64 {
+    let t = num(v, &["faults", "first_fault_s"]);
+    assert!(
+        t > 0.5 && t <= injected_at_s + 0.5,
+        "first fault at {t} s, injected at {injected_at_s} s on the robot's clock"
+    );
+    t
+}
+
+/// How far the measured EE moved in x-y from `from_s` after the run's first cycle to its end, m.
+fn moved_after(v: &Value, from_s: f64) -> f64 {
+    let c = run_columns(v);
+    let t0 = c["time_s"][0];
+    let (x, y) = (&c["ee_x"], &c["ee_y"]);
+    let i = c["time_s"]
+        .iter()
+        .position(|t| t - t0 >= from_s)
+        .expect("the run goes on after the fault");
+    let last = x.len() - 1;
+    (x[last] - x[i]).hypot(y[last] - y[i])
+}
+
+#[test]
+fn an_arm_over_its_limit_stops_the_base_and_fails_the_run() {
+    let _one = serial();
+    let ns = NetNs::create("chain-arm");
+    let run = tita_run_in(
+        Some(&ns),
+        "chain-arm",
+        &[
+            "reach",
+            "--robot",
+            "bridge",
+            "--duration",
+            "5",
+            "--inject",
+            "arm-over-limit:J2@2.5",
+        ],
+    );
+    let v = &run.result;
+    assert!(!run.success, "a faulted run must fail:\n{}", run.stdout);
+    assert_eq!(v["verdict"], "fail");
+    let problems = v["problems"].to_string();
+    assert!(problems.contains("arm fault"), "{problems}");
+    let t = first_fault_s(v, 2.5);
+    assert!(num(v, &["faults", "arm_fault_cycles"]) > 1000.0);
+    // Driving at about 0.5 m/s when the fault came; then the base got zero twist and the arm
+    // froze: the EE stands still (a second on, it has not moved more than 2 cm).
+    let moved = moved_after(v, t + 1.0);
+    assert!(moved < 0.02, "the EE moved {moved} m after the fault");
+    let e = emulator_report(v);
+    let cmd = &e["last_locomotion_cmd"];
+    assert_eq!(cmd[0].as_f64(), Some(0.0), "{e}");
+    assert_eq!(cmd[1].as_f64(), Some(0.0), "{e}");
+    let speed = num(e, &["final_forward_speed_mps"]);
+    assert!(speed.abs() < 0.02, "the robot still rolls at {speed} m/s");
+    assert!(e["fell_at_s"].is_null());
+}
+
+#[test]
+fn stale_odometry_stops_the_base_with_zero_twist() {
+    let _one = serial();
+    let ns = NetNs::create("chain-odom");
+    let run = tita_run_in(
+        Some(&ns),
+        "chain-odom",
+        &[
+            "reach",
+            "--robot",
+            "bridge",
+            "--duration",
+            "5",
+            "--inject",
+            "odometry-silence@2.5",
+        ],
+    );
+    let v = &run.result;
+    assert!(!run.success, "a faulted run must fail:\n{}", run.stdout);
+    let problems = v["problems"].to_string();
+    assert!(problems.contains("stale feedback"), "{problems}");
+    first_fault_s(v, 2.5 + 0.1);
+    assert!(num(v, &["faults", "stale_feedback_cycles"]) > 1000.0);
+    // The robot's own account: zero twist commanded, the robot stopped.
+    let e = emulator_report(v);
+    let cmd = &e["last_locomotion_cmd"];
+    assert_eq!(cmd[0].as_f64(), Some(0.0), "{e}");
+    assert_eq!(cmd[1].as_f64(), Some(0.0), "{e}");
+    let speed = num(e, &["final_forward_speed_mps"]);
+    assert!(speed.abs() < 0.02, "the robot still rolls at {speed} m/s");
+}
+
+const INNER_ENV: &str = "TITA_CHAIN_RESTART_INNER";
+
+#[test]
+fn a_killed_bridge_stops_the_robot_and_a_restarted_one_carries_on() {
+    let _one = serial();
+    let dir = scratch("chain-restart");
+    let ns = NetNs::create("chain-restart");
+    // Built outside the namespace (cargo may need the registry).
+    for (p, b) in [
+        ("planner-svc", "planner-svc"),
+        ("robot-bridge", "robot-bridge"),
+        ("robot-emulator", "robot-emulator"),
+    ] {
+        workspace_binary(p, b);
+    }
+    let out = Command::new("ip")
+        .args(["netns", "exec", ns.name()])
+        .arg(std::env::current_exe().expect("test binary"))
+        .args([
+            "restart_inside_the_namespace",
+            "--exact",
+            "--ignored",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env(INNER_ENV, &dir)
+        .output()
+        .expect("ip netns exec runs the test binary");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    println!("{stdout}");
+    eprintln!("{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "the run inside the namespace failed");
+    assert!(stdout.contains("1 passed"), "the inner test did not run");
+}
+
+/// A child process that is killed when the test ends, however it ends.
+struct Proc {
+    child: Child,
+    log: PathBuf,
+}
+
+impl Proc {
+    fn start(bin: &Path, args: &[String], log: &Path) -> Self {
+        let out = std::fs::File::create(log).expect("log file");
+        let child = Command::new(bin)
+            .args(args)
+            .stdout(out.try_clone().expect("log"))
+            .stderr(out)
+            .stdin(Stdio::null())
+            .spawn()
+            .expect("starts");
+        Self {
+            child,
+            log: log.to_owned(),
+        }
+    }
+
+    fn log(&self) -> String {
+        let mut s = String::new();
+        if let Ok(mut f) = std::fs::File::open(&self.log) {
+            let _ = f.read_to_string(&mut s);
+        }
+        s
+    }
+
+    /// SIGTERM, then the exit status.
+    fn terminate(&mut self) -> std::process::ExitStatus {
+        // SAFETY: kill(2) on our own child's pid.
+        unsafe {
+            libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM);
+        }
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(10) {
+            if let Some(s) = self.child.try_wait().expect("wait") {
+                return s;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let _ = self.child.kill();
+        self.child.wait().expect("wait")
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// The states that come within `d`.
+fn collect(
+    states: &mut shared_types::ipc::Inbox<RobotState>,
+    d: Duration,
+    out: &mut Vec<RobotState>,
+) {
+    let t0 = Instant::now();
+    while t0.elapsed() < d {
+        states.drain(|s| out.push(s)).expect("states");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+fn wait_for<F: FnMut() -> bool>(what: &str, limit: Duration, mut f: F) {
+    let t0 = Instant::now();
+    while !f() {
+        assert!(t0.elapsed() < limit, "{what} within {limit:?}");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Run by `a_killed_bridge_stops_the_robot_and_a_restarted_one_carries_on` in its namespace.
+#[test]
+#[ignore = "runs inside the network namespace of a_killed_bridge_stops_the_robot_and_a_restarted_one_carries_on"]
+fn restart_inside_the_namespace() {
+    let dir = PathBuf::from(std::env::var(INNER_ENV).unwrap_or_else(|_| {
+        panic!("run through a_killed_bridge_stops_the_robot_and_a_restarted_one_carries_on")
+    }));
+    let pid = std::process::id();
+    let domain = format!("chain-restart-{pid}");
+    let namespace = format!("restart_{pid}");
+    let port = || {
+        UdpSocket::bind("127.0.0.1:0")
+            .and_then(|s| s.local_addr())
+            .expect("a free port")
+            .port()
+    };
+    let (b, e) = (
+        format!("127.0.0.1:{}", port()),
+        format!("127.0.0.1:{}", port()),
+    );
+    let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+    let report = dir.join("emulator.json");
+    let planner_bin = workspace_binary("planner-svc", "planner-svc");
+    let bridge_bin = workspace_binary("robot-bridge", "robot-bridge");
+    let emulator_bin = workspace_binary("robot-emulator", "robot-emulator");
+
+    let mut planner = Proc::start(
+        &planner_bin,
+        &s(&["--domain", &domain, "--state-timeout-ms", "100"]),
+        &dir.join("planner.log"),
+    );
+    let mut emulator = Proc::start(
+        &emulator_bin,
+        &s(&[
+            "--can-udp",
+            &format!("{e},{b}"),
+            "--namespace",
+            &namespace,
+            "--loopback-only",
+            "--report",
+            &report.display().to_string(),
+        ]),
+        &dir.join("emulator.log"),
+    );
+    let bridge_args = s(&[
+        "--domain",
+        &domain,
+        "--can-udp",
+        &format!("{b},{e}"),
+        "--namespace",
+        &namespace,
+        "--loopback-only",
+    ]);
+    let mut bridge = Proc::start(&bridge_bin, &bridge_args, &dir.join("bridge-1.log"));
+
+    let me = Domain::open_as(&domain, Role::Launcher).expect("domain");
+    let mut tasks = me.outbox::<Task>().expect("tasks");
+    let mut states = me.recorder::<RobotState>().expect("states");
+    let mut before = Vec::new();
+    wait_for("the first state", Duration::from_secs(60), || {
+        states.drain(|s| before.push(s)).expect("states");
+        !before.is_empty()
+    });
+    // A reach 0.5 m ahead and 0.1 m down.
+    let start = before[0].tcp_position_m;
+    let target_m = [start[0] + 0.5, start[1], start[2] - 0.1];
+    let task = Task {
+        task_id: 7,
+        target_m,
+        kind: TaskKind::Reach as u32,
+        ..Task::default()
+    };
+    wait_for(
+        "the planner to take the task",
+        Duration::from_secs(30),
+        || {
+            tasks.send(&task).expect("send");
+            tasks.stats().last_recipients > 0
+        },
+    );
+    collect(&mut states, Duration::from_millis(1500), &mut before);
+
+    // The bridge dies as a crash would.
+    bridge.child.kill().expect("kill");
+    bridge.child.wait().expect("reaped");
+    let killed = *before.last().expect("states");
+    wait_for("the robot's silence rule", Duration::from_secs(10), || {
+        emulator.log().contains("base: no command: stopped")
+    });
+    wait_for(
+        "the planner's silence report",
+        Duration::from_secs(10),
+        || planner.log().contains("robot side silent"),
+    );
+    std::thread::sleep(Duration::from_millis(500));
+
+    // A new bridge on the same robot; the run goes on.
+    let mut bridge = Proc::start(&bridge_bin, &bridge_args, &dir.join("bridge-2.log"));
+    let mut after = Vec::new();
+    wait_for(
+        "states from the new bridge",
+        Duration::from_secs(60),
+        || {
+            states.drain(|s| after.push(s)).expect("states");
+            !after.is_empty()
+        },
+    );
+    collect(&mut states, Duration::from_secs(6), &mut after);
+    wait_for(
+        "the planner's resume report",
+        Duration::from_secs(5),
+        || planner.log().contains("robot states resumed"),
+    );
+
+    // Nothing jumped: the robot stopped where the silence left it, the first state of the
+    // new bridge is there, and every command after the restart passed the continuity checks.
+    let first = after[0];
+    let gap = (0..2)
+        .map(|k| (first.torso_position_m[k] - killed.torso_position_m[k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(gap < 0.2, "torso {gap} m from where the bridge died");
+    let last = *after.last().expect("states");
+    assert_eq!(last.commands_rejected, 0, "{last:?}");
+    assert_eq!(last.commands_discontinuous, 0, "{last:?}");
+    assert!(last.commands_accepted > 3000, "{}", last.commands_accepted);
+    for st in &after[after.len() / 2..] {
+        assert_eq!(st.flags & robot_flags::FAULTS, 0, "{:#x}", st.flags);
+    }
+    // The reach carried on to its target.
+    let err = (0..3)
+        .map(|k| (last.tcp_position_m[k] - target_m[k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(err < 2e-3, "EE {err} m from the target after the restart");
+
+    assert!(bridge.terminate().success(), "{}", bridge.log());
+    assert!(emulator.terminate().success(), "{}", emulator.log());
+    assert!(planner.terminate().success(), "{}", planner.log());
+    let r: Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).expect("report")).expect("json");
+    assert!(num(&r, &["base_silence_stops"]) >= 1.0, "{r}");
+    assert!(r["fell_at_s"].is_null(), "{r}");
+}

@@ -1,0 +1,191 @@
+//! What stands in for the robot in a run: `sim-svc` (the simulator on the stack's services), or
+//! `robot-bridge` in front of `robot-emulator` (the simulator behind the robot's own
+//! interfaces: the whole real-robot chain, CAN frames over UDP and DDS on 127.0.0.1).
+
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use clap::ValueEnum;
+use robot_emulator::Injection;
+
+use super::launch::{sibling_binary, Service};
+use super::report::RobotSideSummary;
+
+/// The robot side of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RobotKind {
+    /// `sim-svc`: the simulator on the stack's services (lockstep or real time).
+    Sim,
+    /// `robot-bridge` driving `robot-emulator` through the robot's own interfaces (the TITA's
+    /// ROS 2 topics, the PiPER's CAN frames): the real-robot chain, real time only.
+    Bridge,
+}
+
+/// The running robot side.
+pub struct RobotSide {
+    kind: RobotKind,
+    services: Vec<Service>,
+    emulator_report: Option<PathBuf>,
+}
+
+/// Two free UDP ports on 127.0.0.1 (the bridge's and the emulator's ends of the arm's bus).
+fn free_udp_ports() -> Result<(u16, u16)> {
+    let a = UdpSocket::bind("127.0.0.1:0").context("finding a free UDP port")?;
+    let b = UdpSocket::bind("127.0.0.1:0").context("finding a free UDP port")?;
+    Ok((a.local_addr()?.port(), b.local_addr()?.port()))
+}
+
+impl RobotSide {
+    /// Checks the binaries before anything starts.
+    pub fn check(kind: RobotKind) -> Result<()> {
+        match kind {
+            RobotKind::Sim => sibling_binary("sim-svc").map(drop),
+            RobotKind::Bridge => {
+                sibling_binary("robot-emulator")?;
+                sibling_binary("robot-bridge").map(drop)
+            }
+        }
+    }
+
+    /// Starts the robot side on the run's `common` service arguments (domain, configuration),
+    /// logging into `dir`.
+    pub fn start(
+        kind: RobotKind,
+        lockstep: bool,
+        common: &[String],
+        inject: &[Injection],
+        dir: &Path,
+    ) -> Result<Self> {
+        match kind {
+            RobotKind::Sim => {
+                let mut args = common.to_vec();
+                args.push("--pace".into());
+                args.push(if lockstep { "lockstep" } else { "realtime" }.into());
+                let sim = Service::start(
+                    "sim-svc",
+                    &sibling_binary("sim-svc")?,
+                    &args,
+                    &dir.join("sim-svc.log"),
+                )?;
+                Ok(Self {
+                    kind,
+                    services: vec![sim],
+                    emulator_report: None,
+                })
+            }
+            RobotKind::Bridge => {
+                if lockstep {
+                    bail!(
+                        "the robot's interfaces have no lockstep: --robot bridge runs in real time"
+                    );
+                }
+                let (bridge_port, emulator_port) = free_udp_ports()?;
+                let bridge_addr = format!("127.0.0.1:{bridge_port}");
+                let emulator_addr = format!("127.0.0.1:{emulator_port}");
+                // A namespace of its own: parallel runs on one machine do not hear each other.
+                let namespace = format!("tita_run_{}", std::process::id());
+                let config: Vec<String> = common
+                    .iter()
+                    .position(|a| a == "--config")
+                    .map(|i| common[i..i + 2].to_vec())
+                    .unwrap_or_default();
+                let report = dir.join("robot-emulator.json");
+                let mut emulator_args = config.clone();
+                emulator_args.extend([
+                    "--can-udp".into(),
+                    format!("{emulator_addr},{bridge_addr}"),
+                    "--namespace".into(),
+                    namespace.clone(),
+                    "--loopback-only".into(),
+                    "--report".into(),
+                    report.display().to_string(),
+                ]);
+                for i in inject {
+                    emulator_args.push("--inject".into());
+                    emulator_args.push(format!("{}@{}", i.kind, i.at_s));
+                }
+                let emulator = Service::start(
+                    "robot-emulator",
+                    &sibling_binary("robot-emulator")?,
+                    &emulator_args,
+                    &dir.join("robot-emulator.log"),
+                )?;
+                let mut bridge_args = common.to_vec();
+                bridge_args.extend([
+                    "--can-udp".into(),
+                    format!("{bridge_addr},{emulator_addr}"),
+                    "--namespace".into(),
+                    namespace,
+                    "--loopback-only".into(),
+                    "--stats".into(),
+                ]);
+                let bridge = Service::start(
+                    "robot-bridge",
+                    &sibling_binary("robot-bridge")?,
+                    &bridge_args,
+                    &dir.join("robot-bridge.log"),
+                )?;
+                // Stopped in this order: the bridge first (it stops the base and holds the
+                // arm), then the robot.
+                Ok(Self {
+                    kind,
+                    services: vec![bridge, emulator],
+                    emulator_report: Some(report),
+                })
+            }
+        }
+    }
+
+    /// The service that publishes the robot's states.
+    pub fn state_source(&mut self) -> &mut Service {
+        &mut self.services[0]
+    }
+
+    pub fn services_mut(&mut self) -> impl Iterator<Item = &mut Service> {
+        self.services.iter_mut()
+    }
+
+    /// Process ids for the start-up line.
+    pub fn describe(&self) -> String {
+        self.services
+            .iter()
+            .map(|s| format!("{} (pid {})", s.name(), s.pid().unwrap_or(0)))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// Stops every service in order; their exits, by name.
+    pub fn stop(
+        &mut self,
+        grace: Duration,
+    ) -> Result<Vec<(String, Option<std::process::ExitStatus>)>> {
+        let mut out = Vec::with_capacity(self.services.len());
+        for s in &mut self.services {
+            out.push((s.name().to_owned(), s.stop(grace)?));
+        }
+        Ok(out)
+    }
+
+    /// The last lines of a service's log.
+    pub fn log_tail(&self, name: &str, lines: usize) -> String {
+        self.services
+            .iter()
+            .find(|s| s.name() == name)
+            .map_or(String::new(), |s| s.log_tail(lines))
+    }
+
+    /// What the report says of the robot side (after [`Self::stop`]).
+    pub fn summary(&self) -> RobotSideSummary {
+        RobotSideSummary {
+            kind: format!("{:?}", self.kind).to_lowercase(),
+            services: self.services.iter().map(|s| s.name().to_owned()).collect(),
+            emulator: self
+                .emulator_report
+                .as_ref()
+                .and_then(|p| std::fs::read_to_string(p).ok())
+                .and_then(|t| serde_json::from_str(&t).ok()),
+        }
+    }
+}
