@@ -22,6 +22,7 @@
 use std::time::{Duration, Instant};
 
 use piper_can::arm::{Arm, ArmSettings, Phase, SettingsError};
+use piper_can::codec;
 use piper_can::transport::{CanTransport, RecvError, TransportStats};
 use planner_svc::model::RobotModel;
 use robot_side::{CommandLimits, CommandRejection, Directive, RobotSide, Supervisor};
@@ -58,9 +59,12 @@ impl BaseLink for BaseClient {
 /// The bridge's monotonic clock.
 pub trait BridgeClock {
     fn now(&self) -> Instant;
+    /// The same clock as the message headers' stamps, ns (`CLOCK_MONOTONIC` in the services):
+    /// the latencies from a command's stamp are taken on it.
+    fn stamp_ns(&self) -> u64;
 }
 
-/// `Instant::now()`.
+/// `Instant::now()` and `CLOCK_MONOTONIC`.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct SystemTime;
 
@@ -68,7 +72,24 @@ impl BridgeClock for SystemTime {
     fn now(&self) -> Instant {
         Instant::now()
     }
+    fn stamp_ns(&self) -> u64 {
+        shared_types::ipc::monotonic_ns()
+    }
 }
+
+/// Latencies through the bridge measured in the last period, ns, each from the stamp of the
+/// command whose values went out (the planner's publish): to the CAN frames carrying its
+/// J1..J3 targets being handed to the transport, and to the LocomotionCmd carrying its twist
+/// being published on DDS (by the base link's thread, at its own rate).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ChainLatency {
+    pub command_to_frame_ns: Option<u64>,
+    pub command_to_dds_publish_ns: Option<u64>,
+}
+
+/// Base commands handed over recently: when, and how old their whole-body command was then.
+/// The base link publishes the newest at its own rate; its hand-over instant finds it here.
+const HANDED_RING: usize = 64;
 
 /// Why the bridge could not be built.
 #[derive(Debug, thiserror::Error)]
@@ -185,6 +206,12 @@ pub struct BridgeRobot<T: CanTransport, B: BaseLink, C: BridgeClock> {
     /// Compute time of the last `advance`, ns.
     last_compute_ns: u64,
     lead: ReferenceLead,
+    /// The stamp of the command in force, ns.
+    in_force_stamp_ns: Option<u64>,
+    handed: [(Option<Instant>, u64); HANDED_RING],
+    handed_next: usize,
+    last_publish_seen: Option<Instant>,
+    latency: ChainLatency,
     counters: BridgeCounters,
 }
 
@@ -235,6 +262,11 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
             fault_hold: None,
             last_compute_ns: 0,
             lead: ReferenceLead::from_config(cfg),
+            in_force_stamp_ns: None,
+            handed: [(None, 0); HANDED_RING],
+            handed_next: 0,
+            last_publish_seen: None,
+            latency: ChainLatency::default(),
             counters: BridgeCounters::default(),
         })
     }
@@ -279,6 +311,34 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
         self.last_compute_ns
     }
 
+    /// The latencies through the bridge measured in the last period.
+    pub fn last_latency(&self) -> ChainLatency {
+        self.latency
+    }
+
+    /// Notes a base command handed over at `now` for the whole-body command stamped
+    /// `stamp_ns`, and measures the command-to-publish latency of a new publication.
+    fn note_base_latency(&mut self, handed: Option<(Instant, u64)>) {
+        if let Some((at, stamp_ns)) = handed {
+            let age_ns = self.clock.stamp_ns().saturating_sub(stamp_ns);
+            self.handed[self.handed_next] = (Some(at), age_ns);
+            self.handed_next = (self.handed_next + 1) % HANDED_RING;
+        }
+        let fb = self.base.feedback();
+        let (Some(published), Some(handed_at)) = (fb.last_published, fb.last_published_command_at)
+        else {
+            return;
+        };
+        if self.last_publish_seen == Some(published.at) {
+            return;
+        }
+        self.last_publish_seen = Some(published.at);
+        if let Some((_, age_ns)) = self.handed.iter().find(|(at, _)| *at == Some(handed_at)) {
+            let wait = published.at.saturating_duration_since(handed_at).as_nanos() as u64;
+            self.latency.command_to_dds_publish_ns = Some(age_ns + wait);
+        }
+    }
+
     /// The transport, for closing it after [`Self::shutdown`].
     pub fn into_parts(self) -> (T, B) {
         (self.can, self.base)
@@ -305,11 +365,19 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
     /// Sends what the arm state machine asks for at `t_s`.
     fn send_arm_frames(&mut self, t_s: f64) {
         let out = self.arm.poll(t_s);
+        let mut targets_sent = false;
         for f in out.as_slice() {
             match self.can.send(f) {
-                Ok(()) => self.counters.can_sent += 1,
+                Ok(()) => {
+                    self.counters.can_sent += 1;
+                    targets_sent |= (codec::id::JOINT_TARGET_12..=codec::id::JOINT_TARGET_12 + 2)
+                        .contains(&(f.id() as u16));
+                }
                 Err(_) => self.counters.can_send_failures += 1,
             }
+        }
+        if let (true, Some(stamp_ns)) = (targets_sent, self.in_force_stamp_ns) {
+            self.latency.command_to_frame_ns = Some(self.clock.stamp_ns().saturating_sub(stamp_ns));
         }
     }
 
@@ -433,6 +501,7 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
     fn step(&mut self) -> Result<(), BridgeError> {
         let now = self.clock.now();
         self.now = now;
+        self.latency = ChainLatency::default();
         let t_s = self.secs(now);
         self.receive(t_s)?;
 
@@ -450,9 +519,16 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
                 self.counters.fault_periods += 1;
                 Some(*self.fault_hold.get_or_insert(hold))
             }
-            Directive::Standby => None,
-            Directive::Hold(_) => Some(hold),
+            Directive::Standby => {
+                self.in_force_stamp_ns = None;
+                None
+            }
+            Directive::Hold(_) => {
+                self.in_force_stamp_ns = None;
+                Some(hold)
+            }
             Directive::Track(cmd) => {
+                self.in_force_stamp_ns = Some(cmd.header.stamp_ns);
                 let j123 = [cmd.arm_q_rad[0], cmd.arm_q_rad[1], cmd.arm_q_rad[2]];
                 let base = self.lead.base_command(cmd);
                 if self.arm.command(j123).is_err() {
@@ -461,11 +537,18 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
                 Some(base)
             }
         };
+        let mut handed = None;
         if let Some(c) = base_cmd {
             if self.base.command(c, now).is_err() {
                 self.counters.base_commands_rejected += 1;
+            } else if let (false, Some(stamp_ns)) = (faulted, self.in_force_stamp_ns) {
+                handed = Some((now, stamp_ns));
             }
         }
+        if faulted {
+            self.in_force_stamp_ns = None;
+        }
+        self.note_base_latency(handed);
         self.send_arm_frames(t_s);
         self.assembler.assemble(&feeds, &mut self.state);
         self.counters.periods += 1;

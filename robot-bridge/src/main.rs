@@ -96,10 +96,15 @@ struct Cli {
     /// Stop after this many seconds of operation (default: run until SIGINT / SIGTERM).
     #[arg(long, value_name = "S", value_parser = positive_seconds)]
     duration: Option<f64>,
-    /// Print, on exit, the per-period compute time (p50 / p99 / max) and the CAN and DDS
+    /// Print, on exit, the per-period compute time (p50 / p99 / max), the latencies from a
+    /// command's stamp to its CAN frames and to its LocomotionCmd on DDS, and the CAN and DDS
     /// traffic (frames/s, commands/s).
     #[arg(long)]
     stats: bool,
+    /// Write the compute time and the latencies (count, p50, p99, p99.9, max in µs) to FILE
+    /// as JSON on exit.
+    #[arg(long, value_name = "FILE")]
+    stats_json: Option<PathBuf>,
 }
 
 fn positive_seconds(s: &str) -> Result<f64, String> {
@@ -339,8 +344,12 @@ fn run(cli: Cli) -> Result<()> {
         cfg.timing.dt_s,
         Duration::from_millis(200),
     );
-    let mut compute = hdrhistogram::Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)
-        .context("histogram")?;
+    let histogram = || {
+        hdrhistogram::Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).context("histogram")
+    };
+    let mut compute = histogram()?;
+    let mut to_frame = histogram()?;
+    let mut to_dds = histogram()?;
     let mut faults = FaultLog { flags: 0 };
     // Traffic is reported from here on (the start-up's enable sequence excluded).
     let baseline = Traffic::of(driver.robot_mut());
@@ -357,6 +366,13 @@ fn run(cli: Cli) -> Result<()> {
         }
         // In range by construction (1 ns .. 10 s): never allocates.
         let _ = compute.record(d.robot().last_compute_ns().max(1));
+        let l = d.robot().last_latency();
+        if let Some(ns) = l.command_to_frame_ns {
+            let _ = to_frame.record(ns.clamp(1, 10_000_000_000));
+        }
+        if let Some(ns) = l.command_to_dds_publish_ns {
+            let _ = to_dds.record(ns.clamp(1, 10_000_000_000));
+        }
         faults.update(d.robot());
     });
     let elapsed_s = began.elapsed().as_secs_f64();
@@ -373,6 +389,24 @@ fn run(cli: Cli) -> Result<()> {
         late_wakes = stats.late_wakes,
         "robot-bridge stopped"
     );
+    if cli.stats {
+        for (what, h) in [
+            ("command to CAN frame", &to_frame),
+            ("command to DDS publish", &to_dds),
+        ] {
+            println!("  {what}: {}", LatencyStats::of(h).text());
+        }
+    }
+    if let Some(p) = &cli.stats_json {
+        let j = serde_json::json!({
+            "periods": stats.periods,
+            "compute_us": LatencyStats::of(&compute),
+            "command_to_frame_us": LatencyStats::of(&to_frame),
+            "command_to_dds_publish_us": LatencyStats::of(&to_dds),
+        });
+        std::fs::write(p, serde_json::to_string_pretty(&j)?)
+            .with_context(|| format!("--stats-json {}", p.display()))?;
+    }
     let fin = finish(
         robot,
         &cfg,
@@ -382,6 +416,36 @@ fn run(cli: Cli) -> Result<()> {
     );
     result?;
     fin
+}
+
+/// A histogram of nanoseconds summarised in µs.
+#[derive(Debug, serde::Serialize)]
+struct LatencyStats {
+    count: u64,
+    p50: f64,
+    p99: f64,
+    p999: f64,
+    max: f64,
+}
+
+impl LatencyStats {
+    fn of(h: &hdrhistogram::Histogram<u64>) -> Self {
+        let us = |q: f64| h.value_at_quantile(q) as f64 / 1e3;
+        Self {
+            count: h.len(),
+            p50: us(0.5),
+            p99: us(0.99),
+            p999: us(0.999),
+            max: h.max() as f64 / 1e3,
+        }
+    }
+
+    fn text(&self) -> String {
+        format!(
+            "p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs ({} samples)",
+            self.p50, self.p99, self.p999, self.max, self.count
+        )
+    }
 }
 
 /// Frames and commands counted since start.

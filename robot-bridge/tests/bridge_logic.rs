@@ -219,3 +219,68 @@ fn shutdown_holds_the_arm_or_disables_it_on_request() {
         assert_eq!((c.forward_speed_mps, c.body_height_m), (0.0, h));
     }
 }
+
+#[test]
+fn latencies_are_taken_from_the_commands_stamp_to_the_frame_and_to_the_dds_publish() {
+    let mut rig = Rig::new(&Config::default());
+    rig.start();
+    let h = standing_body_height(&rig);
+    let mut frame_latencies = Vec::new();
+    let mut publish_latencies = Vec::new();
+    for k in 1..=40u64 {
+        let mut c = command(k, 0.001 * k as f64, 0.0, h);
+        // Stamped by the planner 300 µs before this period's world time.
+        let now_ns = support::epoch_ns(rig.now() + std::time::Duration::from_millis(1));
+        c.header.stamp_ns = now_ns - 300_000;
+        // The base link publishes every 10 ms, 2 ms after the bridge handed the command over.
+        if k % 10 == 3 {
+            let handed = rig.bridge.base_mut().commands.last().map(|(at, _)| *at);
+            let fb = &mut rig.bridge.base_mut().feedback;
+            fb.last_published_command_at = handed;
+            fb.last_published = handed.map(|at| tita_ros::Stamped {
+                value: tita_ros::Setpoint {
+                    forward_speed_mps: 0.0,
+                    yaw_rate_radps: 0.0,
+                    body_height_m: h,
+                    motion: true,
+                },
+                at: at + std::time::Duration::from_millis(2),
+            });
+        }
+        rig.period(Some(&c));
+        let l = rig.bridge.last_latency();
+        frame_latencies.extend(l.command_to_frame_ns);
+        publish_latencies.extend(l.command_to_dds_publish_ns);
+    }
+    // Targets go out every 5 ms, each in the period its command came: 300 µs old.
+    assert_eq!(frame_latencies.len(), 8, "{frame_latencies:?}");
+    assert!(
+        frame_latencies.iter().all(|l| *l == 300_000),
+        "{frame_latencies:?}"
+    );
+    // Each publication found once: 300 µs at hand-over plus the 2 ms wait for the publish.
+    assert_eq!(publish_latencies.len(), 4, "{publish_latencies:?}");
+    assert!(
+        publish_latencies.iter().all(|l| *l == 2_300_000),
+        "{publish_latencies:?}"
+    );
+}
+
+#[test]
+fn base_references_are_led_by_the_bases_response_time() {
+    let cfg = Config::default();
+    let lead = robot_bridge::bridge::ReferenceLead::from_config(&cfg);
+    let mut c = command(1, 0.0, 0.4, 0.25);
+    c.forward_accel_mps2 = 0.6;
+    c.yaw_rate_radps = 0.1;
+    c.yaw_accel_radps2 = -0.3;
+    c.body_height_rate_mps = 0.02;
+    let b = lead.base_command(&c);
+    let t = cfg.bridge.base.reference_lead_s;
+    assert!((b.forward_speed_mps - (0.4 + t * 0.6)).abs() < 1e-12);
+    assert!((b.yaw_rate_radps - (0.1 - t * 0.3)).abs() < 1e-12);
+    assert!((b.body_height_m - (0.25 + t * 0.02)).abs() < 1e-12);
+    // At the top of the height range only the plan's height is sent.
+    c.body_height_m = cfg.bridge.base.body_height_range_m[1];
+    assert_eq!(lead.base_command(&c).body_height_m, c.body_height_m);
+}

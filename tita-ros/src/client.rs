@@ -65,6 +65,10 @@ pub struct BaseFeedback {
     pub phase: BasePhase,
     /// The last published setpoint, with its publish instant.
     pub last_published: Option<Stamped<Setpoint>>,
+    /// When the command behind the last published setpoint was handed over
+    /// ([`BaseClient::command`]'s `now`); `None` for a hold. With `last_published` it gives
+    /// the hand-over-to-publish latency.
+    pub last_published_command_at: Option<Instant>,
     pub stats: LinkStats,
 }
 
@@ -77,6 +81,7 @@ impl Default for BaseFeedback {
             fsm_mode: None,
             phase: BasePhase::WaitingForRobot,
             last_published: None,
+            last_published_command_at: None,
             stats: LinkStats::default(),
         }
     }
@@ -434,6 +439,8 @@ fn client_thread(
                             value: sp,
                             at: Instant::now(),
                         });
+                        fb.last_published_command_at =
+                            slot.command.filter(|_| sp.motion).map(|(at, _)| at);
                     }
                     Err(_) => fb.stats.publish_failures += 1,
                 }

@@ -28,6 +28,21 @@ impl BridgeClock for ManualClock {
     fn now(&self) -> Instant {
         self.0.get()
     }
+    /// Nanoseconds since the test's epoch (the commands' stamps are on it).
+    fn stamp_ns(&self) -> u64 {
+        epoch_ns(self.0.get())
+    }
+}
+
+/// `at` on the test's stamp clock, ns.
+pub fn epoch_ns(at: Instant) -> u64 {
+    at.saturating_duration_since(epoch()).as_nanos() as u64
+}
+
+/// The instant the test's stamps count from.
+pub fn epoch() -> Instant {
+    static EPOCH: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
+    *EPOCH.get_or_init(Instant::now)
 }
 
 /// A base link whose feedback the test writes; it records the commands it is given.
