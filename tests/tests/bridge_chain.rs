@@ -429,3 +429,96 @@ fn restart_inside_the_namespace() {
     assert!(num(&r, &["base_silence_stops"]) >= 1.0, "{r}");
     assert!(r["fell_at_s"].is_null(), "{r}");
 }
+
+#[test]
+fn jitter_e2e_through_the_bridge_measures_the_chains_latencies() {
+    let _one = serial();
+    let ns = NetNs::create("chain-jitter");
+    let dir = scratch("chain-jitter");
+    let json = dir.join("jitter.json");
+    let out = Command::new("ip")
+        .args(["netns", "exec", ns.name()])
+        .arg(tests::tita())
+        .args(["jitter", "e2e", "--robot", "bridge", "--duration", "3"])
+        .arg("--log-dir")
+        .arg(&dir)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .expect("tita runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    println!("{stdout}");
+    // Timing is judged by the tool's budget, not here: a failed verdict on a loaded machine
+    // still writes the report.
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap_or_else(|e| {
+        panic!(
+            "no report ({e}):\n{stdout}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    }))
+    .expect("json");
+    assert_eq!(v["robot"], "bridge");
+    assert!(num(&v, &["cycles"]) > 2000.0, "{}", v["cycles"]);
+    assert!(num(&v, &["e2e_us", "p50"]) > 0.0);
+    // The bridge measured both hops: targets at 200 Hz, LocomotionCmd at 100 Hz, for about
+    // 3 s of commands (and the start-up's few before the measurement).
+    let b = &v["bridge"];
+    assert!(num(b, &["command_to_frame_us", "count"]) > 400.0, "{b}");
+    assert!(
+        num(b, &["command_to_dds_publish_us", "count"]) > 200.0,
+        "{b}"
+    );
+    for key in ["command_to_frame_us", "command_to_dds_publish_us"] {
+        let p50 = num(b, &[key, "p50"]);
+        let max = num(b, &[key, "max"]);
+        assert!(p50 > 0.0 && p50 <= max, "{key}: {b}");
+    }
+    // Every stream's age in the states, the odometry (100 Hz) the oldest at the median.
+    let ages = &v["feedback_age_us"];
+    for key in ["arm_joints", "base_joints", "imu", "odometry"] {
+        assert!(num(ages, &[key, "p50"]) >= 0.0, "{key}: {ages}");
+    }
+    assert!(
+        num(ages, &["odometry", "p50"]) > num(ages, &["imu", "p50"]),
+        "{ages}"
+    );
+}
+
+#[test]
+fn bad_options_of_the_chain_are_refused_before_anything_starts() {
+    let tita = tests::tita();
+    let emulator = workspace_binary("robot-emulator", "robot-emulator");
+    for (bin, args, want) in [
+        (
+            &tita,
+            vec!["run", "--robot", "bridge", "--pace", "lockstep"],
+            "--pace lockstep is not possible with --robot bridge",
+        ),
+        (
+            &tita,
+            vec!["run", "--inject", "imu-silence@1"],
+            "--inject needs --robot bridge",
+        ),
+        (
+            &tita,
+            vec!["run", "--robot", "bridge", "--inject", "wheel-off@1"],
+            "unknown fault",
+        ),
+        (&emulator, vec!["--can-udp", "127.0.0.1:1"], "LOCAL,PEER"),
+        (
+            &emulator,
+            vec![
+                "--can-udp",
+                "127.0.0.1:0,127.0.0.1:9",
+                "--inject",
+                "arm-over-limit:J9@1",
+            ],
+            "unknown fault",
+        ),
+    ] {
+        let out = Command::new(bin).args(&args).output().expect("runs");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} was accepted");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+}

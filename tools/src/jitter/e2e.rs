@@ -33,6 +33,8 @@ use super::rt::{self, ProcessRt, RtFlags};
 use super::stats::{histogram, record, Attribution, MissCause, Misses, Stats};
 use super::{Length, MeasureArgs, DEFAULT_FIFO_PRIORITY};
 use crate::run::launch::{service_args, sibling_binary, wait_until_up, Service};
+use crate::run::robot::{RobotKind, RobotSide};
+use shared_types::msg::feedback_stream;
 
 /// planner-svc's wake-up modes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
@@ -47,7 +49,12 @@ pub enum WakeArg {
 pub struct E2eArgs {
     #[command(flatten)]
     measure: MeasureArgs,
-    /// CPU of sim-svc.
+    /// The robot side: sim-svc, or robot-bridge driving the emulated robot through the robot's
+    /// own interfaces (then also measured: the bridge's command-to-CAN-frame and
+    /// command-to-DDS-publish latencies, and the age of the feedback in each state).
+    #[arg(long, value_enum, default_value_t = RobotKind::Sim)]
+    robot: RobotKind,
+    /// CPU of the robot side (sim-svc; robot-bridge and robot-emulator).
     #[arg(long, value_name = "N", default_value_t = 0)]
     sim_cpu: usize,
     /// CPU of planner-svc (default: the last online CPU).
@@ -241,6 +248,23 @@ struct E2eDetails {
     wake_share_us: f64,
     services: Services,
     log_dir: String,
+    /// `sim` or `bridge`.
+    robot: String,
+    /// With `--robot bridge`: the bridge's compute time and latencies, µs
+    /// (`robot-bridge --stats-json`), and the age of each feedback stream in the states.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    bridge: Option<serde_json::Value>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    feedback_age_us: Option<FeedbackAges>,
+}
+
+/// The age of each feedback stream in the recorded states, µs.
+#[derive(Debug, Serialize)]
+struct FeedbackAges {
+    arm_joints: Option<Stats>,
+    base_joints: Option<Stats>,
+    imu: Option<Stats>,
+    odometry: Option<Stats>,
 }
 
 pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
@@ -258,7 +282,7 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
     };
     let planner_cpu = args.planner_cpu.unwrap_or(rt::online_cpus() - 1);
     let planner_bin = sibling_binary("planner-svc")?;
-    let sim_bin = sibling_binary("sim-svc")?;
+    RobotSide::check(args.robot)?;
     let pid = std::process::id();
     let log_dir = args
         .log_dir
@@ -278,9 +302,7 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
     let mut statuses = domain.recorder::<PlannerStatus>()?;
 
     let common = service_args(&domain_name, config);
-    let mut sim_args = common.clone();
-    sim_args.extend(["--pace".to_owned(), "realtime".to_owned()]);
-    let mut planner_args = common;
+    let mut planner_args = common.clone();
     planner_args.push("--wake".into());
     planner_args.push(format!("{:?}", args.wake).to_lowercase());
     for (flag, value) in [
@@ -292,8 +314,15 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
             planner_args.push(us.to_string());
         }
     }
-    let mut sim = Service::start("sim-svc", &sim_bin, &sim_args, &log_dir.join("sim-svc.log"))?;
-    let sim_pid = sim.pid().and_then(|p| i32::try_from(p).ok());
+    let mut robot = RobotSide::start(args.robot, false, &common, &[], &log_dir)?;
+    let robot_pids: Vec<Option<i32>> = robot
+        .pids()
+        .into_iter()
+        .map(|(_, p)| p.and_then(|p| i32::try_from(p).ok()))
+        .collect();
+    // The state source (sim-svc, robot-bridge); the emulated robot shares its CPU one priority
+    // below it.
+    let sim_pid = robot_pids[0];
     let mut planner = Service::start(
         "planner-svc",
         &planner_bin,
@@ -318,14 +347,18 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
             }
         }
     };
+    let below = fifo_priority.map(|p| (p - 1).max(1));
     // At once, so that the services' start-up already runs where it will run.
     set_rt(sim_pid, args.sim_cpu, fifo_priority);
+    for pid in &robot_pids[1..] {
+        set_rt(*pid, args.sim_cpu, below);
+    }
     set_rt(planner_pid, planner_cpu, planner_fifo);
 
     // Both up: a state from the simulator, a status from the planner. Both apply their
     // real-time settings before they publish.
     let start = wait_until_up(
-        &mut sim,
+        robot.state_source(),
         &mut planner,
         &mut states,
         &mut statuses,
@@ -335,6 +368,9 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
     .with_context(|| format!("logs in {}", log_dir.display()))?;
     // Again for any thread started meanwhile (the settings are idempotent), then read back.
     set_rt(sim_pid, args.sim_cpu, fifo_priority);
+    for pid in &robot_pids[1..] {
+        set_rt(*pid, args.sim_cpu, below);
+    }
     set_rt(planner_pid, planner_cpu, planner_fifo);
     let services = Services {
         sim: ServiceRt::read(sim_pid, args.sim_cpu),
@@ -361,20 +397,30 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
         commands: Vec::with_capacity(expected),
         computes: Vec::with_capacity(expected),
     };
+    let mut ages: [Histogram<u64>; feedback_stream::COUNT] =
+        [histogram()?, histogram()?, histogram()?, histogram()?];
     let cpu_s = |pid: Option<i32>| pid.and_then(|p| rt::process_cpu_s(p).ok());
     let cpu0 = (cpu_s(planner_pid), cpu_s(sim_pid));
     let t0 = Instant::now();
     let mut cpu_share = (None, None);
     let mut tail_from: Option<Instant> = None;
     loop {
-        check_running(&mut [&mut sim, &mut planner], &stop)?;
+        {
+            let mut all: Vec<&mut Service> = std::iter::once(&mut planner)
+                .chain(robot.services_mut())
+                .collect();
+            check_running(&mut all, &stop)?;
+        }
         // Once the measured part is over, only answers are still taken.
         if tail_from.is_none() {
             states.drain(|s| {
                 trace.states.push(Stamped {
                     seq: s.header.seq,
                     stamp_ns: s.header.stamp_ns,
-                })
+                });
+                for (h, age_s) in ages.iter_mut().zip(s.feedback_age_s) {
+                    record(h, (age_s * 1e9) as u64);
+                }
             })?;
         }
         commands.drain(|c| {
@@ -404,7 +450,14 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
     }
     let recorder_seq_gaps = states.stats().seq_gaps + commands.stats().seq_gaps;
     planner.stop(Duration::from_secs(3))?;
-    sim.stop(Duration::from_secs(3))?;
+    robot.stop(Duration::from_secs(3))?;
+    let bridge = robot.bridge_stats();
+    let feedback_age_us = (args.robot == RobotKind::Bridge).then(|| FeedbackAges {
+        arm_joints: Stats::of(&ages[feedback_stream::ARM_JOINTS]),
+        base_joints: Stats::of(&ages[feedback_stream::BASE_JOINTS]),
+        imu: Stats::of(&ages[feedback_stream::IMU]),
+        odometry: Stats::of(&ages[feedback_stream::ODOMETRY]),
+    });
 
     let a = analyze(&trace, attribution)?;
     if a.cycles == 0 {
@@ -434,19 +487,57 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
             wake_share_us: attribution.wake_share_ns as f64 / 1000.0,
             services,
             log_dir: log_dir.display().to_string(),
+            robot: format!("{:?}", args.robot).to_lowercase(),
+            bridge,
+            feedback_age_us,
         },
     };
     let percent = |v: Option<f64>| v.map_or("?".to_owned(), |v| format!("{:.1} %", v * 100.0));
     println!(
         "unanswered states {}, late answers {}; CPU of planner-svc ({:?} wake-up) {}, of \
-         sim-svc {}; service logs in {}",
+         {} {}; service logs in {}",
         a.unanswered,
         a.late,
         args.wake,
         percent(cpu_share.0),
+        robot.pids()[0].0,
         percent(cpu_share.1),
         log_dir.display()
     );
+    if let Some(b) = &summary.details.bridge {
+        let line = |key: &str| {
+            let v = &b[key];
+            format!(
+                "p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+                v["p50"].as_f64().unwrap_or(f64::NAN),
+                v["p99"].as_f64().unwrap_or(f64::NAN),
+                v["max"].as_f64().unwrap_or(f64::NAN)
+            )
+        };
+        println!(
+            "bridge: command to CAN frame {}",
+            line("command_to_frame_us")
+        );
+        println!(
+            "bridge: command to DDS publish {}",
+            line("command_to_dds_publish_us")
+        );
+    }
+    if let Some(f) = &summary.details.feedback_age_us {
+        for (name, st) in [
+            ("arm joints", &f.arm_joints),
+            ("base joints", &f.base_joints),
+            ("IMU", &f.imu),
+            ("odometry", &f.odometry),
+        ] {
+            if let Some(st) = st {
+                println!(
+                    "feedback age of the {name}: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs",
+                    st.p50, st.p99, st.max
+                );
+            }
+        }
+    }
     finish(
         &summary,
         &[

@@ -91,6 +91,9 @@ pub struct RobotSideSummary {
     /// The emulated robot's own report (`robot-emulator --report`), for a bridge run.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub emulator: Option<serde_json::Value>,
+    /// The bridge's compute time and latencies (`robot-bridge --stats-json`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bridge: Option<serde_json::Value>,
 }
 
 /// Cycles in which the robot side flagged a fault (the bridge: the arm's or the base's error,

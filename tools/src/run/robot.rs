@@ -28,6 +28,7 @@ pub struct RobotSide {
     kind: RobotKind,
     services: Vec<Service>,
     emulator_report: Option<PathBuf>,
+    bridge_stats: Option<PathBuf>,
 }
 
 /// Two free UDP ports on 127.0.0.1 (the bridge's and the emulator's ends of the arm's bus).
@@ -73,6 +74,7 @@ impl RobotSide {
                     kind,
                     services: vec![sim],
                     emulator_report: None,
+                    bridge_stats: None,
                 })
             }
             RobotKind::Bridge => {
@@ -112,8 +114,11 @@ impl RobotSide {
                     &emulator_args,
                     &dir.join("robot-emulator.log"),
                 )?;
+                let bridge_stats = dir.join("robot-bridge.json");
                 let mut bridge_args = common.to_vec();
                 bridge_args.extend([
+                    "--stats-json".into(),
+                    bridge_stats.display().to_string(),
                     "--can-udp".into(),
                     format!("{bridge_addr},{emulator_addr}"),
                     "--namespace".into(),
@@ -133,6 +138,7 @@ impl RobotSide {
                     kind,
                     services: vec![bridge, emulator],
                     emulator_report: Some(report),
+                    bridge_stats: Some(bridge_stats),
                 })
             }
         }
@@ -181,11 +187,27 @@ impl RobotSide {
         RobotSideSummary {
             kind: format!("{:?}", self.kind).to_lowercase(),
             services: self.services.iter().map(|s| s.name().to_owned()).collect(),
-            emulator: self
-                .emulator_report
-                .as_ref()
-                .and_then(|p| std::fs::read_to_string(p).ok())
-                .and_then(|t| serde_json::from_str(&t).ok()),
+            emulator: read_json(self.emulator_report.as_deref()),
+            bridge: self.bridge_stats(),
         }
     }
+
+    /// The bridge's compute time and latencies (`robot-bridge --stats-json`), after
+    /// [`Self::stop`].
+    pub fn bridge_stats(&self) -> Option<serde_json::Value> {
+        read_json(self.bridge_stats.as_deref())
+    }
+
+    /// The robot side's services with their process ids, the state source first.
+    pub fn pids(&self) -> Vec<(String, Option<u32>)> {
+        self.services
+            .iter()
+            .map(|s| (s.name().to_owned(), s.pid()))
+            .collect()
+    }
+}
+
+fn read_json(path: Option<&Path>) -> Option<serde_json::Value> {
+    let text = std::fs::read_to_string(path?).ok()?;
+    serde_json::from_str(&text).ok()
 }
