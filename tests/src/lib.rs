@@ -5,6 +5,8 @@
 //! `target/<profile>/`) and built (same profile) once per test run when missing or older than
 //! the test executable (a no-op build when fresh).
 
+pub mod alloc;
+
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
