@@ -74,3 +74,9 @@ pub fn counting<R>(f: impl FnOnce() -> R) -> (R, Counted) {
         },
     )
 }
+
+/// [`counting`], the number of allocations only.
+pub fn allocations_in<R>(f: impl FnOnce() -> R) -> (R, u64) {
+    let (r, c) = counting(f);
+    (r, c.allocations)
+}
