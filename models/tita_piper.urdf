@@ -30,11 +30,24 @@
    * Collision shapes: the torso box and one ball per wheel (a ball gives one steady contact
      point); legs and arm carry inertia only.
    * Effort limits: legs 120 N m and wheels 48 N m [P]; arm efforts are estimates (see config).
+   * Visual shapes are simple primitives along each link (torso box, cylinders, wheel discs) for
+     viewers only (Foxglove's 3-D panel); no simulation or planning code reads them.
 -->
 <robot name="tita_piper">
 
+  <!-- Colours of the visual shapes. -->
+  <material name="body"><color rgba="0.25 0.27 0.3 1"/></material>
+  <material name="leg"><color rgba="0.55 0.57 0.6 1"/></material>
+  <material name="tyre"><color rgba="0.1 0.1 0.1 1"/></material>
+  <material name="arm"><color rgba="0.85 0.85 0.88 1"/></material>
+
   <!-- ===================== TITA torso [T] (mass, COM, inertia), [P] Table 1 ============== -->
   <link name="base_link">
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.47 0.3 0.19"/></geometry>
+      <material name="body"/>
+    </visual>
     <inertial>
       <origin xyz="0.0205 0 0.0187" rpy="0 0 0"/>
       <mass value="13.2"/>
@@ -55,6 +68,11 @@
     <limit lower="-0.785398" upper="0.785398" effort="120" velocity="20"/>
   </joint>
   <link name="left_leg_1_link">
+    <visual>
+      <origin xyz="0 0.0713 0" rpy="1.5708 0 0"/>
+      <geometry><cylinder radius="0.03" length="0.1426"/></geometry>
+      <material name="leg"/>
+    </visual>
     <inertial>
       <origin xyz="0 0.07 0" rpy="0 0 0"/>
       <mass value="2.064"/>
@@ -69,6 +87,11 @@
     <limit lower="-1.919862" upper="1.6" effort="120" velocity="20"/>
   </joint>
   <link name="left_leg_2_link">
+    <visual>
+      <origin xyz="0 0 -0.1" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.03" length="0.2"/></geometry>
+      <material name="leg"/>
+    </visual>
     <inertial>
       <origin xyz="0 0 -0.06" rpy="0 0 0"/>
       <mass value="3.098"/>
@@ -83,6 +106,11 @@
     <limit lower="-2.670354" upper="-0.698132" effort="120" velocity="20"/>
   </joint>
   <link name="left_leg_3_link">
+    <visual>
+      <origin xyz="0 0.0257 -0.1" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.025" length="0.2"/></geometry>
+      <material name="leg"/>
+    </visual>
     <inertial>
       <origin xyz="0 0 -0.1" rpy="0 0 0"/>
       <mass value="0.572"/>
@@ -97,6 +125,11 @@
     <limit effort="48" velocity="30"/>
   </joint>
   <link name="left_wheel">
+    <visual>
+      <origin xyz="0 0 0" rpy="1.5708 0 0"/>
+      <geometry><cylinder radius="0.0925" length="0.034"/></geometry>
+      <material name="tyre"/>
+    </visual>
     <!-- radius 0.0925 m, width 0.034 m [T]; inertia re-ordered for the y spin axis -->
     <inertial>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -118,6 +151,11 @@
     <limit lower="-0.785398" upper="0.785398" effort="120" velocity="20"/>
   </joint>
   <link name="right_leg_1_link">
+    <visual>
+      <origin xyz="0 -0.0713 0" rpy="1.5708 0 0"/>
+      <geometry><cylinder radius="0.03" length="0.1426"/></geometry>
+      <material name="leg"/>
+    </visual>
     <inertial>
       <origin xyz="0 -0.07 0" rpy="0 0 0"/>
       <mass value="2.064"/>
@@ -132,6 +170,11 @@
     <limit lower="-1.919862" upper="1.6" effort="120" velocity="20"/>
   </joint>
   <link name="right_leg_2_link">
+    <visual>
+      <origin xyz="0 0 -0.1" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.03" length="0.2"/></geometry>
+      <material name="leg"/>
+    </visual>
     <inertial>
       <origin xyz="0 0 -0.06" rpy="0 0 0"/>
       <mass value="3.098"/>
@@ -146,6 +189,11 @@
     <limit lower="-2.670354" upper="-0.698132" effort="120" velocity="20"/>
   </joint>
   <link name="right_leg_3_link">
+    <visual>
+      <origin xyz="0 -0.0257 -0.1" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.025" length="0.2"/></geometry>
+      <material name="leg"/>
+    </visual>
     <inertial>
       <origin xyz="0 0 -0.1" rpy="0 0 0"/>
       <mass value="0.572"/>
@@ -160,6 +208,11 @@
     <limit effort="48" velocity="30"/>
   </joint>
   <link name="right_wheel">
+    <visual>
+      <origin xyz="0 0 0" rpy="1.5708 0 0"/>
+      <geometry><cylinder radius="0.0925" length="0.034"/></geometry>
+      <material name="tyre"/>
+    </visual>
     <inertial>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <mass value="1.509"/>
@@ -178,6 +231,11 @@
     <origin xyz="0.15 0 0.095" rpy="0 0 0"/>
   </joint>
   <link name="arm_base">
+    <visual>
+      <origin xyz="0 0 0.0615" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.04" length="0.123"/></geometry>
+      <material name="arm"/>
+    </visual>
     <inertial>
       <origin xyz="0 0 0.04" rpy="0 0 0"/>
       <mass value="1.02"/>
@@ -192,6 +250,11 @@
     <limit lower="-2.6179939" upper="2.6179939" effort="30" velocity="5"/>
   </joint>
   <link name="link1">
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.045"/></geometry>
+      <material name="arm"/>
+    </visual>
     <inertial>
       <origin xyz="0 0 -0.02" rpy="0 0 0"/>
       <mass value="0.71"/>
@@ -206,6 +269,11 @@
     <limit lower="0" upper="3.1415926" effort="30" velocity="5"/>
   </joint>
   <link name="link2">
+    <visual>
+      <origin xyz="0.1425 0 0" rpy="0 1.5708 0"/>
+      <geometry><cylinder radius="0.03" length="0.285"/></geometry>
+      <material name="arm"/>
+    </visual>
     <inertial>
       <origin xyz="0.14 0 0" rpy="0 0 0"/>
       <mass value="1.16"/>
@@ -220,6 +288,11 @@
     <limit lower="-2.9670597" upper="0" effort="30" velocity="5"/>
   </joint>
   <link name="link3">
+    <visual>
+      <origin xyz="-0.011 -0.1254 0" rpy="1.5708 0 0"/>
+      <geometry><cylinder radius="0.025" length="0.2517"/></geometry>
+      <material name="arm"/>
+    </visual>
     <inertial>
       <origin xyz="-0.01 -0.12 0" rpy="0 0 0"/>
       <mass value="0.5"/>
@@ -234,6 +307,11 @@
     <limit lower="-1.7453292" upper="1.7453292" effort="10" velocity="5"/>
   </joint>
   <link name="link4">
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.035"/></geometry>
+      <material name="arm"/>
+    </visual>
     <inertial>
       <origin xyz="0 0 -0.02" rpy="0 0 0"/>
       <mass value="0.38"/>
@@ -248,6 +326,11 @@
     <limit lower="-1.2217304" upper="1.2217304" effort="10" velocity="5"/>
   </joint>
   <link name="link5">
+    <visual>
+      <origin xyz="0 -0.0455 0" rpy="1.5708 0 0"/>
+      <geometry><cylinder radius="0.03" length="0.091"/></geometry>
+      <material name="arm"/>
+    </visual>
     <inertial>
       <origin xyz="0 -0.04 0" rpy="0 0 0"/>
       <mass value="0.383"/>
@@ -274,6 +357,11 @@
     <origin xyz="0 0 0" rpy="0 0 0"/>
   </joint>
   <link name="gripper_base">
+    <visual>
+      <origin xyz="0 0 0.06" rpy="0 0 0"/>
+      <geometry><box size="0.06 0.08 0.12"/></geometry>
+      <material name="arm"/>
+    </visual>
     <!-- gripper base 0.45 kg plus both fingers (2 x 0.025 kg) [A] -->
     <inertial>
       <origin xyz="0 0 0.06" rpy="0 0 0"/>

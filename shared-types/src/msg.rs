@@ -6,22 +6,29 @@
 //! [`PlannerStatus`] name the [`RobotState`] sequence they answer.
 //!
 //! Units are SI and radians; the world frame is Z up, x forward. Vectors are `[x, y, z]`.
+//!
+//! Every field's doc comment ends with its unit (`, m.`, `, rad/s.`, `, count.`, ...): the
+//! comments become the descriptions of the payloads' JSON schemas (`serde` + `schemars`), which
+//! recordings carry, so every payload is recorded with its units by construction. The derives
+//! add no field and change no layout (`layouts_are_pinned`).
 
 use iceoryx2::prelude::ZeroCopySend;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 
 use crate::{NQ, N_ARM, N_LEG, PROTOCOL_VERSION};
 
 /// Common header of every payload.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema)]
 #[repr(C)]
 pub struct Header {
-    /// Sequence number, incremented by the publisher for every sample it sends.
+    /// Sequence number, incremented by the publisher for every sample it sends (from 1), count.
     pub seq: u64,
-    /// Send time, `CLOCK_MONOTONIC` in nanoseconds (comparable across processes of one host).
+    /// Send time, `CLOCK_MONOTONIC` (comparable across processes of one host), ns.
     pub stamp_ns: u64,
-    /// [`PROTOCOL_VERSION`] of the publisher.
+    /// `PROTOCOL_VERSION` of the publisher, dimensionless.
     pub protocol: u32,
-    /// Reserved, zero.
+    /// Reserved, zero, dimensionless.
     pub reserved: u32,
 }
 
@@ -85,10 +92,13 @@ pub mod feedback_stream {
 }
 
 /// What the robot side (simulator or hardware bridge) reports every control period.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[repr(C)]
 #[type_name("tita::RobotState.v3")]
 pub struct RobotState {
+    /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
     /// Robot clock (simulation time or the robot's own clock), s.
     pub time_s: f64,
@@ -112,37 +122,38 @@ pub struct RobotState {
     pub imu_angular_velocity_radps: [f64; 3],
     /// IMU specific force (acceleration minus gravity) in the torso frame, m/s².
     pub imu_linear_acceleration_mps2: [f64; 3],
-    /// Tool centre point in the world as the robot side measures it, m. Informational: the
+    /// Tool centre point in the world as the robot side measures it. Informational: the
     /// planner computes the measured EE itself, from `torso_position_m`, `torso_rpy_rad` and
-    /// `arm_q_rad` with the URDF (see [`crate::contract`]), so a simulator and a real robot
-    /// are treated alike. The simulator reports its physics ground truth here, the bridge the
-    /// URDF's forward kinematics of what it measured; reports compare the two.
+    /// `arm_q_rad` with the URDF (see `contract`), so a simulator and a real robot are treated
+    /// alike. The simulator reports its physics ground truth here, the bridge the URDF's
+    /// forward kinematics of what it measured; reports compare the two, m.
     pub tcp_position_m: [f64; 3],
-    /// Sequence number of the last command accepted.
+    /// Sequence number of the last command accepted, count.
     pub last_command_seq: u64,
-    /// Commands accepted since start.
+    /// Commands accepted since start, count.
     pub commands_accepted: u64,
-    /// Commands rejected (non-finite or out of range) since start.
+    /// Commands rejected (non-finite or out of range) since start, count.
     pub commands_rejected: u64,
-    /// Times the watchdog engaged the safe hold since start.
+    /// Times the watchdog engaged the safe hold since start, count.
     pub watchdog_trips: u64,
-    /// Control periods spent in the watchdog's safe hold since start.
+    /// Control periods spent in the watchdog's safe hold since start, count.
     pub hold_periods: u64,
     /// States published for which no answering command arrived in time (lockstep: within the
-    /// command timeout; real time: before the next period) since start.
+    /// command timeout; real time: before the next period) since start, count.
     pub states_unanswered: u64,
     /// Commands rejected because a target jumped further than the joint or base can move in
-    /// the elapsed time (a subset of `commands_rejected`).
+    /// the elapsed time (a subset of `commands_rejected`), count.
     pub commands_discontinuous: u64,
     /// Age of the newest sample of each feedback stream when the state was assembled, indexed by
-    /// [`feedback_stream`], s (a stream never received counts from the robot side's start). A
-    /// simulator measures everything in the period itself and reports zeros; the hardware bridge
-    /// reports how old the arm's and the base's feedback is, and flags
-    /// [`robot_flags::FEEDBACK_STALE`] when an age exceeds its configured limit.
+    /// `feedback_stream` (arm joints, base joint states, IMU, odometry; a stream never received
+    /// counts from the robot side's start). A simulator measures everything in the period itself
+    /// and reports zeros; the hardware bridge reports how old the arm's and the base's feedback
+    /// is, and flags `FEEDBACK_STALE` when an age exceeds its configured limit, s.
     pub feedback_age_s: [f64; feedback_stream::COUNT],
-    /// [`robot_flags`] bits.
+    /// `robot_flags` bits: 1 watchdog hold, 2 fallen, 4 left wheel contact, 8 right wheel
+    /// contact, 16 arm fault, 32 base fault, 64 feedback stale, bit set.
     pub flags: u32,
-    /// Reserved, zero.
+    /// Reserved, zero, dimensionless.
     pub reserved: u32,
 }
 
@@ -218,18 +229,21 @@ impl TaskMode {
 /// It carries the integrated whole-body references (q, q̇, q̈ of the 7 planned coordinates) and
 /// what the robot's own controllers accept: forward speed, yaw rate and body height with their
 /// rates for the TITA base (its `LocomotionCmd`), joint targets for the PiPER arm.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[repr(C)]
 #[type_name("tita::WholeBodyCommand.v3")]
 pub struct WholeBodyCommand {
+    /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
-    /// `header.seq` of the [`RobotState`] this command answers.
+    /// `header.seq` of the `RobotState` this command answers, count.
     pub answers_state_seq: u64,
-    /// Planned coordinates [x, y, z, yaw, J1, J2, J3], m and rad.
+    /// Planned coordinates (x, y, z, yaw, J1, J2, J3), m and rad.
     pub q: [f64; NQ],
-    /// Their velocities.
+    /// Their velocities, m/s and rad/s.
     pub qd: [f64; NQ],
-    /// Their accelerations (the QP's solution).
+    /// Their accelerations (the QP's solution), m/s² and rad/s².
     pub qdd: [f64; NQ],
     /// Forward speed along the torso heading, m/s.
     pub forward_speed_mps: f64,
@@ -249,9 +263,10 @@ pub struct WholeBodyCommand {
     pub arm_qd_radps: [f64; N_ARM],
     /// Arm joint acceleration feed-forward, rad/s².
     pub arm_qdd_radps2: [f64; N_ARM],
-    /// [`CycleMode`] of the cycle that produced this command.
+    /// `CycleMode` of the cycle that produced this command: 0 idle, 1 hard, 2 soft, 3 relaxed,
+    /// 4 fallback, enum.
     pub mode: u32,
-    /// Reserved, zero.
+    /// Reserved, zero, dimensionless.
     pub reserved: u32,
 }
 
@@ -278,24 +293,27 @@ impl TaskKind {
 }
 
 /// An operator's order to the planner.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[repr(C)]
 #[type_name("tita::Task.v3")]
 pub struct Task {
+    /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
-    /// Caller-chosen id, echoed in [`PlannerStatus::task_id`].
+    /// Caller-chosen id, echoed in `PlannerStatus::task_id`, dimensionless.
     pub task_id: u64,
     /// End-effector (tool centre point) target in the world, m.
     pub target_m: [f64; 3],
-    /// Duration of the EE trajectory, s; 0 lets the planner choose from the distance.
+    /// Duration of the EE trajectory (0 lets the planner choose from the distance), s.
     pub duration_s: f64,
-    /// [`TaskKind`].
+    /// `TaskKind`: 0 stand, 1 reach, enum.
     pub kind: u32,
-    /// [`TaskMode`].
+    /// `TaskMode`: 0 auto, 1 hard, 2 soft, enum.
     pub mode: u32,
     /// The task takes effect at the first robot state whose `header.seq` is at least this
     /// (0: at the next state). Makes a run reproducible: the task starts at a defined state,
-    /// not whenever it happens to arrive.
+    /// not whenever it happens to arrive, count.
     pub start_state_seq: u64,
 }
 
@@ -355,57 +373,63 @@ pub mod bound_bits {
 }
 
 /// What the planner reports about every cycle.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[repr(C)]
 #[type_name("tita::PlannerStatus.v3")]
 pub struct PlannerStatus {
+    /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
-    /// `header.seq` of the [`RobotState`] the cycle answered.
+    /// `header.seq` of the `RobotState` the cycle answered, count.
     pub answers_state_seq: u64,
-    /// [`Task::task_id`] of the task being executed (0 before any task).
+    /// `Task::task_id` of the task being executed (0 before any task), dimensionless.
     pub task_id: u64,
     /// Whole cycle: build + solve + integrate, ns.
     pub compute_ns: u64,
     /// Solver time alone (all solves of the cycle), ns.
     pub solve_ns: u64,
     /// Solver iterations, all solves of the cycle (interior-point iterations, or active-set
-    /// constraint additions and removals).
+    /// constraint additions and removals), count.
     pub iterations: u32,
-    /// [`SolverOutcome`] of the solve whose result was used (or the last one tried).
+    /// `SolverOutcome` of the solve whose result was used (or the last one tried): 0 not run,
+    /// 1 solved, 2 almost solved, 3 primal infeasible, 4 dual infeasible, 5 max iterations,
+    /// 6 numerical error, 7 other, enum.
     pub solver_status: u32,
-    /// [`CycleMode`] actually used.
+    /// `CycleMode` actually used: 0 idle, 1 hard, 2 soft, 3 relaxed, 4 fallback, enum.
     pub mode_used: u32,
-    /// [`bound_bits`] of the directions whose lower acceleration bound is active.
+    /// `bound_bits` of the directions whose lower acceleration bound is active (1 forward,
+    /// 2 height, 4 yaw, 8 J1, 16 J2, 32 J3), bit set.
     pub active_lower: u32,
-    /// [`bound_bits`] of the directions whose upper acceleration bound is active.
+    /// `bound_bits` of the directions whose upper acceleration bound is active, bit set.
     pub active_upper: u32,
-    /// [`bound_bits`] of the directions whose bounds contradicted each other and were resolved
-    /// by priority (limits and braking over the balance-continuity bound).
+    /// `bound_bits` of the directions whose bounds contradicted each other and were resolved
+    /// by priority (limits and braking over the balance-continuity bound), bit set.
     pub bound_conflicts: u32,
     /// Desired EE position of the trajectory at this cycle, m.
     pub ee_desired_m: [f64; 3],
     /// EE position of the state the cycle started from, m.
     pub ee_position_m: [f64; 3],
-    /// Progress along the EE trajectory, 0..1.
+    /// Progress along the EE trajectory, from 0 to 1, dimensionless.
     pub progress: f64,
-    /// Cycles solved in hard or soft mode since start.
+    /// Cycles solved in hard or soft mode since start, count.
     pub solved_cycles: u64,
-    /// Cycles solved relaxed since start.
+    /// Cycles solved relaxed since start, count.
     pub relaxed_cycles: u64,
-    /// Cycles that fell back to braking since start.
+    /// Cycles that fell back to braking since start, count.
     pub failed_cycles: u64,
     /// Cycles the primary solver did not solve cleanly and the reference solver (Clarabel)
-    /// solved instead, since start.
+    /// solved instead, since start, count.
     pub solver_fallbacks: u64,
-    /// Times the integrated references were re-seeded from the measured state since start.
+    /// Times the integrated references were re-seeded from the measured state since start, count.
     pub reference_reseeds: u64,
-    /// Robot states skipped because they held a non-finite value, since start.
+    /// Robot states skipped because they held a non-finite value, since start, count.
     pub non_finite_states: u64,
-    /// Tasks refused (unknown kind or mode, invalid target) since start.
+    /// Tasks refused (unknown kind or mode, invalid target) since start, count.
     pub tasks_rejected: u64,
-    /// [`task_flags`] bits of the current task.
+    /// `task_flags` bits of the current task: 1 target unreachable, bit set.
     pub task_flags: u32,
-    /// Reserved, zero.
+    /// Reserved, zero, dimensionless.
     pub reserved: u32,
 }
 

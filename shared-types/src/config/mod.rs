@@ -253,6 +253,13 @@ impl Config {
     }
 
     fn from_toml_str_with_origin(user: &str, origin: &str) -> Result<Self, ConfigError> {
+        Self::from_overlays(&[(user, origin)])
+    }
+
+    /// The defaults overlaid with each `(text, origin)` in turn (a later overlay wins), validated;
+    /// errors name the origin of the text that did not parse. A replay uses it: the recorded
+    /// run's overlay, then the user's.
+    pub fn from_overlays(overlays: &[(&str, &str)]) -> Result<Self, ConfigError> {
         let parse = |text: &str, origin: &str| -> Result<toml::Table, ConfigError> {
             text.parse::<toml::Table>().map_err(|e| ConfigError::Parse {
                 origin: origin.to_owned(),
@@ -260,8 +267,10 @@ impl Config {
             })
         };
         let mut merged = parse(DEFAULT_TOML, "config/default.toml")?;
-        let overlay = parse(user, origin)?;
-        merge(&mut merged, overlay);
+        for (text, origin) in overlays {
+            merge(&mut merged, parse(text, origin)?);
+        }
+        let origin = overlays.last().map_or("config/default.toml", |o| o.1);
         let cfg: Config = toml::Value::Table(merged)
             .try_into()
             .map_err(|e: toml::de::Error| ConfigError::Parse {

@@ -1,13 +1,33 @@
-//! The run's figure (`run.png`), drawn from the decimated trace.
+//! The run's figure (`run.png`), drawn from the decimated trace, and figures of time series.
+//!
+//! Text is drawn with the font shipped in `tools/fonts` (DejaVu Sans, its licence beside it)
+//! through plotters' pure-Rust `ab_glyph` path: no system font library is needed.
 
 use std::path::Path;
+use std::sync::OnceLock;
 
 use anyhow::Result;
 use plotters::prelude::*;
 
 use super::trace::CycleRecord;
 
-type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
+/// One line of a panel: name, colour, (x, y) points.
+pub type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
+
+/// The plots' font: DejaVu Sans (Bitstream Vera licence, `tools/fonts/LICENSE`).
+const FONT: &[u8] = include_bytes!("../../fonts/DejaVuSans.ttf");
+
+/// Registers [`FONT`] as plotters' `sans-serif` (once per process).
+fn register_font() -> Result<()> {
+    static LOADED: OnceLock<bool> = OnceLock::new();
+    if *LOADED.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok()
+    }) {
+        Ok(())
+    } else {
+        anyhow::bail!("plot: the built-in font does not load")
+    }
+}
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 
@@ -115,6 +135,7 @@ pub fn write_plot(records: &[CycleRecord], target_m: Option<[f64; 3]>, path: &Pa
             .collect()
     };
     let over_time = |f: &'static dyn Fn(&CycleRecord) -> f64| pick(&|r| (r.time_s, f(r)));
+    register_font()?;
     let root = BitMapBackend::new(path, (1600, 1500)).into_drawing_area();
     root.fill(&WHITE)
         .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
@@ -204,6 +225,36 @@ pub fn write_plot(records: &[CycleRecord], target_m: Option<[f64; 3]>, path: &Pa
         &attitude,
         &[],
     )?;
+    root.present().map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+    Ok(())
+}
+
+/// One panel of a [`write_series_plot`] figure.
+pub struct SeriesPanel<'a> {
+    pub title: String,
+    pub y_label: String,
+    pub series: Vec<Series<'a>>,
+}
+
+/// A PNG of panels of time series, two per row (x: time in s).
+pub fn write_series_plot(panels: &[SeriesPanel<'_>], path: &Path) -> Result<()> {
+    register_font()?;
+    let rows = panels.len().div_ceil(2).max(1);
+    let height = u32::try_from(rows * 500).unwrap_or(u32::MAX);
+    let root = BitMapBackend::new(path, (1600, height)).into_drawing_area();
+    root.fill(&WHITE)
+        .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+    let areas = root.split_evenly((rows, 2));
+    for (area, p) in areas.iter().zip(panels) {
+        panel(
+            area,
+            &p.title,
+            ("time (s)", &p.y_label),
+            Ranges::of(&p.series),
+            &p.series,
+            &[],
+        )?;
+    }
     root.present().map_err(|e| anyhow::anyhow!("plot: {e}"))?;
     Ok(())
 }

@@ -1,0 +1,519 @@
+//! Recording and live view against real services: `planner-svc` and `sim-svc` (real-time pace)
+//! in a private domain, `tita record` / `tita view` attached to them as separate processes.
+//! Recordings are read back with the project's reader and with the `mcap` crate's own reader;
+//! the live view is checked with a WebSocket client speaking the Foxglove protocol.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::{BufRead, BufReader};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use recorder::reader::Recording;
+use serde_json::Value;
+use shared_types::ipc::{Domain, Inbox, Outbox};
+use shared_types::msg::{RobotState, Task, TaskKind, TaskMode, WholeBodyCommand};
+use tungstenite::stream::MaybeTlsStream;
+use tungstenite::{ClientRequestBuilder, Message, WebSocket};
+
+fn tita() -> PathBuf {
+    tests::workspace_binary("tools", "tita")
+}
+
+fn scratch(test: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("tita-rec-{}-{test}", std::process::id()));
+    std::fs::create_dir_all(&d).expect("scratch dir");
+    d
+}
+
+/// A child process, killed and reaped on drop.
+struct Proc(Child);
+
+impl Proc {
+    fn start(bin: &Path, args: &[&str], log: PathBuf) -> Self {
+        let f = std::fs::File::create(log).expect("log");
+        Self(
+            Command::new(bin)
+                .args(args)
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(f)
+                .spawn()
+                .expect("spawn"),
+        )
+    }
+
+    fn signal(&self, sig: libc::c_int) {
+        let pid = libc::pid_t::try_from(self.0.id()).expect("pid");
+        // SAFETY: plain kill(2) on our own child.
+        unsafe { libc::kill(pid, sig) };
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        self.0.kill().ok();
+        self.0.wait().ok();
+    }
+}
+
+/// Both services running in real time in a private domain, a reach under way.
+struct Stand {
+    domain: String,
+    dir: PathBuf,
+    task: Task,
+    tasks: Outbox<Task>,
+    states: Inbox<RobotState>,
+    commands: Inbox<WholeBodyCommand>,
+    _observer: Domain,
+    _sim: Proc,
+    _planner: Proc,
+}
+
+impl Stand {
+    fn start(test: &str) -> Self {
+        let domain = format!("rec{}-{test}", std::process::id());
+        let dir = scratch(test);
+        let planner_bin = tests::workspace_binary("planner-svc", "planner-svc");
+        let sim_bin = tests::workspace_binary("sim-svc", "sim-svc");
+        let observer = Domain::open(&domain, "rec-observer").expect("domain");
+        let mut states = observer.recorder::<RobotState>().expect("states");
+        let mut commands = observer.recorder::<WholeBodyCommand>().expect("commands");
+        let mut tasks: Outbox<Task> = observer.outbox().expect("tasks");
+        let sim = Proc::start(
+            &sim_bin,
+            &["--domain", &domain, "--pace", "realtime"],
+            dir.join("sim.log"),
+        );
+        let planner = Proc::start(
+            &planner_bin,
+            &["--domain", &domain],
+            dir.join("planner.log"),
+        );
+        let t0 = Instant::now();
+        let mut last = None;
+        let mut answered = false;
+        while !answered || last.is_none() {
+            assert!(t0.elapsed() < Duration::from_secs(30), "services not up");
+            states.drain(|s| last = Some(s)).expect("drain");
+            commands.drain(|_| answered = true).expect("drain");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let start: RobotState = last.expect("a state");
+        let task = Task {
+            task_id: 77,
+            target_m: planner_svc::plant::paper_reach_target(start.tcp_position_m),
+            kind: TaskKind::Reach as u32,
+            mode: TaskMode::Auto as u32,
+            ..Task::default()
+        };
+        tasks.send(&task).expect("task");
+        Self {
+            domain,
+            dir,
+            task,
+            tasks,
+            states,
+            commands,
+            _observer: observer,
+            _sim: sim,
+            _planner: planner,
+        }
+    }
+
+    /// Keeps the observer's inboxes empty and hands the task's history to new subscribers.
+    fn tend(&mut self) {
+        self.states.drain(|_| {}).expect("drain");
+        self.commands.drain(|_| {}).expect("drain");
+        self.tasks.update_connections().expect("connections");
+    }
+
+    fn tend_for(&mut self, d: Duration) {
+        let t = Instant::now();
+        while t.elapsed() < d {
+            self.tend();
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}
+
+fn urdf_links() -> BTreeSet<String> {
+    recorder::frames::FrameModel::from_urdf_str(shared_types::model::BUILTIN_URDF)
+        .expect("model")
+        .links()
+        .map(str::to_owned)
+        .collect()
+}
+
+/// The sequence numbers of one service's samples run without a hole from the first to the last.
+fn assert_contiguous(name: &str, seqs: &[u64]) {
+    assert!(!seqs.is_empty(), "{name}: nothing recorded");
+    let first = seqs[0];
+    let last = seqs[seqs.len() - 1];
+    assert_eq!(
+        seqs.len() as u64,
+        last - first + 1,
+        "{name}: {} messages for sequence numbers {first}..={last}",
+        seqs.len()
+    );
+    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "{name}: order");
+}
+
+/// Messages per topic according to the `mcap` crate's own reader (strict for a finished file).
+fn mcap_counts(path: &Path, finished: bool) -> BTreeMap<String, u64> {
+    let bytes = std::fs::read(path).expect("bytes");
+    let stream = if finished {
+        mcap::MessageStream::new(&bytes)
+    } else {
+        mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())
+    }
+    .expect("stream");
+    let mut counts = BTreeMap::new();
+    for m in stream {
+        match m {
+            Ok(m) => *counts.entry(m.channel.topic.clone()).or_insert(0) += 1,
+            Err(e) if !finished => {
+                println!("mcap stream ends at the torn tail: {e}");
+                break;
+            }
+            Err(e) => panic!("mcap crate cannot read the finished file: {e}"),
+        }
+    }
+    counts
+}
+
+/// `tita record` attached to a running stand for 2 s: every message of every service in order,
+/// no gap, schemas and metadata present, a frame for every URDF link, the URDF itself, and the
+/// `mcap` crate's reader agreeing on the counts.
+#[test]
+fn tita_record_attached_to_a_running_stand() {
+    let mut stand = Stand::start("attach");
+    stand.tend_for(Duration::from_millis(300));
+    let out = stand.dir.join("stand.mcap");
+    let mut rec = Command::new(tita())
+        .args([
+            "record",
+            "--domain",
+            &stand.domain,
+            "--duration",
+            "2",
+            "--out",
+        ])
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("tita record");
+    let t0 = Instant::now();
+    while rec.try_wait().expect("wait").is_none() {
+        assert!(t0.elapsed() < Duration::from_secs(30), "tita record hangs");
+        stand.tend();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let output = rec.wait_with_output().expect("output");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    println!("{stdout}{}", String::from_utf8_lossy(&output.stderr));
+    assert!(output.status.success(), "tita record failed");
+
+    let r = Recording::read(&out).expect("a finished recording");
+    assert!(!r.truncated);
+    let state_seqs: Vec<u64> = r.states.iter().map(|s| s.header.seq).collect();
+    let command_seqs: Vec<u64> = r.commands.iter().map(|c| c.header.seq).collect();
+    let status_seqs: Vec<u64> = r.statuses.iter().map(|s| s.header.seq).collect();
+    assert_contiguous("robot_state", &state_seqs);
+    assert_contiguous("command", &command_seqs);
+    assert_contiguous("planner_status", &status_seqs);
+    assert!(r.sequence_events.is_empty(), "{:?}", r.sequence_events);
+    // The task was sent before the recorder attached: its history reaches the recorder.
+    assert_eq!(r.tasks.len(), 1);
+    assert_eq!(r.tasks[0].task_id, stand.task.task_id);
+    assert_eq!(r.tasks[0].target_m, stand.task.target_m);
+    // Every command answers a recorded state (the first may answer one just before).
+    let state_seqs: BTreeSet<u64> = r.states.iter().map(|s| s.header.seq).collect();
+    let unanswered = r
+        .commands
+        .iter()
+        .filter(|c| !state_seqs.contains(&c.answers_state_seq))
+        .count();
+    assert!(
+        unanswered <= 2,
+        "{unanswered} commands answer unrecorded states"
+    );
+    assert!(r.log_time_is_stamp);
+
+    // The recorder's own counts, in the file, equal what is in it.
+    let meta = &r.metadata[recorder::writer::SUMMARY_METADATA];
+    assert_eq!(meta["robot_state.received"], r.states.len().to_string());
+    assert_eq!(meta["robot_state.missing"], "0");
+    assert_eq!(meta["command.received"], r.commands.len().to_string());
+    assert_eq!(
+        meta["planner_status.received"],
+        r.statuses.len().to_string()
+    );
+
+    for (topic, schema) in [
+        ("/robot_state", "tita.RobotState"),
+        ("/command", "tita.WholeBodyCommand"),
+        ("/planner_status", "tita.PlannerStatus"),
+        ("/task", "tita.Task"),
+    ] {
+        let c = &r.channels[topic];
+        assert_eq!(c.schema_name, schema);
+        assert_eq!(c.schema_encoding, "jsonschema");
+        let s: Value = serde_json::from_slice(&c.schema).expect("schema");
+        let desc = s["properties"]["header"]["properties"]["stamp_ns"]["description"]
+            .as_str()
+            .expect("description");
+        assert!(desc.ends_with(", ns."), "{desc}");
+        assert_eq!(c.metadata["domain"], stand.domain);
+        assert_eq!(
+            c.metadata["protocol_version"],
+            shared_types::PROTOCOL_VERSION.to_string()
+        );
+    }
+    assert_eq!(r.framed_links, urdf_links(), "a frame for every URDF link");
+    assert!(r.transform_messages > 0);
+    assert_eq!(
+        r.robot_description.as_deref(),
+        Some(shared_types::model::BUILTIN_URDF)
+    );
+    assert!(r.channels["/markers"].messages > 0);
+
+    let counts = mcap_counts(&out, true);
+    assert_eq!(counts["/robot_state"], r.states.len() as u64);
+    assert_eq!(counts["/command"], r.commands.len() as u64);
+    assert_eq!(counts["/planner_status"], r.statuses.len() as u64);
+    assert_eq!(counts["/task"], 1);
+    assert_eq!(counts["/tf"], r.transform_messages);
+}
+
+/// Starts `tita record` without a duration and waits until a flushed chunk holds states.
+fn start_recorder(stand: &mut Stand, out: &Path, log: &str) -> Proc {
+    let p = Proc::start(
+        &tita(),
+        &[
+            "record",
+            "--domain",
+            &stand.domain,
+            "--out",
+            out.to_str().expect("utf-8 path"),
+        ],
+        stand.dir.join(log),
+    );
+    let t0 = Instant::now();
+    loop {
+        assert!(t0.elapsed() < Duration::from_secs(30), "nothing flushed");
+        stand.tend_for(Duration::from_millis(200));
+        if Recording::recover(out).is_ok_and(|r| r.states.len() > 10) {
+            break;
+        }
+    }
+    p
+}
+
+/// A SIGKILLed recorder leaves a file whose flushed chunks both readers recover; Ctrl-C
+/// (SIGINT) closes the file properly.
+#[test]
+fn killed_recorder_leaves_a_recoverable_file_and_ctrl_c_closes_it() {
+    let mut stand = Stand::start("kill");
+    let killed = stand.dir.join("killed.mcap");
+    let p = start_recorder(&mut stand, &killed, "killed.log");
+    p.signal(libc::SIGKILL);
+    drop(p);
+    let err = Recording::read(&killed).expect_err("a killed recording has no footer");
+    println!("strict read: {err}");
+    let r = Recording::recover(&killed).expect("recover");
+    assert!(r.truncated);
+    assert_contiguous(
+        "robot_state",
+        &r.states.iter().map(|s| s.header.seq).collect::<Vec<_>>(),
+    );
+    let counts = mcap_counts(&killed, false);
+    assert_eq!(counts["/robot_state"], r.states.len() as u64);
+
+    let closed = stand.dir.join("closed.mcap");
+    let mut p = start_recorder(&mut stand, &closed, "closed.log");
+    p.signal(libc::SIGINT);
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = p.0.try_wait().expect("wait") {
+            break s;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(10), "SIGINT ignored");
+        stand.tend();
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    assert!(status.success(), "{status}");
+    let r = Recording::read(&closed).expect("Ctrl-C leaves a finished file");
+    assert!(!r.truncated);
+    assert!(r.sequence_events.is_empty(), "{:?}", r.sequence_events);
+    assert_eq!(
+        mcap_counts(&closed, true)["/robot_state"],
+        r.states.len() as u64
+    );
+}
+
+type Client = WebSocket<MaybeTlsStream<TcpStream>>;
+
+fn connect(port: u16) -> Client {
+    let uri: tungstenite::http::Uri = format!("ws://127.0.0.1:{port}").parse().expect("uri");
+    let req = ClientRequestBuilder::new(uri).with_sub_protocol("foxglove.sdk.v1");
+    let (ws, _) = tungstenite::connect(req).expect("WebSocket connection");
+    if let MaybeTlsStream::Plain(s) = ws.get_ref() {
+        s.set_read_timeout(Some(Duration::from_secs(2)))
+            .expect("timeout");
+    }
+    ws
+}
+
+/// Reads the server's advertisements until every topic in `want` is advertised: topic → id.
+fn advertised(ws: &mut Client, want: &[&str]) -> BTreeMap<String, u64> {
+    let mut channels = BTreeMap::new();
+    let t0 = Instant::now();
+    while !want.iter().all(|t| channels.contains_key(*t)) {
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "advertised only {channels:?}"
+        );
+        let Ok(Message::Text(text)) = ws.read() else {
+            continue;
+        };
+        let v: Value = serde_json::from_str(&text).expect("JSON");
+        if v["op"] == "advertise" {
+            for c in v["channels"].as_array().expect("channels") {
+                let topic = c["topic"].as_str().expect("topic").to_owned();
+                if topic.starts_with("/robot_state") || topic == "/command" {
+                    assert_eq!(c["encoding"], "json");
+                    assert_eq!(c["schemaEncoding"], "jsonschema");
+                }
+                channels.insert(topic, c["id"].as_u64().expect("id"));
+            }
+        }
+    }
+    channels
+}
+
+fn subscribe(ws: &mut Client, channels: &BTreeMap<String, u64>) -> BTreeMap<u32, String> {
+    let mut subs = BTreeMap::new();
+    let list: Vec<Value> = channels
+        .iter()
+        .enumerate()
+        .map(|(i, (topic, id))| {
+            subs.insert(i as u32 + 1, topic.clone());
+            serde_json::json!({"id": i + 1, "channelId": id})
+        })
+        .collect();
+    let msg = serde_json::json!({"op": "subscribe", "subscriptions": list});
+    ws.send(Message::Text(msg.to_string().into()))
+        .expect("subscribe");
+    subs
+}
+
+/// `tita view` advertises every channel to a Foxglove-protocol client and streams them; a viewer
+/// that stops reading makes it lower the rate and say so.
+#[test]
+fn tita_view_serves_the_channels_live() {
+    let mut stand = Stand::start("view");
+    let mut view = Command::new(tita())
+        .args([
+            "view",
+            "--domain",
+            &stand.domain,
+            "--port",
+            "0",
+            "--backlog",
+            "16",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("tita view");
+    let stdout = view.stdout.take().expect("stdout");
+    let line = BufReader::new(stdout)
+        .lines()
+        .next()
+        .expect("a line")
+        .expect("utf-8");
+    println!("{line}");
+    let port: u16 = line
+        .split("ws://127.0.0.1:")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|p| p.parse().ok())
+        .unwrap_or_else(|| panic!("no port in {line:?}"));
+    let (err_tx, err_rx) = mpsc::channel::<String>();
+    let stderr = view.stderr.take().expect("stderr");
+    std::thread::spawn(move || {
+        for l in BufReader::new(stderr).lines().map_while(Result::ok) {
+            let _ = err_tx.send(l);
+        }
+    });
+    let view = Proc(view);
+
+    let topics = [
+        "/robot_state",
+        "/command",
+        "/planner_status",
+        "/task",
+        "/recorder/gap",
+        "/robot_description",
+        "/tf",
+        "/markers",
+    ];
+    let mut ws = connect(port);
+    let channels = advertised(&mut ws, &topics);
+    let subs = subscribe(&mut ws, &channels);
+    let mut seen: BTreeMap<String, u64> = BTreeMap::new();
+    let mut a_state = None;
+    let t0 = Instant::now();
+    let needed = ["/robot_state", "/command", "/tf", "/robot_description"];
+    while !needed.iter().all(|t| seen.contains_key(*t)) {
+        assert!(t0.elapsed() < Duration::from_secs(30), "received {seen:?}");
+        stand.tend();
+        let Ok(Message::Binary(data)) = ws.read() else {
+            continue;
+        };
+        // Message data: opcode 1, subscription id (u32 LE), log time (u64 LE), payload.
+        if data.first() != Some(&1) || data.len() < 13 {
+            continue;
+        }
+        let sub = u32::from_le_bytes(data[1..5].try_into().expect("4 bytes"));
+        let topic = subs.get(&sub).cloned().unwrap_or_default();
+        if topic == "/robot_state" && a_state.is_none() {
+            let s: RobotState = serde_json::from_slice(&data[13..]).expect("a RobotState");
+            let stamp = u64::from_le_bytes(data[5..13].try_into().expect("8 bytes"));
+            assert_eq!(stamp, s.header.stamp_ns, "log time is the header's stamp");
+            a_state = Some(s);
+        }
+        *seen.entry(topic).or_insert(0) += 1;
+    }
+    println!("received {seen:?}");
+    assert!(a_state.expect("a state").header.seq > 0);
+    ws.close(None).ok();
+    ws.flush().ok();
+
+    // A viewer that subscribes to everything and then reads nothing.
+    let mut stalled = connect(port);
+    let channels = advertised(&mut stalled, &topics);
+    subscribe(&mut stalled, &channels);
+    let t0 = Instant::now();
+    let mut said = None;
+    while said.is_none() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(90),
+            "tita view never lowered the rate for a stalled viewer"
+        );
+        stand.tend();
+        while let Ok(l) = err_rx.try_recv() {
+            println!("tita view: {l}");
+            if l.contains("falls behind") {
+                said = Some(l);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    drop(stalled);
+    drop(view);
+}
