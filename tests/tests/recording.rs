@@ -1,7 +1,9 @@
-//! Recording and live view against real services: `planner-svc` and `sim-svc` (real-time pace)
-//! in a private domain, `tita record` / `tita view` attached to them as separate processes.
-//! Recordings are read back with the project's reader and with the `mcap` crate's own reader;
-//! the live view is checked with a WebSocket client speaking the Foxglove protocol.
+//! Recording, replay and live view against real services: `tita run` recording a lockstep run,
+//! `tita replay` feeding it back through the planner node, and `planner-svc` and `sim-svc`
+//! (real-time pace) in a private domain with `tita record` / `tita view` attached to them as
+//! separate processes. Recordings are read back with the project's reader and with the `mcap`
+//! crate's own reader; the live view is checked with a WebSocket client speaking the Foxglove
+//! protocol.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::{BufRead, BufReader};
@@ -18,15 +20,7 @@ use shared_types::msg::{RobotState, Task, TaskKind, TaskMode, WholeBodyCommand};
 use tungstenite::stream::MaybeTlsStream;
 use tungstenite::{ClientRequestBuilder, Message, WebSocket};
 
-fn tita() -> PathBuf {
-    tests::workspace_binary("tools", "tita")
-}
-
-fn scratch(test: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("tita-rec-{}-{test}", std::process::id()));
-    std::fs::create_dir_all(&d).expect("scratch dir");
-    d
-}
+use tests::{scratch, tita, tita_run};
 
 /// A child process, killed and reaped on drop.
 struct Proc(Child);
@@ -516,4 +510,165 @@ fn tita_view_serves_the_channels_live() {
     }
     drop(stalled);
     drop(view);
+}
+
+/// A lockstep run's `run.mcap`, read back: every state the simulator published and every
+/// command and status the planner published, none missing, the same cycles as `run.csv`.
+#[test]
+fn lockstep_run_is_recorded_cycle_for_cycle() {
+    let v = tita_run("rec-lockstep", &["reach", "--duration", "2"]);
+    let cycles = v["cycles"].as_u64().expect("cycles");
+    let file = v["artifacts"]["recording"]["file"]
+        .as_str()
+        .expect("a recording")
+        .to_owned();
+    let r = Recording::read(Path::new(&file)).expect("a finished recording");
+    assert!(r.sequence_events.is_empty(), "{:?}", r.sequence_events);
+    // The simulator numbers its states from 1: all of them are in the file, in order.
+    let state_seqs: Vec<u64> = r.states.iter().map(|s| s.header.seq).collect();
+    assert_contiguous("robot_state", &state_seqs);
+    assert_eq!(state_seqs[0], 1);
+    // Lockstep: the planner answered every state but those published while it was stopped.
+    let commands = r.commands.len() as u64;
+    assert_eq!(r.statuses.len() as u64, commands);
+    assert_contiguous(
+        "command",
+        &r.commands.iter().map(|c| c.header.seq).collect::<Vec<_>>(),
+    );
+    let last = r.statuses.last().expect("a status");
+    assert_eq!(
+        last.solved_cycles + last.relaxed_cycles + last.failed_cycles,
+        commands,
+        "the planner's own cycle count"
+    );
+    assert!(
+        commands >= cycles && r.states.len() as u64 >= cycles,
+        "{commands} commands, {} states for {cycles} cycles",
+        r.states.len()
+    );
+    // The run's cycles are the recording's first states, answered in order.
+    for (k, c) in r.commands.iter().take(cycles as usize).enumerate() {
+        assert_eq!(c.answers_state_seq, k as u64 + 1);
+    }
+    let csv = std::fs::read_to_string(v["artifacts"]["csv"].as_str().expect("csv")).expect("csv");
+    assert_eq!(csv.lines().count() as u64, cycles + 1);
+    for (line, s) in csv.lines().skip(1).zip(&r.states) {
+        let t: f64 = line
+            .split(',')
+            .next()
+            .expect("time")
+            .parse()
+            .expect("number");
+        assert_eq!(format!("{t:.4}"), format!("{:.4}", s.time_s));
+    }
+    // The counts the recording reports in result.json are what the file holds.
+    let messages = &v["artifacts"]["recording"]["messages"];
+    assert_eq!(messages["robot_state"], r.states.len() as u64);
+    assert_eq!(messages["command"], commands);
+    assert_eq!(
+        r.tasks.len() as u64,
+        messages["task"].as_u64().expect("tasks")
+    );
+    assert!(!r.tasks.is_empty() && r.tasks.iter().all(|t| t.task_id == 1));
+    assert!(r.log_time_is_stamp);
+    assert_eq!(r.framed_links, urdf_links());
+    let counts = mcap_counts(Path::new(&file), true);
+    assert_eq!(counts["/robot_state"], r.states.len() as u64);
+
+    // `tita plot` draws the run's figure from it.
+    let png = Path::new(&file).with_extension("replot.png");
+    let out = Command::new(tita())
+        .arg("plot")
+        .arg(&file)
+        .arg("--out")
+        .arg(&png)
+        .output()
+        .expect("tita plot");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(&std::fs::read(&png).expect("png")[1..4], b"PNG");
+}
+
+/// Runs `tita replay` and returns its report.
+fn tita_replay(file: &str, extra: &[&str], json: &Path) -> (bool, Value) {
+    let out = Command::new(tita())
+        .args(extra)
+        .arg("replay")
+        .arg(file)
+        .arg("--json")
+        .arg(json)
+        .output()
+        .expect("tita replay");
+    println!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value =
+        serde_json::from_str(&std::fs::read_to_string(json).expect("replay JSON")).expect("JSON");
+    (out.status.success(), v)
+}
+
+/// Records a lockstep run toward `target` and replays it with the recorded configuration:
+/// every command bit-identical.
+fn replay_is_bit_identical(test: &str, target: &str) -> (String, Value) {
+    let v = tita_run(test, &["reach", "--target", target, "--duration", "3"]);
+    let file = v["artifacts"]["recording"]["file"]
+        .as_str()
+        .expect("a recording")
+        .to_owned();
+    let commands = v["artifacts"]["recording"]["messages"]["command"]
+        .as_u64()
+        .expect("commands");
+    let json = scratch(test).join("replay.json");
+    let (ok, r) = tita_replay(&file, &[], &json);
+    assert!(ok, "tita replay failed");
+    assert_eq!(r["identical"], true, "{r:#}");
+    assert_eq!(r["compared"].as_u64(), Some(commands));
+    assert!(r["first_divergence"].is_null());
+    assert!(r["cycles_per_s"].as_f64().expect("speed") > 0.0);
+    (file, v)
+}
+
+/// The paper's reach, replayed: bit-identical; with an overlay that changes the EE gain the
+/// replay names the first divergent cycle and field and writes the replayed commands and a
+/// figure of recorded vs replayed.
+#[test]
+fn replay_of_a_recorded_reach_is_bit_identical() {
+    let (file, _) = replay_is_bit_identical("replay-reach", "2.0,0.0,0.8");
+    let dir = scratch("replay-reach-overlay");
+    let overlay = dir.join("overlay.toml");
+    std::fs::write(&overlay, "[planner]\nee_kp = 300.0\n").expect("overlay");
+    let json = dir.join("replay.json");
+    let (ok, r) = tita_replay(
+        &file,
+        &["--config", overlay.to_str().expect("utf-8")],
+        &json,
+    );
+    assert!(ok, "a replay with an overlay reports, it does not fail");
+    assert_eq!(r["identical"], false, "{r:#}");
+    let d = &r["first_divergence"];
+    assert!(
+        d["cycle"].as_u64().is_some() && d["field"].as_str().is_some(),
+        "{r:#}"
+    );
+    let replayed = Recording::read(Path::new(r["replay_mcap"].as_str().expect("replay.mcap")))
+        .expect("the replay's MCAP");
+    assert_eq!(
+        replayed.channels["/replay/command"].messages,
+        r["compared"].as_u64().expect("compared")
+    );
+    let png = std::fs::read(r["plot"].as_str().expect("plot")).expect("png");
+    assert_eq!(&png[1..4], b"PNG");
+}
+
+/// A target above the robot's reach (the planner drives to the closest reachable point),
+/// replayed: bit-identical.
+#[test]
+fn replay_of_a_recorded_unreachable_target_is_bit_identical() {
+    let (_, v) = replay_is_bit_identical("replay-unreachable", "1.0,0.0,1.6");
+    assert_eq!(v["planner"]["target_unreachable"], true, "{v:#}");
 }

@@ -6,8 +6,12 @@
 //! * [`kin`]: query the planner's kinematics.
 //! * [`jitter`]: timing of the planner cycle against its deadline.
 //! * [`can`]: encode and decode the PiPER arm's CAN frames.
+//! * [`record`]: record a running domain as MCAP (`tita record`), serve it live to Foxglove
+//!   (`tita view`), replay a recording through the planner (`tita replay`), plot it
+//!   (`tita plot`).
 
 pub mod can;
 pub mod jitter;
 pub mod kin;
+pub mod record;
 pub mod run;

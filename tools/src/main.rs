@@ -4,8 +4,11 @@
 //! * `tita run`: launch both services, run a scenario, report it.
 //! * `tita jitter`: timing of the planner cycle against its deadline.
 //! * `tita can`: encode and decode the PiPER arm's CAN frames (candump logs).
+//! * `tita record` / `tita view`: record a running domain as MCAP / serve it live to Foxglove.
+//! * `tita replay`: feed a recording through the planner node and compare its commands.
+//! * `tita plot`: the run figure from a recording.
 
-use tools::{can, jitter, kin, run};
+use tools::{can, jitter, kin, record, run};
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -32,6 +35,14 @@ enum Command {
     Jitter(jitter::JitterArgs),
     /// Encode and decode the PiPER arm's CAN frames (candump log format).
     Can(can::CanArgs),
+    /// Record the services of a running domain as MCAP (Ctrl-C closes the file).
+    Record(record::RecordArgs),
+    /// Serve the services of a running domain live to Foxglove (WebSocket).
+    View(record::ViewArgs),
+    /// Replay a recording through the planner node and compare the commands it produces.
+    Replay(record::ReplayArgs),
+    /// Draw the run figure (as run.png) from a recording.
+    Plot(record::PlotArgs),
 }
 
 fn main() -> ExitCode {
@@ -41,6 +52,10 @@ fn main() -> ExitCode {
         Command::Kin(args) => kin::run(args, cli.config.as_deref()),
         Command::Jitter(args) => jitter::run(args, cli.config.as_deref()),
         Command::Can(args) => can::run(args),
+        Command::Record(args) => record::record(args, cli.config.as_deref()),
+        Command::View(args) => record::view(args, cli.config.as_deref()),
+        Command::Replay(args) => record::replay(args, cli.config.as_deref()),
+        Command::Plot(args) => record::plot(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

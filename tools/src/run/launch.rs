@@ -42,12 +42,14 @@ pub fn service_args(domain: &str, config: Option<&Path>) -> Vec<String> {
 /// Hands `task` to the planner before the robot side starts: sends it until the planner's task
 /// inbox has received it (a subscriber counted it). With `task.start_state_seq = 1` the task
 /// then takes effect at the robot side's first state, so a lockstep run is reproducible.
+/// `sent` gets every copy sent, with its header (a recording holds them all).
 pub fn deliver_task(
     tasks: &mut Outbox<Task>,
     task: &Task,
     planner: &mut Service,
     stop: &AtomicBool,
     timeout: Duration,
+    mut sent: impl FnMut(Task),
 ) -> Result<()> {
     let t0 = Instant::now();
     loop {
@@ -60,7 +62,8 @@ pub fn deliver_task(
         if stop.load(Ordering::Relaxed) {
             bail!("interrupted during start-up");
         }
-        tasks.send(task)?;
+        let header = tasks.send(task)?;
+        sent(Task { header, ..*task });
         if tasks.stats().last_recipients > 0 {
             return Ok(());
         }

@@ -77,6 +77,19 @@ pub struct RunEnd {
     pub service_failures: Vec<String>,
     /// The QP dump, when one was asked for.
     pub qp_dump: Option<QpDumpSummary>,
+    /// The MCAP recording, unless `--no-record`.
+    pub recording: Option<RecordingArtifact>,
+}
+
+/// What the run's MCAP recording holds.
+#[derive(Debug, Clone, Serialize, PartialEq, Eq, Default)]
+pub struct RecordingArtifact {
+    pub file: String,
+    pub bytes: u64,
+    /// Messages recorded per service (`robot_state`, `command`, `planner_status`, `task`).
+    pub messages: std::collections::BTreeMap<String, u64>,
+    /// Sequence numbers missing in the recording (each gap is a `/recorder/gap` event).
+    pub missing: u64,
 }
 
 /// What the QP dump (`tita run --dump-qp`) holds.
@@ -111,6 +124,8 @@ pub struct Artifacts {
     pub csv: String,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub qp_dump: Option<QpDumpSummary>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording: Option<RecordingArtifact>,
 }
 
 /// The result JSON of `tita run`.
@@ -435,6 +450,7 @@ impl RunStats {
                 plot: ctx.plot_path.clone(),
                 csv: ctx.csv_path.clone(),
                 qp_dump: end.qp_dump.clone(),
+                recording: end.recording.clone(),
             },
         };
         summary.problems = problems(&summary, ctx.silence_limit_ms, &ctx.verdict);

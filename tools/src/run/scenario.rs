@@ -23,9 +23,12 @@ use shared_types::msg::{
 use super::launch::{deliver_task, service_args, sibling_binary, Service};
 use super::plot::write_plot;
 use super::report::{
-    PlannerCounters, QpDumpSummary, RobotSummary, RunContext, RunEnd, RunStats, RunSummary,
+    PlannerCounters, QpDumpSummary, RecordingArtifact, RobotSummary, RunContext, RunEnd, RunStats,
+    RunSummary,
 };
 use super::trace::{CycleRecord, Decimated, TraceWriter};
+use crate::record::{view_options, ViewThread, WriterThread};
+use recorder::{RecordOptions, Sample};
 
 /// What to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -88,6 +91,19 @@ pub struct RunArgs {
     #[arg(long, value_name = "N", default_value_t = 1, requires = "dump_qp",
           value_parser = clap::value_parser!(u64).range(1..))]
     dump_qp_every: u64,
+    /// Record every task, state, command and status as MCAP here (default: `run.mcap` in the
+    /// run's folder); `tita replay` and `tita plot` read it, Foxglove opens it.
+    #[arg(long, value_name = "FILE.mcap", conflicts_with = "no_record")]
+    record: Option<PathBuf>,
+    /// Do not record the run as MCAP.
+    #[arg(long)]
+    no_record: bool,
+    /// Serve the run live to Foxglove over WebSocket (`ws://127.0.0.1:PORT`) while it runs.
+    #[arg(long)]
+    live: bool,
+    /// Port of `--live` (0: any free port).
+    #[arg(long, default_value_t = 8765, requires = "live")]
+    live_port: u16,
 }
 
 fn parse_target(text: &str) -> Result<[f64; 3]> {
@@ -110,10 +126,10 @@ fn parse_target(text: &str) -> Result<[f64; 3]> {
 }
 
 /// Index into a `RobotState` joint array and that joint's range.
-type IndexedRanges = Vec<(usize, JointRange)>;
+pub(crate) type IndexedRanges = Vec<(usize, JointRange)>;
 
 /// Joint ranges of the legs (revolute joints only) and the arm, from the URDF.
-fn joint_ranges(urdf: &str) -> Result<(IndexedRanges, IndexedRanges)> {
+pub(crate) fn joint_ranges(urdf: &str) -> Result<(IndexedRanges, IndexedRanges)> {
     let robot = urdf_rs::read_from_string(urdf).map_err(|e| anyhow::anyhow!("URDF: {e}"))?;
     let find = |names: &[&str]| -> Vec<(usize, JointRange)> {
         names
@@ -152,7 +168,7 @@ const MAX_DURATION_S: f64 = 86_400.0;
 /// unanswered this long is recorded as unanswered.
 const PENDING_STATES: usize = 4096;
 /// Points kept for the plot (between half and all of them whatever the duration).
-const PLOT_POINTS: usize = 16_384;
+pub(crate) const PLOT_POINTS: usize = 16_384;
 
 /// How far past a joint range the simulated joint may go before it counts as a violation, rad
 /// (joint-limit contacts in the simulator are stiff but not rigid).
@@ -261,6 +277,41 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         ..Task::default()
     };
 
+    // The recording and the live view get every sample on their own threads: the run's
+    // draining never waits for them.
+    let record_path =
+        (!args.no_record).then(|| args.record.clone().unwrap_or_else(|| dir.join("run.mcap")));
+    let recording = match &record_path {
+        Some(p) => {
+            let mut opts = RecordOptions::new(&domain_name, &urdf);
+            opts.config = crate::record::config_overlay(config)?;
+            Some(
+                WriterThread::start(p, &opts)
+                    .with_context(|| format!("--record {}", p.display()))?,
+            )
+        }
+        None => None,
+    };
+    let live = if args.live {
+        Some(ViewThread::start(&view_options(
+            &domain_name,
+            &urdf,
+            "127.0.0.1",
+            args.live_port,
+            1024,
+        ))?)
+    } else {
+        None
+    };
+    let forward = |s: Sample| {
+        if let Some(r) = &recording {
+            r.send(s);
+        }
+        if let Some(l) = &live {
+            l.send(s);
+        }
+    };
+
     // The planner first, the task handed over, then the robot side.
     let common = service_args(&domain_name, config);
     let mut planner_args = common.clone();
@@ -276,7 +327,15 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         &planner_args,
         &dir.join("planner-svc.log"),
     )?;
-    deliver_task(&mut tasks, &task, &mut planner, &stop, STARTUP_TIMEOUT)?;
+    // Every copy sent (until the planner took one) is recorded, as sent.
+    deliver_task(
+        &mut tasks,
+        &task,
+        &mut planner,
+        &stop,
+        STARTUP_TIMEOUT,
+        |t| forward(Sample::Task(t)),
+    )?;
     let mut sim_args = common.clone();
     sim_args.push("--pace".into());
     sim_args.push(format!("{:?}", args.pace).to_lowercase());
@@ -364,10 +423,14 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         // so they are in the buffers drained next (nothing is joined against what has not
         // arrived yet).
         new_statuses.clear();
-        statuses.drain(|s| new_statuses.push(s))?;
+        statuses.drain(|s| {
+            forward(Sample::Status(s));
+            new_statuses.push(s);
+        })?;
         let mut got = 0;
         let mut overflowed: Option<RobotState> = None;
         got += states.drain(|s| {
+            forward(Sample::State(s));
             last_state = Some(s);
             if pending.len() == pending.capacity() {
                 overflowed = pending.pop_front();
@@ -379,6 +442,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
             sink.add(&unanswered(&s))?;
         }
         commands.drain(|c| {
+            forward(Sample::Command(c));
             if planned_speed.len() == planned_speed.capacity() {
                 planned_speed.pop_front();
             }
@@ -426,6 +490,34 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     }
     let planner_exit = planner.stop(Duration::from_secs(3))?;
     let sim_exit = sim.stop(Duration::from_secs(3))?;
+    // What the services published before they stopped goes into the recording too.
+    statuses.drain(|s| forward(Sample::Status(s)))?;
+    states.drain(|s| forward(Sample::State(s)))?;
+    commands.drain(|c| forward(Sample::Command(c)))?;
+    if let Some(l) = live {
+        let dropped = l.dropped();
+        l.finish()?;
+        if dropped > 0 {
+            eprintln!(
+                "tita run --live: {dropped} samples were dropped for the viewer (it fell behind)"
+            );
+        }
+    }
+    let recording = recording
+        .map(|r| -> Result<RecordingArtifact> {
+            let s = r.finish()?;
+            Ok(RecordingArtifact {
+                file: s.path.display().to_string(),
+                bytes: s.bytes,
+                messages: s
+                    .services
+                    .iter()
+                    .map(|(k, c)| (k.clone(), c.received))
+                    .collect(),
+                missing: s.services.values().map(|c| c.missing).sum(),
+            })
+        })
+        .transpose()?;
     if interrupted {
         let show = |e: Option<std::process::ExitStatus>| {
             e.map_or("already gone".to_owned(), |s| s.to_string())
@@ -473,6 +565,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         planner: planner_counters,
         service_failures,
         qp_dump,
+        recording,
     })?;
     let text = serde_json::to_string_pretty(&summary)?;
     std::fs::write(dir.join("result.json"), &text)?;
@@ -526,7 +619,7 @@ impl Sink {
 }
 
 /// The record of one state and, when the planner answered it, of that answer.
-fn record(
+pub(crate) fn record(
     state: &RobotState,
     status: Option<&PlannerStatus>,
     forward_speed_planned_mps: f64,
@@ -626,6 +719,19 @@ fn print_summary(s: &RunSummary, dir: &Path) {
         r.states_unanswered,
         s.planner_silence_max_ms
     );
+    if let Some(r) = &s.artifacts.recording {
+        let count = |k: &str| r.messages.get(k).copied().unwrap_or(0);
+        println!(
+            "  recording: {} ({:.1} MB): {} states, {} commands, {} statuses, {} tasks; {} missing",
+            r.file,
+            r.bytes as f64 / 1e6,
+            count("robot_state"),
+            count("command"),
+            count("planner_status"),
+            count("task"),
+            r.missing
+        );
+    }
     if let Some(d) = &s.artifacts.qp_dump {
         println!(
             "  QP dump: {} cycles ({} problems, every {} cycles) in {}",
