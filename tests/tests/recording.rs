@@ -672,3 +672,63 @@ fn replay_of_a_recorded_unreachable_target_is_bit_identical() {
     let (_, v) = replay_is_bit_identical("replay-unreachable", "1.0,0.0,1.6");
     assert_eq!(v["planner"]["target_unreachable"], true, "{v:#}");
 }
+
+/// `tita run --live` serves the run's channels while it runs: a WebSocket client sees them
+/// advertised and receives states; the run's own recording is complete.
+#[test]
+fn tita_run_live_serves_the_run() {
+    let dir = scratch("run-live");
+    let domain = format!("e2e{}-run-live", std::process::id());
+    let mut run = Command::new(tita())
+        .args(["run", "stand", "--pace", "realtime", "--duration", "6"])
+        .args(["--live", "--live-port", "0", "--domain", &domain, "--out"])
+        .arg(&dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("tita run --live");
+    let stdout = run.stdout.take().expect("stdout");
+    let mut lines = BufReader::new(stdout).lines();
+    let line = lines.next().expect("a line").expect("utf-8");
+    println!("{line}");
+    let port: u16 = line
+        .split("ws://127.0.0.1:")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|p| p.parse().ok())
+        .unwrap_or_else(|| panic!("no port in {line:?}"));
+    // The rest of the output, read to the end so that the run never blocks on a full pipe.
+    let rest = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
+    let run = Proc(run);
+    let mut ws = connect(port);
+    let channels = advertised(&mut ws, &["/robot_state", "/command", "/tf", "/markers"]);
+    let subs = subscribe(&mut ws, &channels);
+    let t0 = Instant::now();
+    let mut states = 0;
+    while states < 10 {
+        assert!(t0.elapsed() < Duration::from_secs(20), "no live state");
+        let Ok(Message::Binary(data)) = ws.read() else {
+            continue;
+        };
+        if data.first() == Some(&1) && data.len() > 13 {
+            let sub = u32::from_le_bytes(data[1..5].try_into().expect("4 bytes"));
+            if subs.get(&sub).map(String::as_str) == Some("/robot_state") {
+                let _: RobotState = serde_json::from_slice(&data[13..]).expect("a RobotState");
+                states += 1;
+            }
+        }
+    }
+    ws.close(None).ok();
+    drop(ws);
+    let mut run = run;
+    let status = run.0.wait().expect("wait");
+    let out = rest.join().expect("stdout reader").join("\n");
+    println!("{out}");
+    assert!(status.success(), "{status}");
+    let r = Recording::read(&dir.join("run.mcap")).expect("the run's recording");
+    assert!(r.sequence_events.is_empty(), "{:?}", r.sequence_events);
+    assert_contiguous(
+        "robot_state",
+        &r.states.iter().map(|s| s.header.seq).collect::<Vec<_>>(),
+    );
+}
