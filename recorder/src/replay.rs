@@ -63,6 +63,10 @@ pub struct ReplayReport {
     pub tasks: u64,
     /// Silences of the robot side found in the stamps.
     pub silences: u64,
+    /// The recording starts after the planner's first cycle (a recorder attached to running
+    /// services): the planner's state before it is not in the file, so the first commands
+    /// differ by construction.
+    pub starts_mid_run: bool,
     /// Commands that differ.
     pub divergent_cycles: u64,
     /// The first difference.
@@ -188,6 +192,12 @@ pub fn replay(
         states_not_planned: 0,
         tasks: 0,
         silences: 0,
+        starts_mid_run: rec
+            .statuses
+            .iter()
+            .map(|s| s.solved_cycles + s.relaxed_cycles + s.failed_cycles)
+            .min()
+            .is_some_and(|cycles| cycles > 1),
         divergent_cycles: 0,
         first_divergence: None,
     };

@@ -281,6 +281,19 @@ fn tita_record_attached_to_a_running_stand() {
     assert_eq!(counts["/planner_status"], r.statuses.len() as u64);
     assert_eq!(counts["/task"], 1);
     assert_eq!(counts["/tf"], r.transform_messages);
+
+    // Attached to a planner that was already running: the replay says why it cannot be exact.
+    let (ok, v) = tita_replay(
+        out.to_str().expect("utf-8"),
+        &[],
+        &stand.dir.join("replay.json"),
+    );
+    assert_eq!(v["starts_mid_run"], true, "{v:#}");
+    assert_eq!(
+        ok,
+        v["identical"] == true,
+        "the exit status says whether it is identical"
+    );
 }
 
 /// Starts `tita record` without a duration and waits until a flushed chunk holds states.
@@ -629,6 +642,7 @@ fn replay_is_bit_identical(test: &str, target: &str) -> (String, Value) {
     assert_eq!(r["identical"], true, "{r:#}");
     assert_eq!(r["compared"].as_u64(), Some(commands));
     assert!(r["first_divergence"].is_null());
+    assert_eq!(r["starts_mid_run"], false);
     assert!(r["cycles_per_s"].as_f64().expect("speed") > 0.0);
     (file, v)
 }
@@ -725,10 +739,17 @@ fn tita_run_live_serves_the_run() {
     let out = rest.join().expect("stdout reader").join("\n");
     println!("{out}");
     assert!(status.success(), "{status}");
-    let r = Recording::read(&dir.join("run.mcap")).expect("the run's recording");
+    let file = dir.join("run.mcap");
+    let r = Recording::read(&file).expect("the run's recording");
     assert!(r.sequence_events.is_empty(), "{:?}", r.sequence_events);
     assert_contiguous(
         "robot_state",
         &r.states.iter().map(|s| s.header.seq).collect::<Vec<_>>(),
     );
+    // A real-time run replays bit-identically too: the states the planner never took
+    // (overtaken by a newer one) have no recorded answer and are skipped.
+    let (ok, v) = tita_replay(file.to_str().expect("utf-8"), &[], &dir.join("replay.json"));
+    assert!(ok && v["identical"] == true, "{v:#}");
+    assert_eq!(v["starts_mid_run"], false);
+    assert_eq!(v["compared"].as_u64(), Some(r.commands.len() as u64));
 }

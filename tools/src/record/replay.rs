@@ -159,6 +159,13 @@ fn print_summary(s: &ReplaySummary) {
         r.silences
     );
     println!("  identical: {}", r.identical);
+    if r.starts_mid_run && !r.identical {
+        println!(
+            "  note: the recording starts while the planner was already running (its first \
+             status counts more than one cycle): the planner's state before the first recorded \
+             cycle is not in the file, so its commands cannot be reproduced exactly"
+        );
+    }
     if let Some(d) = &r.first_divergence {
         println!(
             "  {} of {} commands differ; first at cycle {} (state {}, t = {:.3} s): {} recorded \
