@@ -76,7 +76,7 @@ struct Cli {
     /// The arm's frames over UDP in cannelloni's format instead of SocketCAN: bind LOCAL, talk to
     /// PEER (an emulated arm, or a CAN-to-UDP gateway such as cannelloni on a machine wired to
     /// the bus).
-    #[arg(long, value_name = "LOCAL,PEER", value_parser = udp_pair)]
+    #[arg(long, value_name = "LOCAL,PEER", value_parser = robot_side::cli::udp_pair)]
     can_udp: Option<(SocketAddr, SocketAddr)>,
     /// ROS 2 domain id of the base (ROS_DOMAIN_ID on the robot; default: bridge.base.domain_id).
     #[arg(long, value_name = "ID")]
@@ -94,7 +94,7 @@ struct Cli {
     #[arg(long)]
     disable_on_exit: bool,
     /// Stop after this many seconds of operation (default: run until SIGINT / SIGTERM).
-    #[arg(long, value_name = "S", value_parser = positive_seconds)]
+    #[arg(long, value_name = "S", value_parser = robot_side::cli::positive_seconds)]
     duration: Option<f64>,
     /// Print, on exit, the per-period compute time (p50 / p99 / max), the latencies from a
     /// command's stamp to its CAN frames and to its LocomotionCmd on DDS, and the CAN and DDS
@@ -107,40 +107,8 @@ struct Cli {
     stats_json: Option<PathBuf>,
 }
 
-fn positive_seconds(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        _ => Err(format!("expected a positive number of seconds, got {s:?}")),
-    }
-}
-
-fn udp_pair(s: &str) -> Result<(SocketAddr, SocketAddr), String> {
-    let (a, b) = s.split_once(',').ok_or_else(|| {
-        format!("expected LOCAL,PEER (e.g. 127.0.0.1:20000,127.0.0.1:20001), got {s:?}")
-    })?;
-    let parse = |x: &str| {
-        x.trim()
-            .parse::<SocketAddr>()
-            .map_err(|e| format!("{x:?} is not an address:port ({e})"))
-    };
-    Ok((parse(a)?, parse(b)?))
-}
-
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,rustdds=error")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
-    match run(Cli::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("robot-bridge: error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    robot_side::cli::main("robot-bridge", "info,rustdds=error", || run(Cli::parse()))
 }
 
 /// The configuration with the command line's overrides, validated.

@@ -55,24 +55,7 @@ fn bridge_binary_end_to_end_in_a_private_network_namespace() {
         1,
         "only lo in the namespace: {links}"
     );
-    let out = Command::new("ip")
-        .args(["netns", "exec", ns.name()])
-        .arg(std::env::current_exe().expect("test binary"))
-        .args([
-            "bridge_binary_inside_the_namespace",
-            "--exact",
-            "--ignored",
-            "--nocapture",
-            "--test-threads=1",
-        ])
-        .env(INNER_ENV, &dir)
-        .output()
-        .expect("ip netns exec runs the test binary");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    println!("{stdout}");
-    eprintln!("{}", String::from_utf8_lossy(&out.stderr));
-    assert!(out.status.success(), "the run inside the namespace failed");
-    assert!(stdout.contains("1 passed"), "the inner test did not run");
+    ns.run_ignored_test("bridge_binary_inside_the_namespace", (INNER_ENV, &dir));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

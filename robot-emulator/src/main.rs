@@ -43,7 +43,7 @@ struct Cli {
     config: Option<PathBuf>,
     /// The arm's frames over UDP in cannelloni's format: bind LOCAL, talk to PEER (the bridge's
     /// `--can-udp`, mirrored).
-    #[arg(long, value_name = "LOCAL,PEER", value_parser = udp_pair)]
+    #[arg(long, value_name = "LOCAL,PEER", value_parser = robot_side::cli::udp_pair)]
     can_udp: (SocketAddr, SocketAddr),
     /// ROS 2 domain id (default: bridge.base.domain_id).
     #[arg(long, value_name = "ID")]
@@ -55,7 +55,7 @@ struct Cli {
     #[arg(long)]
     loopback_only: bool,
     /// Stop after this much time, s (default: until SIGINT / SIGTERM).
-    #[arg(long, value_name = "S", value_parser = positive_seconds)]
+    #[arg(long, value_name = "S", value_parser = robot_side::cli::positive_seconds)]
     duration: Option<f64>,
     /// Inject a fault at a time on the robot's clock: KIND@SECONDS with KIND one of
     /// arm-over-limit[:J1..J6], arm-feedback-silence, joint-states-silence, imu-silence,
@@ -68,40 +68,8 @@ struct Cli {
     report: Option<PathBuf>,
 }
 
-fn positive_seconds(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        _ => Err(format!("expected a positive number of seconds, got {s:?}")),
-    }
-}
-
-fn udp_pair(s: &str) -> Result<(SocketAddr, SocketAddr), String> {
-    let (a, b) = s.split_once(',').ok_or_else(|| {
-        format!("expected LOCAL,PEER (e.g. 127.0.0.1:20001,127.0.0.1:20000), got {s:?}")
-    })?;
-    let parse = |x: &str| {
-        x.trim()
-            .parse::<SocketAddr>()
-            .map_err(|e| format!("{x:?} is not an address:port ({e})"))
-    };
-    Ok((parse(a)?, parse(b)?))
-}
-
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,rustdds=error")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
-    match run(Cli::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("robot-emulator: error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    robot_side::cli::main("robot-emulator", "info,rustdds=error", || run(Cli::parse()))
 }
 
 /// What the emulator reports on exit.

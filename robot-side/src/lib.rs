@@ -15,6 +15,7 @@
 //!   real-time deadlines, and detects a silent planner.
 #![forbid(unsafe_code)]
 
+pub mod cli;
 pub mod driver;
 pub mod ipc;
 pub mod service;

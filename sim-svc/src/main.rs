@@ -46,32 +46,12 @@ struct Cli {
           value_parser = clap::value_parser!(u64).range(1..=3_600_000))]
     command_timeout_ms: u64,
     /// Stop after this much simulated time, s (default: run until stopped).
-    #[arg(long, value_parser = positive_seconds)]
+    #[arg(long, value_parser = robot_side::cli::positive_seconds)]
     duration: Option<f64>,
 }
 
-fn positive_seconds(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        _ => Err(format!("expected a positive number of seconds, got {s:?}")),
-    }
-}
-
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
-    match run(Cli::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("sim-svc: error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    robot_side::cli::main("sim-svc", "info", || run(Cli::parse()))
 }
 
 fn run(cli: Cli) -> Result<()> {

@@ -243,6 +243,30 @@ impl NetNs {
     pub fn name(&self) -> &str {
         &self.0
     }
+
+    /// Runs `test`, an `#[ignore]`d test of the calling test binary, inside the namespace
+    /// with the environment variable `env` set; panics unless it ran and passed. Its output
+    /// is printed.
+    pub fn run_ignored_test(&self, test: &str, env: (&str, &Path)) {
+        let out = Command::new("ip")
+            .args(["netns", "exec", self.name()])
+            .arg(std::env::current_exe().expect("test binary"))
+            .args([
+                test,
+                "--exact",
+                "--ignored",
+                "--nocapture",
+                "--test-threads=1",
+            ])
+            .env(env.0, env.1)
+            .output()
+            .expect("ip netns exec runs the test binary");
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        println!("{stdout}");
+        eprintln!("{}", String::from_utf8_lossy(&out.stderr));
+        assert!(out.status.success(), "{test} failed inside the namespace");
+        assert!(stdout.contains("1 passed"), "{test} did not run");
+    }
 }
 
 impl Drop for NetNs {

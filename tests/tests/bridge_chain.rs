@@ -105,13 +105,16 @@ fn moved_after(v: &Value, from_s: f64) -> f64 {
     (x[last] - x[i]).hypot(y[last] - y[i])
 }
 
-#[test]
-fn an_arm_over_its_limit_stops_the_base_and_fails_the_run() {
+/// A 5 s reach through the bridge with the fault `inject` (at 2.5 s on the robot's clock):
+/// the run must fail naming `problem`, with more than a second of cycles flagged `cycles_key`;
+/// by the robot's own account (the emulator's ground truth) the base was sent zero twist and
+/// stopped, and did not fall. Returns the result and the first fault's time in the run.
+fn faulted_run(name: &str, inject: &str, problem: &str, cycles_key: &str) -> (Value, f64) {
     let _one = serial();
-    let ns = NetNs::create("chain-arm");
+    let ns = NetNs::create(name);
     let run = tita_run_in(
         Some(&ns),
-        "chain-arm",
+        name,
         &[
             "reach",
             "--robot",
@@ -119,59 +122,49 @@ fn an_arm_over_its_limit_stops_the_base_and_fails_the_run() {
             "--duration",
             "5",
             "--inject",
-            "arm-over-limit:J2@2.5",
+            inject,
         ],
     );
-    let v = &run.result;
+    let v = run.result;
     assert!(!run.success, "a faulted run must fail:\n{}", run.stdout);
     assert_eq!(v["verdict"], "fail");
     let problems = v["problems"].to_string();
-    assert!(problems.contains("arm fault"), "{problems}");
-    let t = first_fault_s(v, 2.5);
-    assert!(num(v, &["faults", "arm_fault_cycles"]) > 1000.0);
-    // Driving at about 0.5 m/s when the fault came; then the base got zero twist and the arm
-    // froze: the EE stands still (a second on, it has not moved more than 2 cm).
-    let moved = moved_after(v, t + 1.0);
-    assert!(moved < 0.02, "the EE moved {moved} m after the fault");
-    let e = emulator_report(v);
+    assert!(problems.contains(problem), "{problems}");
+    // A stream is stale once older than its limit (0.1 s), after the injection.
+    let t = first_fault_s(&v, 2.5 + 0.1);
+    assert!(num(&v, &["faults", cycles_key]) > 1000.0, "{}", v["faults"]);
+    let e = emulator_report(&v);
     let cmd = &e["last_locomotion_cmd"];
     assert_eq!(cmd[0].as_f64(), Some(0.0), "{e}");
     assert_eq!(cmd[1].as_f64(), Some(0.0), "{e}");
     let speed = num(e, &["final_forward_speed_mps"]);
     assert!(speed.abs() < 0.02, "the robot still rolls at {speed} m/s");
     assert!(e["fell_at_s"].is_null());
+    (v, t)
+}
+
+#[test]
+fn an_arm_over_its_limit_stops_the_base_and_fails_the_run() {
+    let (v, t) = faulted_run(
+        "chain-arm",
+        "arm-over-limit:J2@2.5",
+        "arm fault",
+        "arm_fault_cycles",
+    );
+    // Driving at about 0.5 m/s when the fault came; then the base got zero twist and the arm
+    // froze: the EE stands still (a second on, it has not moved more than 2 cm).
+    let moved = moved_after(&v, t + 1.0);
+    assert!(moved < 0.02, "the EE moved {moved} m after the fault");
 }
 
 #[test]
 fn stale_odometry_stops_the_base_with_zero_twist() {
-    let _one = serial();
-    let ns = NetNs::create("chain-odom");
-    let run = tita_run_in(
-        Some(&ns),
+    faulted_run(
         "chain-odom",
-        &[
-            "reach",
-            "--robot",
-            "bridge",
-            "--duration",
-            "5",
-            "--inject",
-            "odometry-silence@2.5",
-        ],
+        "odometry-silence@2.5",
+        "stale feedback",
+        "stale_feedback_cycles",
     );
-    let v = &run.result;
-    assert!(!run.success, "a faulted run must fail:\n{}", run.stdout);
-    let problems = v["problems"].to_string();
-    assert!(problems.contains("stale feedback"), "{problems}");
-    first_fault_s(v, 2.5 + 0.1);
-    assert!(num(v, &["faults", "stale_feedback_cycles"]) > 1000.0);
-    // The robot's own account: zero twist commanded, the robot stopped.
-    let e = emulator_report(v);
-    let cmd = &e["last_locomotion_cmd"];
-    assert_eq!(cmd[0].as_f64(), Some(0.0), "{e}");
-    assert_eq!(cmd[1].as_f64(), Some(0.0), "{e}");
-    let speed = num(e, &["final_forward_speed_mps"]);
-    assert!(speed.abs() < 0.02, "the robot still rolls at {speed} m/s");
 }
 
 const INNER_ENV: &str = "TITA_CHAIN_RESTART_INNER";
@@ -189,24 +182,7 @@ fn a_killed_bridge_stops_the_robot_and_a_restarted_one_carries_on() {
     ] {
         workspace_binary(p, b);
     }
-    let out = Command::new("ip")
-        .args(["netns", "exec", ns.name()])
-        .arg(std::env::current_exe().expect("test binary"))
-        .args([
-            "restart_inside_the_namespace",
-            "--exact",
-            "--ignored",
-            "--nocapture",
-            "--test-threads=1",
-        ])
-        .env(INNER_ENV, &dir)
-        .output()
-        .expect("ip netns exec runs the test binary");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    println!("{stdout}");
-    eprintln!("{}", String::from_utf8_lossy(&out.stderr));
-    assert!(out.status.success(), "the run inside the namespace failed");
-    assert!(stdout.contains("1 passed"), "the inner test did not run");
+    ns.run_ignored_test("restart_inside_the_namespace", (INNER_ENV, &dir));
 }
 
 /// A child process that is killed when the test ends, however it ends.
