@@ -28,10 +28,13 @@ pub struct BaseTarget {
 /// The forward speed follows its target with bounded acceleration and jerk, the commanded
 /// acceleration passing as feed-forward (`a = clamp(a_cmd + k (v_cmd - v))`), so a planner's
 /// smooth profile passes unchanged and a raw speed step becomes a ramp the pendulum can follow.
+/// The jerk of the last step is kept: a balance loop needs it for the rate at which the lean
+/// of the pendulum must change.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct BaseReference {
     pub speed_mps: f64,
     pub accel_mps2: f64,
+    pub jerk_mps3: f64,
     pub yaw_rate_radps: f64,
     pub yaw_accel_radps2: f64,
     pub height_m: f64,
@@ -60,7 +63,9 @@ impl BaseReference {
         let a_des = (target.accel_mps2 + k * (target.speed_mps - self.speed_mps))
             .clamp(-accel_max_mps2, accel_max_mps2);
         let dj = limits.jerk_max_mps3 * dt_s;
-        self.accel_mps2 += (a_des - self.accel_mps2).clamp(-dj, dj);
+        let da = (a_des - self.accel_mps2).clamp(-dj, dj);
+        self.jerk_mps3 = da / dt_s;
+        self.accel_mps2 += da;
         self.speed_mps += self.accel_mps2 * dt_s;
 
         let alpha = (target.yaw_accel_radps2 + k * (target.yaw_rate_radps - self.yaw_rate_radps))
@@ -102,7 +107,12 @@ mod tests {
         for _ in 0..3000 {
             let a0 = r.accel_mps2;
             r.step(&target, &limits, limits.accel_max_mps2, dt);
-            max_jerk = max_jerk.max(((r.accel_mps2 - a0) / dt).abs());
+            let jerk = (r.accel_mps2 - a0) / dt;
+            assert!(
+                (r.jerk_mps3 - jerk).abs() < 1e-9,
+                "the kept jerk is the step's"
+            );
+            max_jerk = max_jerk.max(jerk.abs());
             max_speed = max_speed.max(r.speed_mps);
             assert!(r.accel_mps2.abs() <= 1.5 + 1e-12);
         }

@@ -20,15 +20,28 @@
 //! m10 = m01 + m_b h_b                   m11 = m_l l_c² + I_l + m_b L² + m_b L h_b
 //! ```
 //!
-//! `T` is the total wheel torque. The LQR state is `[∫(v - v_ref), v - v_ref, s - s_ref, ṡ]`,
-//! where `s = (k / M) θ` is the lean of the whole-body centre of mass ahead of the axle (the
-//! quantity that must be `≈ a h / g` to accelerate). All parameters are computed from the
+//! `T` is the total wheel torque. The LQR state is
+//! `[∫(v - v_ref), v - v_ref, s - s_ref, ṡ - ṡ_ref]`, where `v` is the axle's speed and
+//! `s = (k / M) θ` is the lean of the whole-body centre of mass ahead of the axle (the quantity
+//! that must be `≈ a h / g` to accelerate). All parameters are computed from the
 //! Rapier bodies' masses and the current posture (in [`crate::onboard`]), and the gains are
 //! re-solved at `sim.balance_gain_rate_hz` (discrete LQR at the control period), so they follow
 //! the body height and the arm posture.
 //!
 //! Feed-forward for an acceleration `a` (steady state of the model with `ẍ = a`, `θ̈ = 0`):
 //! `T_ff = r m00 a`, `s_ff = (k/M) (m10 a + T_ff) / (g k)`.
+//!
+//! # What is tracked: the torso
+//!
+//! The references (speed `v_t`, acceleration `a`, jerk `j`) are the torso's, which is what a
+//! planner plans and what carries the arm. The hips hold the torso level, so it translates with
+//! the top of the rod, `d = L θ = (L M / k) s` ahead of the axle. While the lean changes
+//! (`ṡ_ref = (∂s_ff/∂a) j`) the torso and the axle move at different speeds, so the axle is given
+//! `v_ref = v_t - (L M / k) ṡ_ref` and the lean rate its reference. Tracking the axle with a
+//! zero lean-rate reference instead (as before) made the torso's speed overshoot a planned
+//! profile while the acceleration rose and lag it while it fell: on the 2.7 s reach to
+//! (0.6, -0.8, 0.9) the torso speed error was 0.065 m/s against the plan, and 0.011 m/s with
+//! the torso tracked.
 
 use nalgebra::{Matrix4, RowVector4, Vector4};
 
@@ -63,6 +76,8 @@ pub struct LinearModel {
     pub torque_per_accel: f64,
     /// COM lean per unit acceleration in steady acceleration, m / (m/s²).
     pub lean_per_accel: f64,
+    /// Torso offset ahead of the axle per unit COM lean (`L M / k`), dimensionless.
+    pub torso_per_lean: f64,
 }
 
 impl PendulumParams {
@@ -108,6 +123,7 @@ impl PendulumParams {
             b,
             torque_per_accel,
             lean_per_accel,
+            torso_per_lean: len / ks,
         })
     }
 }
@@ -204,23 +220,28 @@ impl Balance {
         self.integral_m = 0.0;
     }
 
-    /// One control step: total wheel torque for the reference speed and acceleration.
+    /// One control step: total wheel torque for the torso's reference speed, acceleration and
+    /// jerk (see the module documentation for how they become the axle's and the lean's).
     pub fn step(
         &mut self,
         state: &BalanceState,
-        speed_ref_mps: f64,
+        torso_speed_ref_mps: f64,
         accel_ref_mps2: f64,
+        jerk_ref_mps3: f64,
     ) -> BalanceOutput {
         self.steps += 1;
-        let speed_err = state.speed_mps - speed_ref_mps;
+        let m = &self.model;
+        let lean_ref_m = m.lean_per_accel * accel_ref_mps2;
+        let lean_rate_ref_mps = m.lean_per_accel * jerk_ref_mps3;
+        let axle_speed_ref_mps = torso_speed_ref_mps - m.torso_per_lean * lean_rate_ref_mps;
+        let speed_err = state.speed_mps - axle_speed_ref_mps;
         self.integral_m = (self.integral_m + speed_err * self.dt_s)
             .clamp(-self.integral_max_m, self.integral_max_m);
-        let lean_ref_m = self.model.lean_per_accel * accel_ref_mps2;
         let z = Vector4::new(
             self.integral_m,
             speed_err,
             state.lean_m - lean_ref_m,
-            state.lean_rate_mps,
+            state.lean_rate_mps - lean_rate_ref_mps,
         );
         let feedback = -(self.gain * z)[0];
         BalanceOutput {
@@ -273,7 +294,7 @@ mod tests {
                 lean_m: x[2],
                 lean_rate_mps: x[3],
             };
-            let u = bal.step(&st, 0.0, 0.0).wheel_torque_nm;
+            let u = bal.step(&st, 0.0, 0.0, 0.0).wheel_torque_nm;
             x = phi * x + gamma * u;
             peak_lean = peak_lean.max(x[2].abs());
         }

@@ -2,7 +2,7 @@
 //! and the PiPER servos do for the arm.
 //!
 //! * Balance ([`crate::balance`]): the total wheel torque from an LQR on the whole-body COM lean
-//!   over the axle, tracking the shaped forward speed and acceleration.
+//!   over the axle, tracking the torso's shaped forward speed, acceleration and jerk.
 //! * Yaw: the wheel-torque difference from a yaw-rate loop (gyro) with acceleration feed-forward.
 //! * Torso level: the hips apply a pitch torque to the torso (PD on the IMU pitch and pitch
 //!   rate, plus the gravity and acceleration moments of the upper body as feed-forward). The
@@ -272,7 +272,9 @@ impl Onboard {
             lean_m: (m.com - f.axle).dot(f.forward),
             lean_rate_mps: (m.com_velocity - f.axle_velocity).dot(f.forward),
         };
-        let bal = self.balance.step(&state, base.speed_mps, base.accel_mps2);
+        let bal = self
+            .balance
+            .step(&state, base.speed_mps, base.accel_mps2, base.jerk_mps3);
         let wheel_max = self.wheel_torque_max_nm;
         let total = bal.wheel_torque_nm.clamp(-2.0 * wheel_max, 2.0 * wheel_max);
         let yaw_rate = m.bodies[model.torso].angular_velocity.z;

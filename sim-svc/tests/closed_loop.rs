@@ -173,6 +173,60 @@ fn forward_speed_step_to_half_a_metre_per_second_and_back() {
     assert!(!fallen(&sim.state()));
 }
 
+/// A planner's profile (minimum jerk, 0.5 m in 2 s: up to 0.47 m/s and 0.72 m/s² with their
+/// feed-forward) is followed by the torso, not only by the wheels: while the acceleration rises
+/// the pendulum's lean grows and the torso runs ahead of the axle, so the onboard control must
+/// give the axle the torso's speed minus that lean rate (see `sim_svc::balance`). Tracking the
+/// axle instead left the torso 0.063 m/s off this profile.
+#[test]
+fn a_planned_speed_profile_is_followed_by_the_torso() {
+    let mut sim = simulator();
+    let (distance_m, duration_s) = (0.5, 2.0);
+    // Minimum-jerk position s(τ) = 10τ³ - 15τ⁴ + 6τ⁵; its speed and acceleration at time t.
+    let profile = |t: f64| {
+        let tau = (t / duration_s).clamp(0.0, 1.0);
+        let v = distance_m / duration_s
+            * (30.0 * tau.powi(2) - 60.0 * tau.powi(3) + 30.0 * tau.powi(4));
+        let a = distance_m / duration_s.powi(2)
+            * (60.0 * tau - 180.0 * tau.powi(2) + 120.0 * tau.powi(3));
+        (v, a)
+    };
+    let dt_s = Config::default().timing.dt_s;
+    let start = sim.state().torso_position_m;
+    let mut speed_error_max: f64 = 0.0;
+    let mut att = Attitude::default();
+    drive(
+        &mut sim,
+        duration_s + 1.0,
+        |s, t| {
+            // The command for the coming period, as the planner sends its integrated reference.
+            let (v, a) = profile(t + dt_s);
+            let mut c = speed_command(s, v);
+            c.forward_accel_mps2 = a;
+            c
+        },
+        |s, _| {
+            speed_error_max = speed_error_max.max((forward_speed(s) - profile(s.time_s).0).abs());
+            att.record(s);
+        },
+    );
+    let travelled = horizontal_distance(sim.state().torso_position_m, start);
+    println!(
+        "minimum-jerk profile: torso speed error max {speed_error_max:.4} m/s, travelled \
+         {travelled:.4} m, max |pitch| {:.2e} rad",
+        att.pitch
+    );
+    assert!(
+        speed_error_max < 0.02,
+        "torso speed error {speed_error_max} m/s"
+    );
+    assert!(
+        (travelled - distance_m).abs() < 0.01,
+        "travelled {travelled} m"
+    );
+    assert!(!fallen(&sim.state()));
+}
+
 #[test]
 fn yaw_rate_command_turns_on_the_spot() {
     let mut sim = simulator();
