@@ -6,17 +6,69 @@ use std::path::Path;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use anyhow::{Context, Result};
-use planner_svc::qp::dump::{DumpReceiver, Take};
+use anyhow::{bail, Context, Result};
+use planner_svc::qp::dump::{dump_queue, DumpReceiver, DumpSender, Take};
+use planner_svc::Planner;
+use tracing::info;
 
 /// Cycle copies the loop can queue ahead of the dump writer.
-pub const DUMP_POOL: usize = 512;
+const DUMP_POOL: usize = 512;
 /// How often the dump writer looks for queued cycles.
 const DUMP_POLL: Duration = Duration::from_millis(2);
 
+/// `--dump-qp`: the loop's queue and the writer thread behind it.
+pub struct QpDump {
+    sender: DumpSender,
+    writer: JoinHandle<Result<u64>>,
+    every: u64,
+}
+
+impl QpDump {
+    /// Creates the file and starts its writer; every `every`-th cycle is dumped.
+    pub fn start(path: &Path, every: u64) -> Result<Self> {
+        let (sender, receiver) = dump_queue(DUMP_POOL);
+        Ok(Self {
+            sender,
+            writer: spawn_dump_writer(path, receiver)?,
+            every,
+        })
+    }
+
+    /// Queues the problems of `cycle` if it is one to dump (never waits for the writer).
+    pub fn capture(&mut self, planner: &Planner, cycle: u64) {
+        if cycle.is_multiple_of(self.every) {
+            self.sender.capture(planner, cycle);
+        }
+    }
+
+    /// Ends the queue, waits for the writer and reports; a dump that dropped cycles because the
+    /// writer fell behind is an error.
+    pub fn finish(self) -> Result<()> {
+        let (captured, dropped) = (self.sender.captured(), self.sender.dropped());
+        drop(self.sender);
+        let written = self
+            .writer
+            .join()
+            .map_err(|_| anyhow::anyhow!("the QP dump writer panicked"))??;
+        info!(
+            cycles = captured,
+            records = written,
+            dropped,
+            "QP dump written"
+        );
+        if dropped > 0 {
+            bail!(
+                "QP dump incomplete: {dropped} of {} cycles dropped because the writer fell behind",
+                captured + dropped
+            );
+        }
+        Ok(())
+    }
+}
+
 /// The dump writer: JSON lines from queued cycles until the loop's sender is dropped. Returns
 /// the number of records written.
-pub fn spawn_dump_writer(path: &Path, mut queue: DumpReceiver) -> Result<JoinHandle<Result<u64>>> {
+fn spawn_dump_writer(path: &Path, mut queue: DumpReceiver) -> Result<JoinHandle<Result<u64>>> {
     let file = std::fs::File::create(path)
         .with_context(|| format!("creating the QP dump {}", path.display()))?;
     let shown = path.display().to_string();

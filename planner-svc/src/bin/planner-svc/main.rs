@@ -8,7 +8,6 @@
 //! warnings.
 
 use std::io::IsTerminal;
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -16,64 +15,20 @@ use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
+use cli::Cli;
 use planner_svc::node::Answer;
-use planner_svc::qp::dump::dump_queue;
 use planner_svc::{MonotonicClock, PlannerNode};
 use shared_types::config::Config;
 use shared_types::ipc::{monotonic_ns, Domain, Role, WaitOutcome};
 use shared_types::msg::{PlannerStatus, RobotState, Task, WholeBodyCommand};
-use shared_types::service::DEFAULT_DOMAIN;
 use tracing::{info, warn};
 
-use dump_file::{spawn_dump_writer, DUMP_POOL};
-use waiting::{StateWaiter, WakeMode};
+use dump_file::QpDump;
+use waiting::StateWaiter;
 
+mod cli;
 mod dump_file;
 mod waiting;
-
-#[derive(Debug, Parser)]
-#[command(
-    name = "planner-svc",
-    version,
-    about = "Whole-body QP planner service of the TITA-PiPER stack"
-)]
-struct Cli {
-    /// Configuration file overlaid on the built-in defaults (config/default.toml).
-    #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
-    /// IPC domain: isolates this run's services from other runs on the host.
-    #[arg(long, value_name = "NAME", default_value = DEFAULT_DOMAIN)]
-    domain: String,
-    /// A robot side silent for this long is reported (and the planner keeps waiting).
-    #[arg(long, value_name = "MS", default_value_t = 500,
-          value_parser = clap::value_parser!(u64).range(1..=3_600_000))]
-    state_timeout_ms: u64,
-    /// How to wait for the next robot state: `predict` sleeps until shortly before a regular
-    /// stream's next state and polls for it (event wake-ups otherwise), `event` sleeps on the
-    /// state's event, `poll` spins (burns a core).
-    #[arg(long, value_enum, value_name = "MODE", default_value_t = WakeMode::Predict)]
-    wake: WakeMode,
-    /// With `--wake predict`: wake this long before the next state is due (covers the timer's
-    /// own wake-up latency on this machine: `tita jitter baseline` measures it), µs. At most a
-    /// quarter of the period is used.
-    #[arg(long, value_name = "US", default_value_t = 150,
-          value_parser = clap::value_parser!(u64).range(0..=100_000))]
-    wake_lead_us: u64,
-    /// With `--wake predict`: poll this long after the state is due before waiting on its
-    /// event (covers the robot side's own publication delay), µs. At most a quarter of the
-    /// period is used.
-    #[arg(long, value_name = "US", default_value_t = 250,
-          value_parser = clap::value_parser!(u64).range(0..=100_000))]
-    wake_window_us: u64,
-    /// Write the QPs of every Nth cycle to FILE as JSON lines (see `qp::record` for the keys),
-    /// from a writer thread: the loop never waits for it and counts the cycles it drops.
-    #[arg(long, value_name = "FILE")]
-    dump_qp: Option<PathBuf>,
-    /// Dump every Nth cycle (with `--dump-qp`).
-    #[arg(long, value_name = "N", default_value_t = 1, requires = "dump_qp",
-          value_parser = clap::value_parser!(u64).range(1..))]
-    dump_qp_every: u64,
-}
 
 /// `CLOCK_MONOTONIC`, as in the message headers.
 struct SystemClock;
@@ -89,10 +44,7 @@ fn run(cli: &Cli) -> Result<()> {
     let urdf = shared_types::model::urdf_text(cfg.model.urdf_path())?;
     let mut node = PlannerNode::new(&cfg, &urdf).context("building the planner")?;
     let mut dump = match &cli.dump_qp {
-        Some(path) => {
-            let (sender, receiver) = dump_queue(DUMP_POOL);
-            Some((sender, spawn_dump_writer(path, receiver)?))
-        }
+        Some(path) => Some(QpDump::start(path, cli.dump_qp_every)?),
         None => None,
     };
 
@@ -160,11 +112,8 @@ fn run(cli: &Cli) -> Result<()> {
                     Answer::Answered => {
                         commands.send(&command).context("publishing the command")?;
                         statuses.send(&status).context("publishing the status")?;
-                        let cycle = node.counters().cycles;
-                        if let Some((sender, _)) = dump.as_mut() {
-                            if cycle % cli.dump_qp_every == 0 {
-                                sender.capture(node.planner(), cycle);
-                            }
+                        if let Some(dump) = dump.as_mut() {
+                            dump.capture(node.planner(), node.counters().cycles);
                         }
                     }
                     Answer::SkippedNonFinite(coordinate) => {
@@ -214,34 +163,9 @@ fn run(cli: &Cli) -> Result<()> {
         reference_reseeds = node.reference_reseeds(),
         "planner-svc stopped"
     );
-    if cli.wake == WakeMode::Predict {
-        let w = waiter.counters();
-        info!(
-            polled = w.polled,
-            already_waiting = w.waiting,
-            windows_missed = w.missed,
-            on_event = w.event,
-            "predictive wake-ups: how the states were taken"
-        );
-    }
-    if let Some((sender, writer)) = dump.take() {
-        let (captured, dropped) = (sender.captured(), sender.dropped());
-        drop(sender);
-        let written = writer
-            .join()
-            .map_err(|_| anyhow::anyhow!("the QP dump writer panicked"))??;
-        info!(
-            cycles = captured,
-            records = written,
-            dropped,
-            "QP dump written"
-        );
-        if dropped > 0 {
-            bail!(
-                "QP dump incomplete: {dropped} of {} cycles dropped because the writer fell behind",
-                captured + dropped
-            );
-        }
+    waiter.log_summary();
+    if let Some(dump) = dump {
+        dump.finish()?;
     }
     if c.cycles == 0 && c.non_finite_states > 0 {
         bail!("every robot state received was non-finite");

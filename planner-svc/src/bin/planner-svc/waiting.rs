@@ -6,6 +6,7 @@ use clap::ValueEnum;
 use planner_svc::wake::{ArrivalPredictor, NextWake, WakeCounters, WakeParams};
 use shared_types::ipc::{monotonic_ns, sleep_until_ns, Inbox, IpcError, WaitOutcome};
 use shared_types::msg::RobotState;
+use tracing::info;
 
 /// Wake-up strategy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -44,8 +45,18 @@ impl StateWaiter {
         }
     }
 
-    pub fn counters(&self) -> WakeCounters {
-        self.counters
+    /// Logs how the states were taken (predictive wake-ups only).
+    pub fn log_summary(&self) {
+        if self.mode == WakeMode::Predict {
+            let w = self.counters;
+            info!(
+                polled = w.polled,
+                already_waiting = w.waiting,
+                windows_missed = w.missed,
+                on_event = w.event,
+                "predictive wake-ups: how the states were taken"
+            );
+        }
     }
 
     /// The newest state, waiting at most about `timeout` (a predicted window may add its poll
