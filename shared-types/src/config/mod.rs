@@ -291,6 +291,14 @@ impl Config {
         self.contract.validate()?;
         self.sim.validate(dt_s)?;
         self.bridge.validate()?;
+        let tol = self.verdict.steady_error_max_m;
+        if !(tol.is_finite() && tol > 0.0) {
+            return invalid(
+                "verdict.steady_error_max_m",
+                tol,
+                "must be a positive distance, m",
+            );
+        }
         // The planner bounds its commands to `[robot]`; the real base rejects what exceeds
         // `[bridge.base]`.
         let (r, b) = (&self.robot, &self.bridge.base);

@@ -2,16 +2,20 @@
 //!
 //! Always a failure: a fall, a rejected command, a watchdog hold, a planner silence beyond the
 //! robot side's watchdog timeout, no solved cycle, a cycle that fell back to braking, a joint
-//! outside its range. The outcomes below are degraded but safe, and whether they fail a run is
+//! outside its range, and an EE off its target once the plan has arrived there
+//! (`steady_error_max_m`). The outcomes below are degraded but safe, and whether they fail a run is
 //! the user's call: a regression test of a reachable task may want any of them to fail it; a
 //! soak test on a loaded machine may not.
 
 use serde::Deserialize;
 
 /// `[verdict]`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VerdictConfig {
+    /// Largest steady-state EE error per axis that passes, m: judged over the run's last
+    /// steady-state window when the planned EE reached the target before that window began.
+    pub steady_error_max_m: f64,
     /// Relaxed cycles (the hard EE task was infeasible; the best effort ran instead).
     pub relaxed_cycles_fail: bool,
     /// Cycles whose planner compute time exceeded the control period (timing depends on the

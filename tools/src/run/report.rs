@@ -26,6 +26,9 @@ pub struct ComputeStats {
 pub struct EeSummary {
     pub final_error_m: [f64; 3],
     pub steady_error_max_m: [f64; 3],
+    /// When the planned EE arrived at the target (within [`ARRIVED_M`]) to stay, s from the
+    /// run's start; `None` if it never did (a run that ended under way, an unreachable target).
+    pub arrived_s: Option<f64>,
     pub tracking_error_rms_m: f64,
     pub tracking_error_max_m: f64,
 }
@@ -187,6 +190,10 @@ pub struct RunSummary {
     pub artifacts: Artifacts,
 }
 
+/// The planned EE within this of the target has arrived, m (a minimum-jerk trajectory covers
+/// its last 0.1 mm in its last 2 % of time).
+pub const ARRIVED_M: f64 = 1e-4;
+
 /// What the summary needs besides the records.
 #[derive(Debug, Clone)]
 pub struct RunContext {
@@ -214,12 +221,29 @@ pub struct RunContext {
 
 /// What fails a run: a fall, any rejected command, a watchdog trip, a planner silence beyond
 /// the watchdog timeout, no solved cycle, a cycle that fell back to braking, a joint outside
-/// its range; and, where `[verdict]` says so, relaxed cycles, deadline misses, unanswered
-/// cycles and an unreachable target (reported, not failures, by default).
-fn problems(s: &RunSummary, silence_limit_ms: f64, also: &VerdictConfig) -> Vec<String> {
+/// its range, an EE off its target after the plan arrived there; and, where `[verdict]` says
+/// so, relaxed cycles, deadline misses, unanswered cycles and an unreachable target (reported,
+/// not failures, by default).
+fn problems(s: &RunSummary, ctx: &RunContext) -> Vec<String> {
+    let (silence_limit_ms, also) = (ctx.silence_limit_ms, &ctx.verdict);
     let mut p = Vec::new();
     if s.fell {
         p.push("robot fell".to_owned());
+    }
+    let steady_max =
+        s.ee.steady_error_max_m
+            .iter()
+            .fold(0.0f64, |a, b| a.max(*b));
+    let judged =
+        s.ee.arrived_s
+            .is_some_and(|t| t <= s.sim_time_s - ctx.steady_window_s);
+    if judged && (steady_max > also.steady_error_max_m || steady_max.is_nan()) {
+        p.push(format!(
+            "EE off its target: steady error {:.3} mm over the last {} s (verdict.steady_error_max_m: {} mm)",
+            steady_max * 1e3,
+            ctx.steady_window_s,
+            also.steady_error_max_m * 1e3
+        ));
     }
     let f = &s.faults;
     let from = f
@@ -323,6 +347,8 @@ pub struct RunStats {
     target_m: [f64; 3],
     /// Time and per-axis |target - EE| of the cycles in the last `steady_window_s`.
     steady: VecDeque<(f64, [f64; 3])>,
+    /// Since when the planned EE has been at the target (see [`ARRIVED_M`]), s of robot time.
+    arrived_at_s: Option<f64>,
     silence_s: f64,
     last_answered_s: Option<f64>,
 }
@@ -357,6 +383,7 @@ impl RunStats {
             first: None,
             last: None,
             steady: VecDeque::with_capacity(window as usize + 2),
+            arrived_at_s: None,
             silence_s: 0.0,
             last_answered_s: None,
         })
@@ -418,6 +445,11 @@ impl RunStats {
         if r.compute_us > ctx.deadline_us {
             self.misses += 1;
         }
+        if norm3(sub3(r.ee_desired_m, self.target_m)) <= ARRIVED_M {
+            self.arrived_at_s.get_or_insert(r.time_s);
+        } else {
+            self.arrived_at_s = None;
+        }
         let e = norm3(sub3(r.ee_actual_m, r.ee_desired_m));
         self.sq_sum += e * e;
         self.track_max = self.track_max.max(e);
@@ -473,6 +505,7 @@ impl RunStats {
             ee: EeSummary {
                 final_error_m: sub3(self.target_m, last.ee_actual_m),
                 steady_error_max_m: steady,
+                arrived_s: self.arrived_at_s.map(|t| t - first.time_s),
                 tracking_error_rms_m: (self.sq_sum / self.answered.max(1) as f64).sqrt(),
                 tracking_error_max_m: self.track_max,
             },
@@ -509,7 +542,7 @@ impl RunStats {
                 recording: end.recording.clone(),
             },
         };
-        summary.problems = problems(&summary, ctx.silence_limit_ms, &ctx.verdict);
+        summary.problems = problems(&summary, ctx);
         summary
             .problems
             .extend(end.service_failures.iter().cloned());
@@ -570,9 +603,12 @@ mod tests {
                 record(t, [2.0 - 0.001, 0.0, 0.8 + 0.0005], [2.0, 0.0, 0.8])
             })
             .collect();
-        let ctx = context("reach", "lockstep", Some(target), 41.0, 2.0);
+        let mut ctx = context("reach", "lockstep", Some(target), 41.0, 2.0);
+        // The EE sits 1 mm off the arrived plan: within this run's tolerance.
+        ctx.verdict.steady_error_max_m = 0.0015;
         let s = summarize(&records, &ctx, &end(1.5, RobotSummary::default())).expect("summary");
         assert_eq!(s.cycles, 3000);
+        assert_eq!(s.ee.arrived_s, Some(0.0));
         assert!((s.ee.final_error_m[0] - 0.001).abs() < 1e-12);
         assert!((s.ee.steady_error_max_m[2] - 0.0005).abs() < 1e-12);
         assert!((s.ee.tracking_error_max_m - (0.001f64.hypot(0.0005))).abs() < 1e-12);
@@ -628,6 +664,36 @@ mod tests {
         }
     }
 
+    /// The plan arrives at 1 s and the EE stays 2 mm below: judged (and failed, by name) when
+    /// the arrival came before the steady-state window, not when the run ended under way.
+    #[test]
+    fn an_ee_off_an_arrived_target_fails_the_run() {
+        let target = [2.0, 0.0, 0.8];
+        let records: Vec<CycleRecord> = (0..4000)
+            .map(|k| {
+                let t = k as f64 * 1e-3;
+                let desired = [2.0 - (1.0 - t).max(0.0), 0.0, 0.8];
+                record(t, [desired[0], 0.0, 0.798], desired)
+            })
+            .collect();
+        let ctx = context("reach", "realtime", Some(target), 1000.0, 2.0);
+        let s = summarize(&records, &ctx, &end(4.0, RobotSummary::default())).expect("summary");
+        assert_eq!(s.ee.arrived_s, Some(1.0));
+        assert_eq!(
+            s.problems,
+            ["EE off its target: steady error 2.000 mm over the last 2 s (verdict.steady_error_max_m: 1 mm)"]
+        );
+        // Ended 1.5 s after the arrival: the EE may still be settling, nothing is judged.
+        let s =
+            summarize(&records[..2500], &ctx, &end(2.5, RobotSummary::default())).expect("summary");
+        assert_eq!(s.ee.arrived_s, Some(1.0));
+        assert_eq!(s.verdict, "pass", "{:?}", s.problems);
+        // A plan that never arrives (an unreachable target's closest point) is not judged here.
+        let far = context("reach", "realtime", Some([3.0, 0.0, 0.8]), 1000.0, 2.0);
+        let s = summarize(&records, &far, &end(4.0, RobotSummary::default())).expect("summary");
+        assert_eq!((s.ee.arrived_s, s.verdict.as_str()), (None, "pass"));
+    }
+
     #[test]
     fn empty_run_is_an_error() {
         let ctx = context("stand", "lockstep", None, 1000.0, 2.0);
@@ -646,6 +712,7 @@ mod tests {
         let s = summarize(&records, &ctx, &end).expect("summary");
         assert_eq!(s.verdict, "pass", "{:?}", s.problems);
         ctx.verdict = VerdictConfig {
+            steady_error_max_m: 0.001,
             relaxed_cycles_fail: true,
             deadline_misses_fail: true,
             unanswered_cycles_fail: true,
