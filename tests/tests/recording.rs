@@ -444,12 +444,7 @@ fn tita_view_serves_the_channels_live() {
         .expect("a line")
         .expect("utf-8");
     println!("{line}");
-    let port: u16 = line
-        .split("ws://127.0.0.1:")
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .and_then(|p| p.parse().ok())
-        .unwrap_or_else(|| panic!("no port in {line:?}"));
+    let port = live_view_port(&line);
     let (err_tx, err_rx) = mpsc::channel::<String>();
     let stderr = view.stderr.take().expect("stderr");
     std::thread::spawn(move || {
@@ -705,12 +700,7 @@ fn tita_run_live_serves_the_run() {
     let mut lines = BufReader::new(stdout).lines();
     let line = lines.next().expect("a line").expect("utf-8");
     println!("{line}");
-    let port: u16 = line
-        .split("ws://127.0.0.1:")
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .and_then(|p| p.parse().ok())
-        .unwrap_or_else(|| panic!("no port in {line:?}"));
+    let port = live_view_port(&line);
     // The rest of the output, read to the end so that the run never blocks on a full pipe.
     let rest = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
     let run = Proc(run);
@@ -752,4 +742,13 @@ fn tita_run_live_serves_the_run() {
     assert!(ok && v["identical"] == true, "{v:#}");
     assert_eq!(v["starts_mid_run"], false);
     assert_eq!(v["compared"].as_u64(), Some(r.commands.len() as u64));
+}
+
+/// The port of the live view's `ws://127.0.0.1:PORT` in the first line a command printed.
+fn live_view_port(line: &str) -> u16 {
+    line.split("ws://127.0.0.1:")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|p| p.parse().ok())
+        .unwrap_or_else(|| panic!("no port in {line:?}"))
 }
