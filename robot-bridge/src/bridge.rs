@@ -100,6 +100,14 @@ pub enum SetupError {
     Legs(#[from] crate::legs::LegError),
     #[error("[bridge.arm] settings")]
     Arm(#[from] SettingsError),
+    #[error(
+        "robot.height_range_m gives body heights {planner_m:?} m, none of which the base accepts \
+         (bridge.base.body_height_range_m = {base_m:?} m)"
+    )]
+    NoBodyHeight {
+        planner_m: [f64; 2],
+        base_m: [f64; 2],
+    },
 }
 
 /// A hardware error that ends the bridge.
@@ -166,9 +174,9 @@ impl ReferenceLead {
         BaseCommand {
             forward_speed_mps: (cmd.forward_speed_mps + t * cmd.forward_accel_mps2).clamp(-v, v),
             yaw_rate_radps: (cmd.yaw_rate_radps + t * cmd.yaw_accel_radps2).clamp(-r, r),
-            // The plan's height stays inside the range; only the lead is clamped.
-            body_height_m: (cmd.body_height_m + t * cmd.body_height_rate_mps)
-                .clamp(h0.min(cmd.body_height_m), h1.max(cmd.body_height_m)),
+            // Validation rejected heights beyond the base's range (`BridgeRobot::new`); the
+            // clamp bounds the lead and the validation's relative tolerance.
+            body_height_m: (cmd.body_height_m + t * cmd.body_height_rate_mps).clamp(h0, h1),
         }
     }
 }
@@ -228,7 +236,19 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
         let model = RobotModel::from_urdf_str(urdf_text)?;
         let legs = Legs::from_urdf_str(urdf_text)?;
         let arm = Arm::new(ArmSettings::from_config(cfg)?)?;
-        let limits = CommandLimits::new(cfg, &model.arm_limits(), model.wheel_radius_m);
+        let mut limits = CommandLimits::new(cfg, &model.arm_limits(), model.wheel_radius_m);
+        // The base refuses body heights outside its own range: a command beyond it is rejected
+        // and counted here like any out-of-range value (the robot keeps its last valid command),
+        // never clamped on its way to the base, where the planner would not learn of it.
+        let [lo, hi] = limits.body_height_m;
+        let [base_lo, base_hi] = cfg.bridge.base.body_height_range_m;
+        if lo.max(base_lo) > hi.min(base_hi) {
+            return Err(SetupError::NoBodyHeight {
+                planner_m: [lo, hi],
+                base_m: [base_lo, base_hi],
+            });
+        }
+        limits.body_height_m = [lo.max(base_lo), hi.min(base_hi)];
         let assembler = Assembler::new(
             model,
             legs,

@@ -6,8 +6,9 @@ mod support;
 
 use piper_can::arm::{ArmFaults, Phase};
 use piper_can::codec::{self, id, ArmStatusCode, Message};
+use robot_side::RobotSide;
 use shared_types::config::Config;
-use shared_types::msg::{feedback_stream, robot_flags};
+use shared_types::msg::{feedback_stream, robot_flags, RobotState};
 use support::{command, home_millideg, Rig};
 
 fn mdeg(rad: f64) -> i32 {
@@ -283,4 +284,46 @@ fn base_references_are_led_by_the_bases_response_time() {
     // At the top of the height range only the plan's height is sent.
     c.body_height_m = cfg.bridge.base.body_height_range_m[1];
     assert_eq!(lead.base_command(&c).body_height_m, c.body_height_m);
+}
+
+/// The planner's height range reaches above what the TITA takes (body height 0.3 m): a command
+/// beyond the base's range is rejected and counted, not clamped on its way, and the base keeps
+/// the last height it accepted.
+#[test]
+fn a_body_height_beyond_the_bases_range_is_rejected_not_clamped() {
+    let cfg = Config::default();
+    let top = cfg.bridge.base.body_height_range_m[1];
+    let mut rig = Rig::new(&cfg);
+    rig.start();
+    let h0 = standing_body_height(&rig);
+    // Up at 0.2 m/s for 150 ms: from the stance to 0.03 m above it, past the base's top.
+    let mut beyond = 0;
+    for k in 1..=150u64 {
+        let mut c = command(k, 0.0, 0.0, h0 + 0.2e-3 * k as f64);
+        c.body_height_rate_mps = 0.2;
+        rig.tick_world();
+        let offered = rig.bridge.offer(&c);
+        if c.body_height_m > top {
+            beyond += 1;
+            assert!(offered.is_err(), "{} m accepted", c.body_height_m);
+        } else {
+            offered.expect("a height the base takes is accepted");
+        }
+        rig.bridge.advance().expect("advance");
+    }
+    assert!(beyond > 20, "the ramp must pass the top: {beyond}");
+    let mut last = RobotState::default();
+    rig.bridge.fill_state(&mut last);
+    assert_eq!(last.commands_rejected, beyond);
+    let sent = &rig.bridge.base_mut().commands;
+    assert!(
+        sent.iter().all(|(_, c)| c.body_height_m <= top),
+        "heights sent within the range"
+    );
+    let (_, c) = sent.last().expect("base commands");
+    assert!(
+        top - c.body_height_m < 1e-3,
+        "the last accepted height: {}",
+        c.body_height_m
+    );
 }
