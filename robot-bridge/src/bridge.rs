@@ -101,13 +101,31 @@ pub enum SetupError {
     #[error("[bridge.arm] settings")]
     Arm(#[from] SettingsError),
     #[error(
-        "robot.height_range_m gives body heights {planner_m:?} m, none of which the base accepts \
-         (bridge.base.body_height_range_m = {base_m:?} m)"
+        "robot.height_range_m gives body heights {planner_m:?} m (less the wheel radius), beyond \
+         what the base accepts: bridge.base.body_height_range_m = {base_m:?} m"
     )]
-    NoBodyHeight {
+    BodyHeightRange {
         planner_m: [f64; 2],
         base_m: [f64; 2],
     },
+}
+
+/// The base refuses body heights outside its own range (`bridge.base.body_height_range_m`). A
+/// planner allowed beyond it (`robot.height_range_m` less the wheel radius) would have commands
+/// rejected mid-run, so the bridge refuses to start. Within it, a command beyond the range is
+/// rejected and counted like any out-of-range value, never clamped on its way to the base, where
+/// the planner would not learn of it.
+pub fn check_body_height_range(limits: &CommandLimits, cfg: &Config) -> Result<(), SetupError> {
+    let [lo, hi] = limits.body_height_m;
+    let [base_lo, base_hi] = cfg.bridge.base.body_height_range_m;
+    // A rounding of the wheel radius (0.3925 - 0.0925) is no excess.
+    if lo < base_lo - 1e-9 || hi > base_hi + 1e-9 {
+        return Err(SetupError::BodyHeightRange {
+            planner_m: [lo, hi],
+            base_m: [base_lo, base_hi],
+        });
+    }
+    Ok(())
 }
 
 /// A hardware error that ends the bridge.
@@ -236,19 +254,8 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
         let model = RobotModel::from_urdf_str(urdf_text)?;
         let legs = Legs::from_urdf_str(urdf_text)?;
         let arm = Arm::new(ArmSettings::from_config(cfg)?)?;
-        let mut limits = CommandLimits::new(cfg, &model.arm_limits(), model.wheel_radius_m);
-        // The base refuses body heights outside its own range: a command beyond it is rejected
-        // and counted here like any out-of-range value (the robot keeps its last valid command),
-        // never clamped on its way to the base, where the planner would not learn of it.
-        let [lo, hi] = limits.body_height_m;
-        let [base_lo, base_hi] = cfg.bridge.base.body_height_range_m;
-        if lo.max(base_lo) > hi.min(base_hi) {
-            return Err(SetupError::NoBodyHeight {
-                planner_m: [lo, hi],
-                base_m: [base_lo, base_hi],
-            });
-        }
-        limits.body_height_m = [lo.max(base_lo), hi.min(base_hi)];
+        let limits = CommandLimits::new(cfg, &model.arm_limits(), model.wheel_radius_m);
+        check_body_height_range(&limits, cfg)?;
         let assembler = Assembler::new(
             model,
             legs,

@@ -286,9 +286,9 @@ fn base_references_are_led_by_the_bases_response_time() {
     assert_eq!(lead.base_command(&c).body_height_m, c.body_height_m);
 }
 
-/// The planner's height range reaches above what the TITA takes (body height 0.3 m): a command
-/// beyond the base's range is rejected and counted, not clamped on its way, and the base keeps
-/// the last height it accepted.
+/// A command above what the TITA takes (body height 0.3 m, the top of the planner's range too)
+/// is rejected and counted, not clamped on its way, and the base keeps the last height it
+/// accepted.
 #[test]
 fn a_body_height_beyond_the_bases_range_is_rejected_not_clamped() {
     let cfg = Config::default();

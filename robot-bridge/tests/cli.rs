@@ -80,9 +80,17 @@ fn bad_configuration_and_options_are_named() {
     std::fs::write(&unknown, "[bridge.arm]\nspeed = 5\n").expect("write");
     let bad = bad.to_string_lossy().into_owned();
     let unknown = unknown.to_string_lossy().into_owned();
+    // Torso heights up to 0.45 m: body heights up to 0.3575 m, the TITA takes at most 0.3 m.
+    let high = dir.join("high.toml");
+    std::fs::write(&high, "[robot]\nheight_range_m = [0.25, 0.45]\n").expect("write");
+    let high = high.to_string_lossy().into_owned();
     for (args, want) in [
         (vec!["--config", &bad], "bridge.arm.speed_percent"),
         (vec!["--config", &unknown], "speed"),
+        (
+            vec!["--config", &high, "--can-interface", "tita_nocan9"],
+            "bridge.base.body_height_range_m",
+        ),
         (
             vec!["--config", "/nonexistent/bridge.toml"],
             "/nonexistent/bridge.toml",
