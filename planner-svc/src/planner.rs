@@ -196,6 +196,7 @@ impl PlannerParams {
                 rolling: p.rolling,
                 limits,
                 epsilon: p.epsilon,
+                height_approach_s: p.height_approach_s,
                 posture_weight: p.posture_weight,
                 posture_kp: p.posture_kp,
                 posture_kd: p.posture_kd,

@@ -35,6 +35,19 @@ impl Interval {
     pub fn clamp(&self, a: f64) -> f64 {
         a.clamp(self.lo, self.hi)
     }
+
+    /// The part of `self` inside `other`, or, when they miss each other, the width-`MIN_WIDTH`
+    /// end of `self` nearest to `other`: `other` is a wish that never overrules `self`.
+    pub fn nearest_part(&self, other: &Interval) -> Interval {
+        let (lo, hi) = (self.lo.max(other.lo), self.hi.min(other.hi));
+        if lo <= hi {
+            Interval::new(lo, hi)
+        } else if other.hi < self.lo {
+            Interval::new(self.lo, (self.lo + MIN_WIDTH).min(self.hi))
+        } else {
+            Interval::new((self.hi - MIN_WIDTH).max(self.lo), self.hi)
+        }
+    }
 }
 
 /// Smallest width an intersection is given, so that the QP keeps a strict interior; far below
@@ -73,6 +86,19 @@ pub fn intersect_by_priority(intervals: &[Interval]) -> (Interval, bool) {
 pub fn position_bound(q: f64, qd: f64, lo: f64, hi: f64, dt_s: f64) -> Interval {
     let dt2 = dt_s * dt_s;
     Interval::new((lo - q - qd * dt_s) / dt2, (hi - q - qd * dt_s) / dt2)
+}
+
+/// Approach bound: the predicted velocity toward a limit at most the predicted distance to it
+/// over `tau_s`, `q̇⁺ ≤ (hi − q⁺)/τ` (and its mirror), so that a coordinate pushed against its
+/// limit slows down exponentially over τ instead of braking at the last moment.
+///
+/// Beyond the paper. Without it, a torso that the EE task and the arm's posture push up against
+/// its height limit (a high reach) rides the jerk-limited braking bound: it accelerates toward
+/// the limit until that bound brakes it at full deceleration, about every 0.1 s, and the base
+/// feels each such pulse (torso speed jolts of ±0.03 m/s on the reach to (1, 0, 1.2)).
+pub fn approach_bound(q: f64, qd: f64, lo: f64, hi: f64, tau_s: f64, dt_s: f64) -> Interval {
+    let k = tau_s + dt_s;
+    Interval::new((-(q - lo) / k - qd) / dt_s, ((hi - q) / k - qd) / dt_s)
 }
 
 /// Velocity limit on the predicted velocity: |q̇ + a Δt| ≤ v_max.
@@ -226,6 +252,39 @@ pub fn jerk_limited_velocity_bound(qd: f64, v_max: f64, jerk: f64, dt_s: f64) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Pushed toward a limit 10 mm away at up to 1 m/s², from 0.04 m/s (inside the bound's
+    /// set: at most 10 mm / τ), the coordinate slows down at no more than (10 mm / τ) / τ and
+    /// creeps onto the limit without reaching it.
+    #[test]
+    fn the_approach_bound_slows_a_coordinate_down_before_its_limit() {
+        let (dt, tau, hi) = (1e-3, 0.2, 0.01);
+        let (mut q, mut v) = (0.0, 0.04);
+        for _ in 0..3000 {
+            let iv = approach_bound(q, v, -1.0, hi, tau, dt);
+            let a = iv.hi.min(1.0);
+            v += a * dt;
+            q += v * dt;
+            assert!(q < hi, "reached the limit: {q}");
+            assert!(a >= -(hi / tau) / tau - 1e-9, "decelerates gently: {a}");
+        }
+        assert!(hi - q < 1e-4, "converges onto the limit: {q}");
+        let far = approach_bound(0.0, 0.0, -1.0, 1.0, tau, dt);
+        assert!(
+            far.lo < -100.0 && far.hi > 100.0,
+            "far from the limits it is idle: {far:?}"
+        );
+        // A wish never overrules: disjoint, the nearest end of the interval stays.
+        let iv = Interval::new(-1.0, 1.0);
+        assert_eq!(
+            iv.nearest_part(&Interval::new(-0.5, 0.5)),
+            Interval::new(-0.5, 0.5)
+        );
+        let above = iv.nearest_part(&Interval::new(2.0, 3.0));
+        assert!(above.hi == 1.0 && above.lo < 1.0 && above.lo > 0.99);
+        let below = iv.nearest_part(&Interval::new(-3.0, -2.0));
+        assert!(below.lo == -1.0 && below.hi > -1.0 && below.hi < -0.99);
+    }
 
     #[test]
     fn priority_intersection_keeps_higher_priority() {

@@ -47,8 +47,9 @@ use shared_types::NQ;
 
 use crate::kinematics::{coord, EeKinematics};
 use bounds::{
-    braking_bound, continuity_bound, intersect_by_priority, jerk_limited_braking_bound,
-    jerk_limited_velocity_bound, position_bound, velocity_bound, Interval,
+    approach_bound, braking_bound, continuity_bound, intersect_by_priority,
+    jerk_limited_braking_bound, jerk_limited_velocity_bound, position_bound, velocity_bound,
+    Interval,
 };
 use problem::{DenseQp, Pattern};
 
@@ -97,6 +98,8 @@ pub struct QpParams {
     pub limits: DirectionLimits,
     /// Eq. (13) bound per cycle for forward, height, yaw.
     pub epsilon: [f64; 3],
+    /// Time constant of the torso height's approach to its limits, s (0: none).
+    pub height_approach_s: f64,
     pub posture_weight: [f64; NQ],
     pub posture_kp: [f64; NQ],
     pub posture_kd: [f64; NQ],
@@ -201,7 +204,16 @@ impl Formulation {
                     list[3] = velocity_bound(vel, v_max, dt);
                 }
             }
-            let (iv, conflict) = intersect_by_priority(&list);
+            let (mut iv, conflict) = intersect_by_priority(&list);
+            // Last and softest: the torso's height slows down toward its limits (see
+            // `approach_bound`); never overrules the bounds above, nor counts as a conflict.
+            if let (dir::HEIGHT, Some(range)) = (d, p.limits.position[d]) {
+                if p.height_approach_s > 0.0 {
+                    let approach =
+                        approach_bound(pos, vel, range.lo, range.hi, p.height_approach_s, dt);
+                    iv = iv.nearest_part(&approach);
+                }
+            }
             intervals[d] = iv;
             if conflict {
                 conflicts |= 1 << d;

@@ -137,6 +137,7 @@ pub struct PlannerConfig {
     pub ee_error_max_m: f64,
     pub ee_feedback_accel_max_mps2: f64,
     pub epsilon: [f64; 3],
+    pub height_approach_s: f64,
     pub posture_weight: [f64; 7],
     pub posture_kp: [f64; 7],
     pub posture_kd: [f64; 7],
@@ -417,6 +418,13 @@ impl PlannerConfig {
             p.ee_feedback_accel_max_mps2,
         )?;
         positive_all("planner.epsilon", &p.epsilon)?;
+        if !(0.0..=10.0).contains(&p.height_approach_s) {
+            return invalid(
+                "planner.height_approach_s",
+                p.height_approach_s,
+                "must be in [0, 10] s (0: no approach bound)",
+            );
+        }
         positive_all("planner.posture_weight", &p.posture_weight)?;
         non_negative_all("planner.posture_kp", &p.posture_kp)?;
         non_negative_all("planner.posture_kd", &p.posture_kd)?;
