@@ -101,12 +101,14 @@ pub enum SetupError {
     #[error("[bridge.arm] settings")]
     Arm(#[from] SettingsError),
     #[error(
-        "robot.height_range_m gives body heights {planner_m:?} m (less the wheel radius), beyond \
-         what the base accepts: bridge.base.body_height_range_m = {base_m:?} m"
+        "robot.height_range_m gives body heights {lo_m:.4}..{hi_m:.4} m (less the wheel radius), \
+         beyond what the base accepts: bridge.base.body_height_range_m = {base_lo_m}..{base_hi_m} m"
     )]
     BodyHeightRange {
-        planner_m: [f64; 2],
-        base_m: [f64; 2],
+        lo_m: f64,
+        hi_m: f64,
+        base_lo_m: f64,
+        base_hi_m: f64,
     },
 }
 
@@ -121,8 +123,10 @@ pub fn check_body_height_range(limits: &CommandLimits, cfg: &Config) -> Result<(
     // A rounding of the wheel radius (0.3925 - 0.0925) is no excess.
     if lo < base_lo - 1e-9 || hi > base_hi + 1e-9 {
         return Err(SetupError::BodyHeightRange {
-            planner_m: [lo, hi],
-            base_m: [base_lo, base_hi],
+            lo_m: lo,
+            hi_m: hi,
+            base_lo_m: base_lo,
+            base_hi_m: base_hi,
         });
     }
     Ok(())
