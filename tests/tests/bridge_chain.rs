@@ -464,6 +464,10 @@ fn jitter_e2e_through_the_bridge_measures_the_chains_latencies() {
 fn bad_options_of_the_chain_are_refused_before_anything_starts() {
     let tita = tests::tita();
     let emulator = workspace_binary("robot-emulator", "robot-emulator");
+    // Torso heights up to 0.45 m: body heights up to 0.3575 m, the TITA takes at most 0.3 m.
+    let wide = std::env::temp_dir().join(format!("bridge-chain-wide-{}.toml", std::process::id()));
+    std::fs::write(&wide, "[robot]\nheight_range_m = [0.25, 0.45]\n").expect("write");
+    let wide = wide.to_string_lossy().into_owned();
     for (bin, args, want) in [
         (
             &tita,
@@ -479,6 +483,11 @@ fn bad_options_of_the_chain_are_refused_before_anything_starts() {
             &tita,
             vec!["run", "--robot", "bridge", "--inject", "wheel-off@1"],
             "unknown fault",
+        ),
+        (
+            &tita,
+            vec!["--config", &wide, "run", "--robot", "bridge"],
+            "bridge.base.body_height_range_m",
         ),
         (&emulator, vec!["--can-udp", "127.0.0.1:1"], "LOCAL,PEER"),
         (
@@ -496,5 +505,8 @@ fn bad_options_of_the_chain_are_refused_before_anything_starts() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success(), "{args:?} was accepted");
         assert!(err.contains(want), "{args:?}: {err}");
+        let said = format!("{err}{}", String::from_utf8_lossy(&out.stdout));
+        assert!(!said.contains("(pid "), "{args:?} started services: {said}");
     }
+    let _ = std::fs::remove_file(&wide);
 }

@@ -282,7 +282,7 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
     };
     let planner_cpu = args.planner_cpu.unwrap_or(rt::online_cpus() - 1);
     let planner_bin = sibling_binary("planner-svc")?;
-    RobotSide::check(args.robot)?;
+    RobotSide::check(args.robot, &cfg)?;
     let pid = std::process::id();
     let log_dir = args
         .log_dir

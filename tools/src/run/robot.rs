@@ -9,6 +9,8 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::ValueEnum;
 use robot_emulator::Injection;
+use shared_types::config::Config;
+use shared_types::contract::CommandLimits;
 
 use super::launch::{sibling_binary, Service};
 use super::report::RobotSideSummary;
@@ -39,13 +41,19 @@ fn free_udp_ports() -> Result<(u16, u16)> {
 }
 
 impl RobotSide {
-    /// Checks the binaries before anything starts.
-    pub fn check(kind: RobotKind) -> Result<()> {
+    /// Checks the binaries, and what the robot side would refuse of `cfg`, before anything
+    /// starts.
+    pub fn check(kind: RobotKind, cfg: &Config) -> Result<()> {
         match kind {
             RobotKind::Sim => sibling_binary("sim-svc").map(drop),
             RobotKind::Bridge => {
                 sibling_binary("robot-emulator")?;
-                sibling_binary("robot-bridge").map(drop)
+                sibling_binary("robot-bridge")?;
+                let urdf = shared_types::model::urdf_text(cfg.model.urdf_path())?;
+                let model = planner_svc::model::RobotModel::from_urdf_str(&urdf)?;
+                let limits = CommandLimits::new(cfg, &model.arm_limits(), model.wheel_radius_m);
+                robot_bridge::bridge::check_body_height_range(&limits, cfg)?;
+                Ok(())
             }
         }
     }

@@ -263,7 +263,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     shared_types::service::validate_domain(&domain_name)
         .with_context(|| format!("--domain {domain_name:?}"))?;
     let planner_bin = sibling_binary("planner-svc")?;
-    RobotSide::check(args.robot)?;
+    RobotSide::check(args.robot, &cfg)?;
     let dir = out_dir(args)?;
 
     let domain = Domain::open_as(&domain_name, Role::Launcher)?;
