@@ -112,6 +112,14 @@ pub enum SetupError {
     },
 }
 
+/// What [`BridgeRobot::new`] would refuse of `cfg`, checked from the configuration and the URDF
+/// alone, so that a launcher can refuse before anything starts.
+pub fn check_config(cfg: &Config, urdf_text: &str) -> Result<(), SetupError> {
+    let model = RobotModel::from_urdf_str(urdf_text)?;
+    let limits = CommandLimits::new(cfg, &model.arm_limits(), model.wheel_radius_m);
+    check_body_height_range(&limits, cfg)
+}
+
 /// The base refuses body heights outside its own range (`bridge.base.body_height_range_m`). A
 /// planner allowed beyond it (`robot.height_range_m` less the wheel radius) would have commands
 /// rejected mid-run, so the bridge refuses to start. Within it, a command beyond the range is

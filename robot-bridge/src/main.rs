@@ -21,7 +21,7 @@ use robot_bridge::dry_run::DryRunBus;
 use robot_bridge::BridgeRobot;
 use robot_side::ipc::SystemClock;
 use robot_side::service::{EventLog, ServiceLoop};
-use robot_side::{CommandLimits, Driver, Pace};
+use robot_side::{Driver, Pace};
 use shared_types::config::Config;
 use shared_types::ipc::{Domain, Role};
 use shared_types::msg::{feedback_stream, robot_flags, RobotState, WholeBodyCommand};
@@ -273,9 +273,7 @@ fn run(cli: Cli) -> Result<()> {
     }
     let cfg = configuration(&cli)?;
     let urdf = shared_types::model::urdf_text(cfg.model.urdf_path())?;
-    let model = planner_svc::model::RobotModel::from_urdf_str(&urdf)?;
-    let limits = CommandLimits::new(&cfg, &model.arm_limits(), model.wheel_radius_m);
-    robot_bridge::bridge::check_body_height_range(&limits, &cfg)?;
+    robot_bridge::bridge::check_config(&cfg, &urdf)?;
     let bus = open_bus(&cli, &cfg)?;
 
     let domain = Domain::open_as(&cli.domain, Role::Robot)?;

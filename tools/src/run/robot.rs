@@ -10,7 +10,6 @@ use anyhow::{bail, Context, Result};
 use clap::ValueEnum;
 use robot_emulator::Injection;
 use shared_types::config::Config;
-use shared_types::contract::CommandLimits;
 
 use super::launch::{sibling_binary, Service};
 use super::report::RobotSideSummary;
@@ -50,9 +49,7 @@ impl RobotSide {
                 sibling_binary("robot-emulator")?;
                 sibling_binary("robot-bridge")?;
                 let urdf = shared_types::model::urdf_text(cfg.model.urdf_path())?;
-                let model = planner_svc::model::RobotModel::from_urdf_str(&urdf)?;
-                let limits = CommandLimits::new(cfg, &model.arm_limits(), model.wheel_radius_m);
-                robot_bridge::bridge::check_body_height_range(&limits, cfg)?;
+                robot_bridge::bridge::check_config(cfg, &urdf)?;
                 Ok(())
             }
         }
