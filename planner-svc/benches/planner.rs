@@ -21,9 +21,10 @@ use planner_svc::qp::interior_point::ClarabelSolver;
 use planner_svc::qp::solver::QpSolver;
 use planner_svc::qp::{hard_structure, CycleState, Formulation};
 use planner_svc::trajectory::{ee_reference, MinimumJerk};
-use planner_svc::{NoClock, Planner};
+use planner_svc::Planner;
+use shared_types::clock::NoClock;
 use shared_types::config::Config;
-use shared_types::model::BUILTIN_URDF;
+use tita_model::BUILTIN_URDF;
 
 /// Plant time of a reach before the plant restarts, s.
 const REACH_S: f64 = 10.0;

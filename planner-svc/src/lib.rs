@@ -1,23 +1,21 @@
 //! The whole-body QP planner of the TITA-PiPER robot.
 //!
 //! Pure math, no I/O and no clocks: the service loop in the `planner-svc` binary wires it to
-//! iceoryx2 and time.
+//! iceoryx2 and time. The robot model and the kinematics of the paper's eq. (1)-(3) are
+//! `tita_model`'s.
 //!
-//! * [`model`]: what the planner reads from the URDF.
-//! * [`kinematics`]: EE position, Jacobian and J̇q̇ (paper eq. 1-3).
 //! * [`trajectory`]: the minimum-jerk EE trajectory and the PD reference (eq. 5/10).
 //! * [`qp`]: the QP (eq. 6-13), its bounds, its solvers (dense active set, Clarabel as reference
 //!   and fallback), a KKT check, a serialisable instance record.
 //! * [`planner`]: one cycle from state to command, with modes and the braking fallback.
 //! * [`node`]: the planner node: tasks and robot states in, commands and statuses out.
-//! * [`plant`]: a kinematic plant for closed-loop tests.
+//! * [`plant`]: a kinematic plant that applies the planned accelerations exactly (benchmarks,
+//!   `tita jitter qp`, tests); the planner itself never calls it.
 //! * [`reach`]: the EE heights the robot can reach; unreachable targets become the closest
-//!   reachable goal.
+//!   reachable goal; the paper's reach target.
 //! * [`reference`]: integrated references and the measured-EE correction for a real robot side.
 //! * [`wake`]: when the service looks for the next robot state (predictive wake-up).
 
-pub mod kinematics;
-pub mod model;
 pub mod node;
 pub mod planner;
 pub mod plant;
@@ -28,6 +26,4 @@ pub mod trajectory;
 pub mod wake;
 
 pub use node::PlannerNode;
-pub use planner::{
-    CycleOutput, MonotonicClock, NoClock, Planner, PlannerError, PlannerInput, TaskRequest,
-};
+pub use planner::{CycleOutput, Planner, PlannerError, PlannerInput, TaskRequest};

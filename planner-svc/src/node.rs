@@ -18,7 +18,9 @@ use shared_types::msg::{PlannerStatus, RobotState, Task, TaskKind, TaskMode, Who
 use shared_types::NQ;
 
 use crate::reference::{ArmCorrection, BaseFeedback, EeCorrection, ReferenceTracker};
-use crate::{MonotonicClock, Planner, PlannerError, PlannerInput, TaskRequest};
+use shared_types::clock::MonotonicClock;
+
+use crate::{Planner, PlannerError, PlannerInput, TaskRequest};
 
 /// Keeps the planner's yaw continuous across the robot side's ±π wrap.
 #[derive(Debug, Clone, Default)]

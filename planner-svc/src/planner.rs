@@ -9,8 +9,6 @@ use shared_types::config::{Config, EeTaskMode};
 use shared_types::msg::{task_flags, CycleMode, SolverOutcome, TaskKind, WholeBodyCommand};
 use shared_types::{NQ, N_ARM};
 
-use crate::kinematics::{coord, WholeBodyKinematics};
-use crate::model::{ConfigMismatch, ModelError, RobotModel};
 use crate::qp::backend::CycleSolver;
 use crate::qp::bounds::Interval;
 use crate::qp::dump::CycleProblems;
@@ -23,6 +21,10 @@ use crate::qp::{
 };
 use crate::reach::ReachableHeights;
 use crate::trajectory::{ee_reference, EeReferenceGains, EeSample, MinimumJerk};
+use shared_types::clock::{MonotonicClock, NoClock};
+use tita_model::kinematics::{coord, WholeBodyKinematics};
+use tita_model::robot::PostureMismatch;
+use tita_model::{ModelError, RobotModel};
 
 /// Errors of the planner.
 #[derive(Debug, thiserror::Error)]
@@ -30,7 +32,7 @@ pub enum PlannerError {
     #[error(transparent)]
     Model(#[from] ModelError),
     #[error(transparent)]
-    Config(#[from] ConfigMismatch),
+    Config(#[from] PostureMismatch),
     #[error(transparent)]
     Solver(#[from] SolverError),
     #[error("state holds a non-finite value (coordinate {0}); cycle skipped")]
@@ -39,23 +41,6 @@ pub enum PlannerError {
     NonFiniteTarget([f64; 3]),
     #[error("task duration {0} s is negative or not finite")]
     BadDuration(f64),
-}
-
-/// A monotonic clock, injected so that the library reads no clock itself: the service and the
-/// tools pass a real one, tests may pass [`NoClock`].
-pub trait MonotonicClock {
-    /// Nanoseconds since an arbitrary fixed origin.
-    fn now_ns(&self) -> u64;
-}
-
-/// A clock that always reads zero (solve times are then reported as zero).
-#[derive(Debug, Clone, Copy, Default)]
-pub struct NoClock;
-
-impl MonotonicClock for NoClock {
-    fn now_ns(&self) -> u64 {
-        0
-    }
 }
 
 /// The state a cycle plans from.
@@ -262,7 +247,7 @@ impl Planner {
         let formulation = Formulation::new(params.qp.clone());
         // The solvers are built from the problems of the robot standing at rest at home (a
         // representative problem sets Clarabel's equilibration; an all-zero one would not).
-        let q0 = crate::plant::home_configuration(&cfg.robot);
+        let q0 = tita_model::home_configuration(&cfg.robot);
         let rest = CycleState {
             q: q0,
             qd: [0.0; NQ],

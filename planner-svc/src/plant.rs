@@ -1,41 +1,14 @@
-//! A kinematic plant: applies the planned accelerations exactly (eq. 7), for closed-loop tests
-//! and for generating reach states without the simulator; [`KinematicRobot`], a robot side that
-//! follows its commands exactly.
+//! A kinematic plant: applies the planned accelerations exactly (eq. 7), for closed-loop tests,
+//! benchmarks and `tita jitter qp`, which time the planner without a simulator.
 
+use shared_types::clock::MonotonicClock;
 use shared_types::config::RobotConfig;
+use shared_types::msg::TaskKind;
 use shared_types::NQ;
+use tita_model::home_configuration;
 
-use robot_side::{Directive, RobotSide, Supervisor};
-use shared_types::contract::{CommandLimits, CommandRejection};
-use shared_types::msg::{RobotState, TaskKind, WholeBodyCommand};
-
-use crate::planner::{
-    CycleOutput, MonotonicClock, Planner, PlannerError, PlannerInput, TaskRequest,
-};
-
-/// The paper's reach experiment: the EE goes to world x = 2.0 m, z = 0.8 m (y of its start).
-pub const PAPER_REACH_X_M: f64 = 2.0;
-/// See [`PAPER_REACH_X_M`].
-pub const PAPER_REACH_Z_M: f64 = 0.8;
-
-/// The paper's reach target for an EE that starts at `start_ee_m`.
-pub fn paper_reach_target(start_ee_m: [f64; 3]) -> [f64; 3] {
-    [PAPER_REACH_X_M, start_ee_m[1], PAPER_REACH_Z_M]
-}
-
-/// The start configuration of the experiments: torso at the world origin at its nominal height,
-/// heading along +x, arm J1..J3 at the configured home posture.
-pub fn home_configuration(robot: &RobotConfig) -> [f64; NQ] {
-    [
-        0.0,
-        0.0,
-        robot.nominal_height_m,
-        0.0,
-        robot.arm_home_rad[0],
-        robot.arm_home_rad[1],
-        robot.arm_home_rad[2],
-    ]
-}
+use crate::planner::{CycleOutput, Planner, PlannerError, PlannerInput, TaskRequest};
+use crate::reach::paper_reach_target;
 
 /// The plant's state.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -144,103 +117,5 @@ impl RepeatedReach {
     /// The last cycle's accelerations (q̈_pre of the next cycle).
     pub fn last_qdd(&self) -> [f64; NQ] {
         self.last_qdd
-    }
-}
-
-/// A robot side that follows every accepted command exactly: the torso and the arm are where
-/// the command's references put them one period later (no dynamics, no lag). It validates
-/// commands as every robot side does ([`robot_side::Supervisor`]), so tests of the planner
-/// node see the same acceptance rules as the simulator and the bridge.
-#[derive(Debug, Clone)]
-pub struct KinematicRobot {
-    supervisor: Supervisor,
-    state: RobotState,
-    dt_s: f64,
-    periods: u64,
-}
-
-impl KinematicRobot {
-    /// Standing at `q` (torso at rest, the arm's J4..J6 at `hold_j456_rad`).
-    pub fn new(
-        limits: CommandLimits,
-        watchdog_timeout_s: f64,
-        q: [f64; NQ],
-        hold_j456_rad: [f64; 3],
-        wheel_radius_m: f64,
-        dt_s: f64,
-    ) -> Self {
-        let state = RobotState {
-            torso_position_m: [q[0], q[1], q[2]],
-            torso_rpy_rad: [0.0, 0.0, q[3]],
-            arm_q_rad: [
-                q[4],
-                q[5],
-                q[6],
-                hold_j456_rad[0],
-                hold_j456_rad[1],
-                hold_j456_rad[2],
-            ],
-            ..RobotState::default()
-        };
-        let standing = WholeBodyCommand {
-            q,
-            body_height_m: q[2] - wheel_radius_m,
-            arm_q_rad: state.arm_q_rad,
-            ..WholeBodyCommand::default()
-        };
-        Self {
-            supervisor: Supervisor::new(limits, watchdog_timeout_s, dt_s, standing),
-            state,
-            dt_s,
-            periods: 0,
-        }
-    }
-
-    pub fn supervisor(&self) -> &Supervisor {
-        &self.supervisor
-    }
-}
-
-impl RobotSide for KinematicRobot {
-    type Error = std::convert::Infallible;
-
-    fn time_s(&self) -> f64 {
-        self.periods as f64 * self.dt_s
-    }
-
-    fn offer(&mut self, cmd: &WholeBodyCommand) -> Result<(), CommandRejection> {
-        let now_s = self.time_s();
-        self.supervisor.offer(cmd, now_s)
-    }
-
-    fn advance(&mut self) -> Result<(), Self::Error> {
-        let now_s = self.time_s();
-        if let Directive::Track(c) = self.supervisor.update(now_s) {
-            let s = &mut self.state;
-            s.torso_position_m = [c.q[0], c.q[1], c.q[2]];
-            s.torso_rpy_rad = [0.0, 0.0, c.q[3]];
-            s.torso_velocity_mps = [c.qd[0], c.qd[1], c.qd[2]];
-            s.torso_angular_velocity_radps = [0.0, 0.0, c.qd[3]];
-            s.arm_q_rad = c.arm_q_rad;
-            s.arm_qd_radps = c.arm_qd_radps;
-        } else {
-            self.state.torso_velocity_mps = [0.0; 3];
-            self.state.torso_angular_velocity_radps = [0.0; 3];
-            self.state.arm_qd_radps = [0.0; shared_types::N_ARM];
-        }
-        self.periods += 1;
-        Ok(())
-    }
-
-    fn fill_state(&self, out: &mut RobotState) {
-        let header = out.header;
-        *out = self.state;
-        out.header = header;
-        out.time_s = self.time_s();
-        self.supervisor.fill(out);
-    }
-
-    fn note_unanswered(&mut self) {
-        self.supervisor.note_unanswered();
     }
 }

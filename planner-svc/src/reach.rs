@@ -16,9 +16,19 @@
 
 use nalgebra::Vector3;
 use shared_types::NQ;
+use tita_model::kinematics::{coord, WholeBodyKinematics};
 
-use crate::kinematics::{coord, WholeBodyKinematics};
 use crate::qp::bounds::Interval;
+
+/// The paper's reach experiment: the EE goes to world x = 2.0 m, z = 0.8 m (y of its start).
+pub const PAPER_REACH_X_M: f64 = 2.0;
+/// See [`PAPER_REACH_X_M`].
+pub const PAPER_REACH_Z_M: f64 = 0.8;
+
+/// The paper's reach target for an EE that starts at `start_ee_m`.
+pub fn paper_reach_target(start_ee_m: [f64; 3]) -> [f64; 3] {
+    [PAPER_REACH_X_M, start_ee_m[1], PAPER_REACH_Z_M]
+}
 
 /// Grid points per joint of the coarse search; each refinement searches around the best point
 /// with the same count over a range shrunk by [`REFINE_SHRINK`].
@@ -110,8 +120,8 @@ fn search(f: &impl Fn(f64, f64) -> f64, a: Interval, b: Interval, sign: f64) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::RobotModel;
     use proptest::prelude::*;
+    use tita_model::RobotModel;
 
     fn setup() -> (WholeBodyKinematics, Interval, Interval, Interval) {
         let model = RobotModel::builtin().expect("model");

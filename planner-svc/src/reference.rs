@@ -17,8 +17,8 @@ use shared_types::NQ;
 
 use shared_types::msg::WholeBodyCommand;
 
-use crate::kinematics::{coord, WholeBodyKinematics};
 use crate::planner::{CycleOutput, PlannerInput};
+use tita_model::kinematics::{coord, WholeBodyKinematics};
 
 /// The integrated references and their re-seeding rule.
 #[derive(Debug, Clone, PartialEq)]

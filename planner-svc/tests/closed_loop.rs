@@ -4,13 +4,13 @@
 //! solver's report.
 
 use nalgebra::Vector3;
-use planner_svc::kinematics::coord;
 use planner_svc::plant::KinematicPlant;
 use planner_svc::qp::kkt::KktResiduals;
 use planner_svc::{Planner, TaskRequest};
 use shared_types::config::{Config, EeTaskMode, RollingForm};
 use shared_types::msg::{CycleMode, TaskKind};
 use shared_types::NQ;
+use tita_model::kinematics::coord;
 
 /// What a run measured.
 #[derive(Debug, Default)]
@@ -34,11 +34,11 @@ struct Run {
 }
 
 fn start_q(cfg: &Config) -> [f64; NQ] {
-    planner_svc::plant::home_configuration(&cfg.robot)
+    tita_model::home_configuration(&cfg.robot)
 }
 
 fn run(cfg: &Config, kind: TaskKind, target: [f64; 3], mode: EeTaskMode, seconds: f64) -> Run {
-    let mut planner = Planner::new(cfg, shared_types::model::BUILTIN_URDF).expect("planner");
+    let mut planner = Planner::new(cfg, tita_model::BUILTIN_URDF).expect("planner");
     let dt = cfg.timing.dt_s;
     let q0 = start_q(cfg);
     let mut plant = KinematicPlant::at_rest(q0, dt);
@@ -156,7 +156,7 @@ fn run(cfg: &Config, kind: TaskKind, target: [f64; 3], mode: EeTaskMode, seconds
 }
 
 fn start_ee(cfg: &Config) -> Vector3<f64> {
-    let planner = Planner::new(cfg, shared_types::model::BUILTIN_URDF).expect("planner");
+    let planner = Planner::new(cfg, tita_model::BUILTIN_URDF).expect("planner");
     planner.kinematics().ee_position(&start_q(cfg))
 }
 
@@ -314,7 +314,7 @@ fn unreachable_target_ends_at_the_closest_reachable_point() {
     let cfg = Config::default();
     let y0 = start_ee(&cfg).y;
     let target = [1.0, y0, 2.0];
-    let band = Planner::new(&cfg, shared_types::model::BUILTIN_URDF)
+    let band = Planner::new(&cfg, tita_model::BUILTIN_URDF)
         .expect("planner")
         .reachable_heights()
         .goal_m;
@@ -389,7 +389,7 @@ fn solutions_satisfy_kkt_conditions() {
         ([1.0, 1.0, 0.6], EeTaskMode::Soft),
         ([1.0, 0.0, 2.0], EeTaskMode::Auto),
     ] {
-        let mut planner = Planner::new(&cfg, shared_types::model::BUILTIN_URDF).expect("planner");
+        let mut planner = Planner::new(&cfg, tita_model::BUILTIN_URDF).expect("planner");
         let mut plant = KinematicPlant::at_rest(start_q(&cfg), cfg.timing.dt_s);
         planner
             .set_task(TaskRequest {

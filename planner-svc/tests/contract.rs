@@ -3,13 +3,15 @@
 //! command as the simulator and the bridge do), every command accepted.
 
 use planner_svc::node::Answer;
-use planner_svc::plant::{home_configuration, KinematicRobot};
-use planner_svc::{NoClock, PlannerNode};
+use planner_svc::PlannerNode;
 use proptest::prelude::*;
+use robot_side::KinematicRobot;
 use robot_side::RobotSide;
+use shared_types::clock::NoClock;
 use shared_types::config::Config;
-use shared_types::model::BUILTIN_URDF;
 use shared_types::msg::{PlannerStatus, RobotState, Task, TaskKind, TaskMode, WholeBodyCommand};
+use tita_model::home_configuration;
+use tita_model::BUILTIN_URDF;
 
 /// Runs a reach to `target_m` for `periods` and returns (commands sent, rejected, first
 /// rejection).

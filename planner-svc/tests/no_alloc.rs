@@ -86,8 +86,8 @@ fn reaching(
 ) -> (Planner, KinematicPlant) {
     let mut cfg = Config::default();
     cfg.planner.solver.backend = backend;
-    let mut planner = Planner::new(&cfg, shared_types::model::BUILTIN_URDF).expect("planner");
-    let q0 = planner_svc::plant::home_configuration(&cfg.robot);
+    let mut planner = Planner::new(&cfg, tita_model::BUILTIN_URDF).expect("planner");
+    let q0 = tita_model::home_configuration(&cfg.robot);
     let plant = KinematicPlant::at_rest(q0, cfg.timing.dt_s);
     planner
         .set_task(TaskRequest {
@@ -276,7 +276,7 @@ fn qp_dump_capture_allocates_nothing() {
         plant.apply(&o);
         reset();
         COUNTING.with(|c| c.set(true));
-        sender.capture(&planner, cycle);
+        sender.capture(|slot| planner.copy_last_problems(cycle, slot));
         COUNTING.with(|c| c.set(false));
         assert_eq!(allocs(), 0, "capture of cycle {cycle} allocated");
         // The writer keeps up with every other cycle only: the pool runs dry.

@@ -19,18 +19,20 @@ use std::collections::BTreeMap;
 
 use clarabel::solver::DefaultSettingsBuilder;
 use nalgebra::DVector;
-use planner_svc::kinematics::coord;
-use planner_svc::plant::{home_configuration, paper_reach_target, KinematicPlant};
+use planner_svc::plant::KinematicPlant;
 use planner_svc::qp::active_set::{ActiveSetOutcome, ActiveSetSolver};
 use planner_svc::qp::interior_point::ClarabelSolver;
 use planner_svc::qp::problem::{DenseQp, Pattern};
 use planner_svc::qp::record::{QpKind, QpRecord};
 use planner_svc::qp::solver::QpSolver;
 use planner_svc::qp::{hard_structure, soft_structure, HARD_FIRST_BOUND, N_DIR};
+use planner_svc::reach::paper_reach_target;
 use planner_svc::{Planner, TaskRequest};
 use shared_types::config::{Config, EeTaskMode};
-use shared_types::model::BUILTIN_URDF;
 use shared_types::msg::{CycleMode, SolverOutcome, TaskKind};
+use tita_model::home_configuration;
+use tita_model::kinematics::coord;
+use tita_model::BUILTIN_URDF;
 
 /// KKT tolerance (relative to the size of each condition's terms, see [`kkt_error`]).
 const KKT_TOL: f64 = 1e-9;

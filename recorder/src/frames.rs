@@ -1,15 +1,15 @@
 //! Link frames of the whole robot from a measured state, as `foxglove.FrameTransforms`.
 //!
-//! The joint tree (origins, axes) is the URDF's ([`planner_svc::model::JointTree`]); the torso
+//! The joint tree (origins, axes) is the URDF's ([`tita_model::JointTree`]); the torso
 //! pose in the world and every joint angle come from the [`RobotState`]: the legs from
 //! `leg_q_rad` (order of [`LEG_JOINTS`]), the arm from `arm_q_rad` (order of [`ARM_JOINTS`]).
 //! A viewer that loads the same URDF places every link's geometry on these frames.
 
 use foxglove::messages::{FrameTransform, FrameTransforms, Quaternion, Timestamp, Vector3};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use planner_svc::model::{JointTree, ModelError};
-use shared_types::model::{ARM_JOINTS, LEG_JOINTS};
+use shared_types::joints::{ARM_JOINTS, LEG_JOINTS};
 use shared_types::msg::RobotState;
+use tita_model::{JointTree, ModelError};
 
 /// Name of the world frame (the fixed frame of a viewer).
 pub const WORLD_FRAME: &str = "world";
@@ -147,7 +147,7 @@ mod tests {
     /// planner's own kinematics compute for the same state.
     #[test]
     fn every_link_has_a_frame_and_the_tool_lands_where_the_planner_says() {
-        let urdf = shared_types::model::BUILTIN_URDF;
+        let urdf = tita_model::BUILTIN_URDF;
         let m = FrameModel::from_urdf_str(urdf).expect("model");
         let mut s = RobotState::default();
         s.header.stamp_ns = 5_000_000_123;
@@ -176,14 +176,14 @@ mod tests {
             .iter()
             .map(|t| (t.child_frame_id.as_str(), t))
             .collect();
-        let mut frame = shared_types::model::TCP_LINK;
+        let mut frame = tita_model::TCP_LINK;
         let mut pose = Isometry3::identity();
         while frame != WORLD_FRAME {
             let t = by_child[frame];
             pose = iso(t) * pose;
             frame = t.parent_frame_id.as_str();
         }
-        let model = planner_svc::model::RobotModel::from_urdf_str(urdf).expect("planner model");
+        let model = tita_model::RobotModel::from_urdf_str(urdf).expect("planner model");
         let in_torso = model
             .link_pose_in_torso(&s.arm_q_rad, "tcp_joint")
             .expect("tcp");

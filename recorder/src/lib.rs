@@ -86,7 +86,7 @@ pub enum RecorderError {
     #[error("Foxglove SDK: {0}")]
     Foxglove(#[from] foxglove::FoxgloveError),
     #[error("robot model: {0}")]
-    Model(#[from] planner_svc::model::ModelError),
+    Model(#[from] tita_model::ModelError),
     #[error("JSON: {0}")]
     Json(#[from] serde_json::Error),
     #[error("{path}: {reason}")]

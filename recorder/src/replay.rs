@@ -20,8 +20,9 @@
 use std::collections::HashMap;
 
 use planner_svc::node::{Answer, PlannerNode};
-use planner_svc::{MonotonicClock, PlannerError};
+use planner_svc::PlannerError;
 use serde::Serialize;
+use shared_types::clock::MonotonicClock;
 use shared_types::config::Config;
 use shared_types::msg::{PlannerStatus, RobotState, Task, WholeBodyCommand};
 

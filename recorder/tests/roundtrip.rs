@@ -16,7 +16,7 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 fn options() -> RecordOptions {
-    RecordOptions::new("unit", shared_types::model::BUILTIN_URDF)
+    RecordOptions::new("unit", tita_model::BUILTIN_URDF)
 }
 
 fn state(seq: u64, x: f64) -> RobotState {
@@ -157,10 +157,10 @@ fn a_recorded_run_reads_back_in_order() {
     );
     assert_eq!(
         rec.robot_description.as_deref(),
-        Some(shared_types::model::BUILTIN_URDF)
+        Some(tita_model::BUILTIN_URDF)
     );
-    let links = recorder::frames::FrameModel::from_urdf_str(shared_types::model::BUILTIN_URDF)
-        .expect("model");
+    let links =
+        recorder::frames::FrameModel::from_urdf_str(tita_model::BUILTIN_URDF).expect("model");
     let all: std::collections::BTreeSet<String> = links.links().map(str::to_owned).collect();
     assert_eq!(rec.framed_links, all);
     // 0.3 s of robot time at one frame message per 20 ms.

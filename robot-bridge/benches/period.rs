@@ -48,8 +48,8 @@ fn bench(c: &mut Criterion) {
         })
     });
     let assembler = robot_bridge::assembly::Assembler::new(
-        planner_svc::model::RobotModel::builtin().expect("model"),
-        robot_bridge::legs::Legs::from_urdf_str(shared_types::model::BUILTIN_URDF).expect("legs"),
+        tita_model::RobotModel::builtin().expect("model"),
+        tita_model::Legs::from_urdf_str(tita_model::BUILTIN_URDF).expect("legs"),
         robot_bridge::assembly::AgeLimits {
             arm_s: 0.1,
             base_s: 0.1,

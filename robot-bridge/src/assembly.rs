@@ -20,12 +20,10 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 use piper_can::arm::ArmFaults;
-use planner_svc::model::RobotModel;
 use shared_types::msg::{feedback_stream, robot_flags, RobotState};
 use shared_types::{N_ARM, N_LEG};
+use tita_model::{Legs, RobotModel};
 use tita_ros::feedback::{ImuSample, JointSample, OdometrySample};
-
-use crate::legs::Legs;
 
 /// The newest sample of a stream and how old it is, s. A stream never received carries its
 /// default sample and the time since the bridge started.
@@ -188,7 +186,7 @@ impl Assembler {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared_types::model::BUILTIN_URDF;
+    use tita_model::BUILTIN_URDF;
     use tita_ros::attitude::quaternion_from_roll_pitch_yaw;
 
     fn assembler() -> Assembler {

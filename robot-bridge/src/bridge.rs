@@ -24,15 +24,14 @@ use std::time::{Duration, Instant};
 use piper_can::arm::{Arm, ArmSettings, Phase, SettingsError};
 use piper_can::codec;
 use piper_can::transport::{CanTransport, RecvError, TransportStats};
-use planner_svc::model::RobotModel;
 use robot_side::{CommandLimits, CommandRejection, Directive, RobotSide, Supervisor};
 use shared_types::config::Config;
 use shared_types::msg::{CycleMode, RobotState, WholeBodyCommand};
+use tita_model::{Legs, RobotModel};
 use tita_ros::supervision::CommandError;
 use tita_ros::{BaseClient, BaseCommand, BaseFeedback, BasePhase, Stream};
 
 use crate::assembly::{AgeLimits, Aged, ArmReading, Assembler, Feeds};
-use crate::legs::Legs;
 
 /// The base's ROS 2 link as the bridge uses it ([`BaseClient`] on the robot).
 pub trait BaseLink {
@@ -73,7 +72,7 @@ impl BridgeClock for SystemTime {
         Instant::now()
     }
     fn stamp_ns(&self) -> u64 {
-        shared_types::ipc::monotonic_ns()
+        tita_ipc::monotonic_ns()
     }
 }
 
@@ -95,9 +94,7 @@ const HANDED_RING: usize = 64;
 #[derive(Debug, thiserror::Error)]
 pub enum SetupError {
     #[error("robot model")]
-    Model(#[from] planner_svc::model::ModelError),
-    #[error("robot legs")]
-    Legs(#[from] crate::legs::LegError),
+    Model(#[from] tita_model::ModelError),
     #[error("[bridge.arm] settings")]
     Arm(#[from] SettingsError),
     #[error(

@@ -5,7 +5,6 @@
 //!   control period (validation, watchdog and the driver loop are `robot_side`'s).
 //! * [`assembly`]: one `RobotState` per period from streams at different rates, with their ages
 //!   and fault flags (pure).
-//! * [`legs`]: the legs' kinematics from the URDF (torso height from the joint states).
 //! * [`dry_run`]: the dry run's CAN transport (candump log and an emulated arm).
 //! * [`bus`]: the transport the binary chose.
 #![forbid(unsafe_code)]
@@ -14,6 +13,5 @@ pub mod assembly;
 pub mod bridge;
 pub mod bus;
 pub mod dry_run;
-pub mod legs;
 
 pub use bridge::{BaseLink, BridgeClock, BridgeCounters, BridgeError, BridgeRobot, Readiness};

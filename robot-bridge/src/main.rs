@@ -19,12 +19,12 @@ use robot_bridge::bridge::SystemTime;
 use robot_bridge::bus::ArmBus;
 use robot_bridge::dry_run::DryRunBus;
 use robot_bridge::BridgeRobot;
-use robot_side::ipc::SystemClock;
 use robot_side::service::{EventLog, ServiceLoop};
 use robot_side::{Driver, Pace};
 use shared_types::config::Config;
-use shared_types::ipc::{Domain, Role};
 use shared_types::msg::{feedback_stream, robot_flags, RobotState, WholeBodyCommand};
+use tita_ipc::SystemClock;
+use tita_ipc::{Domain, Role};
 use tita_ros::{BaseClient, BasePhase};
 use tracing::{info, warn};
 
@@ -272,7 +272,7 @@ fn run(cli: Cli) -> Result<()> {
         );
     }
     let cfg = configuration(&cli)?;
-    let urdf = shared_types::model::urdf_text(cfg.model.urdf_path())?;
+    let urdf = tita_model::urdf_text(cfg.model.urdf_path())?;
     robot_bridge::bridge::check_config(&cfg, &urdf)?;
     let bus = open_bus(&cli, &cfg)?;
 

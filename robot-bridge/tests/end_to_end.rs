@@ -19,9 +19,9 @@ use std::time::{Duration, Instant};
 use piper_can::codec::{self, Message, MotorSelect};
 use piper_can::transport::candump;
 use shared_types::config::Config;
-use shared_types::ipc::{Domain, Role, WaitOutcome};
 use shared_types::msg::{feedback_stream, robot_flags, RobotState, WholeBodyCommand};
 use tests::NetNs;
+use tita_ipc::{Domain, Role, WaitOutcome};
 use tita_ros::feedback::JointSample;
 use tita_ros::{EmulatedBase, FsmMode, RobotFeedback, Stream};
 
@@ -94,7 +94,7 @@ fn mdeg(rad: f64) -> i32 {
 }
 
 /// Waits for the next state.
-fn next_state(states: &mut shared_types::ipc::Inbox<RobotState>) -> RobotState {
+fn next_state(states: &mut tita_ipc::Inbox<RobotState>) -> RobotState {
     let start = Instant::now();
     loop {
         if let WaitOutcome::Received(s) = states.wait(Duration::from_millis(100)).expect("wait") {
@@ -167,7 +167,7 @@ fn bridge_binary_inside_the_namespace() {
         "torso height from the legs: {:?}",
         first.torso_position_m
     );
-    let wheel_radius_m = planner_svc::model::RobotModel::builtin()
+    let wheel_radius_m = tita_model::RobotModel::builtin()
         .expect("model")
         .wheel_radius_m;
     let height = first.torso_position_m[2] - wheel_radius_m;

@@ -13,9 +13,9 @@ use robot_bridge::dry_run::DryRunBus;
 use robot_bridge::BridgeRobot;
 use robot_side::RobotSide;
 use shared_types::config::Config;
-use shared_types::model::BUILTIN_URDF;
 use shared_types::msg::{robot_flags, RobotState};
 use support::{command, home_millideg, FakeBase, Rig};
+use tita_model::BUILTIN_URDF;
 use tita_ros::feedback::{ImuSample, JointSample, OdometrySample};
 use tita_ros::{BasePhase, Stamped};
 

@@ -15,7 +15,7 @@ use piper_can::transport::udp::UdpCan;
 use piper_can::transport::CanTransport;
 use robot_emulator::{EmulatedRobot, Injection};
 use shared_types::config::Config;
-use shared_types::ipc::{monotonic_ns, sleep_until_ns};
+use tita_ipc::{monotonic_ns, sleep_until_ns};
 use tita_ros::EmulatedBase;
 use tracing::{info, warn};
 
@@ -110,7 +110,7 @@ fn run(cli: Cli) -> Result<()> {
     b.loopback_only |= cli.loopback_only;
     cfg.validate()
         .context("configuration with the command-line options")?;
-    let urdf = shared_types::model::urdf_text(cfg.model.urdf_path())?;
+    let urdf = tita_model::urdf_text(cfg.model.urdf_path())?;
     let mut robot =
         EmulatedRobot::new(&cfg, &urdf, cli.inject.clone()).context("building the robot")?;
     let (local, peer) = cli.can_udp;

@@ -6,7 +6,7 @@
 use piper_can::codec::{self, JointAngles, JointPair, Message, MotorEnable, MotorSelect};
 use robot_emulator::{EmulatedRobot, Injection};
 use shared_types::config::Config;
-use shared_types::model::BUILTIN_URDF;
+use tita_model::BUILTIN_URDF;
 use tita_ros::{FsmMode, ReceivedCommand};
 
 #[global_allocator]

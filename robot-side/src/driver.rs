@@ -14,6 +14,7 @@
 
 use std::time::Duration;
 
+use shared_types::clock::PacingClock;
 use shared_types::contract::CommandRejection;
 use shared_types::msg::{RobotState, WholeBodyCommand};
 
@@ -57,12 +58,6 @@ pub trait CommandPort {
     fn wait(&mut self, timeout: Duration) -> Result<Received, PortError>;
     /// The newest pending command, never blocking.
     fn try_latest(&mut self) -> Result<Option<WholeBodyCommand>, PortError>;
-}
-
-/// The driver's clock (monotonic, ns).
-pub trait Clock {
-    fn now_ns(&self) -> u64;
-    fn sleep_until_ns(&self, deadline_ns: u64);
 }
 
 /// Why the driver stopped with an error.
@@ -169,7 +164,7 @@ impl<R: RobotSide> Driver<R> {
         &mut self,
         states: &mut impl StatePort,
         commands: &mut impl CommandPort,
-        clock: &impl Clock,
+        clock: &impl PacingClock,
     ) -> Result<&[PeriodEvent], DriverError<R::Error>> {
         self.events.clear();
         let seq = match self.awaiting_seq.take() {
@@ -202,7 +197,7 @@ impl<R: RobotSide> Driver<R> {
         &mut self,
         seq: u64,
         commands: &mut impl CommandPort,
-        clock: &impl Clock,
+        clock: &impl PacingClock,
     ) -> Result<bool, DriverError<R::Error>> {
         let deadline = clock
             .now_ns()
@@ -242,7 +237,7 @@ impl<R: RobotSide> Driver<R> {
     fn paced_period(
         &mut self,
         commands: &mut impl CommandPort,
-        clock: &impl Clock,
+        clock: &impl PacingClock,
     ) -> Result<(), DriverError<R::Error>> {
         let deadline = *self
             .next_deadline_ns
@@ -284,6 +279,7 @@ impl<R: RobotSide> Driver<R> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use shared_types::clock::MonotonicClock;
     use std::cell::Cell;
     use std::collections::VecDeque;
 
@@ -352,10 +348,12 @@ mod tests {
     /// A clock that jumps to whatever deadline it is asked to sleep to.
     #[derive(Default)]
     struct Manual(Cell<u64>);
-    impl Clock for Manual {
+    impl MonotonicClock for Manual {
         fn now_ns(&self) -> u64 {
             self.0.get()
         }
+    }
+    impl PacingClock for Manual {
         fn sleep_until_ns(&self, deadline_ns: u64) {
             self.0.set(self.0.get().max(deadline_ns));
         }

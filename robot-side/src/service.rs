@@ -9,7 +9,9 @@ use std::sync::Arc;
 
 use tracing::{info, warn};
 
-use crate::driver::{Clock, CommandPort, Driver, DriverError, Pace, PeriodEvent, StatePort};
+use shared_types::clock::PacingClock;
+
+use crate::driver::{CommandPort, Driver, DriverError, Pace, PeriodEvent, StatePort};
 use crate::side::RobotSide;
 
 /// A flag set by SIGINT and SIGTERM. Register it after opening the iceoryx2 domain, so that
@@ -85,7 +87,7 @@ impl ServiceLoop<'_> {
         driver: &mut Driver<R>,
         states: &mut impl StatePort,
         commands: &mut impl CommandPort,
-        clock: &impl Clock,
+        clock: &impl PacingClock,
         mut after_period: impl FnMut(&mut Driver<R>),
     ) -> Result<(), DriverError<R::Error>> {
         while !self.stop.load(Ordering::Relaxed) {

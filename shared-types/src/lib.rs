@@ -1,21 +1,25 @@
 //! Types shared by every process of the TITA-PiPER stack.
 //!
 //! * [`msg`]: the `#[repr(C)]` payloads exchanged over iceoryx2 shared memory.
+//! * [`joints`]: the joints of the payloads' joint arrays, in order.
 //! * [`contract`]: what a robot side must obey in a command, and the one set of limits both
 //!   the planner's output and the robot side's validation use.
 //! * [`service`]: the service names, under a per-run domain prefix.
 //! * [`config`]: the one TOML configuration every binary reads, with documented defaults.
-//! * [`model`]: the robot description (URDF) every process builds its model from.
-//! * [`ipc`]: the typed iceoryx2 layer (domains, outboxes, inboxes) and the monotonic clock.
+//! * [`clock`]: the clock traits the libraries take instead of reading a clock.
+//!
+//! Plain data: no I/O but reading a configuration file, no clock, no iceoryx2 runtime. The
+//! payloads only derive iceoryx2's `ZeroCopySend` marker (from its small trait and derive
+//! crates); the runtime that sends them is `tita-ipc`.
 //!
 //! The wire protocol is versioned by [`PROTOCOL_VERSION`]. It is part of every payload's iceoryx2
 //! type name, so two builds with different layouts refuse to connect (iceoryx2 reports
 //! `IncompatibleTypes`) instead of misreading each other's memory.
 
+pub mod clock;
 pub mod config;
 pub mod contract;
-pub mod ipc;
-pub mod model;
+pub mod joints;
 pub mod msg;
 pub mod service;
 

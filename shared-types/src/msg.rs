@@ -12,7 +12,8 @@
 //! recordings carry, so every payload is recorded with its units by construction. The derives
 //! add no field and change no layout (`layouts_are_pinned`).
 
-use iceoryx2::prelude::ZeroCopySend;
+use iceoryx2_bb_derive_macros::ZeroCopySend;
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
@@ -467,22 +468,6 @@ mod tests {
             (size_of::<PlannerStatus>(), align_of::<PlannerStatus>()),
             (200, 8)
         );
-    }
-
-    #[test]
-    fn type_names_carry_the_protocol_version() {
-        let names = unsafe {
-            [
-                <RobotState as ZeroCopySend>::type_name(),
-                <WholeBodyCommand as ZeroCopySend>::type_name(),
-                <Task as ZeroCopySend>::type_name(),
-                <PlannerStatus as ZeroCopySend>::type_name(),
-            ]
-        };
-        let suffix = format!(".v{PROTOCOL_VERSION}");
-        for n in names {
-            assert!(n.starts_with("tita::") && n.ends_with(&suffix), "{n}");
-        }
     }
 
     #[test]

@@ -16,11 +16,11 @@ use std::time::Instant;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use shared_types::config::Config;
-use shared_types::model::BUILTIN_URDF;
 use sim_svc::arm::JointRef;
 use sim_svc::onboard::Onboard;
 use sim_svc::sensors::Measurement;
 use sim_svc::Simulator;
+use tita_model::BUILTIN_URDF;
 
 fn standing() -> Simulator {
     let mut sim = Simulator::new(&Config::default(), BUILTIN_URDF).expect("builds");

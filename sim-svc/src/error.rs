@@ -15,6 +15,9 @@ pub enum SimError {
     /// The robot model is not usable for the onboard control (geometry, masses).
     #[error("robot model: {0}")]
     Model(String),
+    /// The URDF does not give the robot model every process shares.
+    #[error("robot model")]
+    Description(#[from] tita_model::ModelError),
     /// The configuration does not fit the robot model.
     #[error("config: {key}: {reason}")]
     Config { key: &'static str, reason: String },

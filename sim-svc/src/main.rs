@@ -9,13 +9,13 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use clap::{Parser, ValueEnum};
-use robot_side::ipc::SystemClock;
 use robot_side::service::{EventLog, ServiceLoop};
 use robot_side::{Driver, Pace};
 use shared_types::config::Config;
-use shared_types::ipc::{Domain, Role};
 use shared_types::msg::{RobotState, WholeBodyCommand};
 use sim_svc::Simulator;
+use tita_ipc::SystemClock;
+use tita_ipc::{Domain, Role};
 use tracing::info;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -56,7 +56,7 @@ fn main() -> std::process::ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     let cfg = Config::load(cli.config.as_deref())?;
-    let urdf = shared_types::model::urdf_text(cfg.model.urdf_path())?;
+    let urdf = tita_model::urdf_text(cfg.model.urdf_path())?;
     let sim = Simulator::new(&cfg, &urdf).context("building the simulation")?;
 
     let domain = Domain::open_as(&cli.domain, Role::Robot)?;

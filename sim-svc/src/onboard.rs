@@ -26,7 +26,7 @@ use crate::balance::{Balance, BalanceOutput, BalanceState, PendulumParams};
 use crate::error::SimError;
 use crate::legs;
 use crate::sensors::{Measurement, GRAVITY};
-use crate::world::{BodyGroup, RobotModel};
+use crate::world::{BodyGroup, SimRobot};
 use robot_side::BaseReference;
 
 fn omega(hz: f64) -> f64 {
@@ -56,7 +56,7 @@ struct BaseFrame {
 }
 
 impl BaseFrame {
-    fn new(model: &RobotModel, m: &Measurement) -> Self {
+    fn new(model: &SimRobot, m: &Measurement) -> Self {
         let yaw = m.torso_rpy_rad[2];
         let forward = DVec3::new(yaw.cos(), yaw.sin(), 0.0);
         let lateral = DVec3::new(-yaw.sin(), yaw.cos(), 0.0);
@@ -120,7 +120,7 @@ pub struct Onboard {
 
 /// Pendulum parameters and loop inertias from the current posture.
 fn mass_distribution(
-    model: &RobotModel,
+    model: &SimRobot,
     m: &Measurement,
     f: &BaseFrame,
 ) -> (PendulumParams, Inertias) {
@@ -202,7 +202,7 @@ fn mass_distribution(
 
 impl Onboard {
     /// Builds the controllers for the robot in its current posture.
-    pub fn new(cfg: &Config, model: &RobotModel, m: &Measurement) -> Result<Self, SimError> {
+    pub fn new(cfg: &Config, model: &SimRobot, m: &Measurement) -> Result<Self, SimError> {
         let s = &cfg.sim;
         let frame = BaseFrame::new(model, m);
         let (params, inertias) = mass_distribution(model, m, &frame);
@@ -253,7 +253,7 @@ impl Onboard {
     /// One control step.
     pub fn step(
         &mut self,
-        model: &RobotModel,
+        model: &SimRobot,
         m: &Measurement,
         base: &BaseReference,
         arm_ref: &[JointRef; N_ARM],

@@ -10,7 +10,7 @@ use rapier3d::prelude::*;
 use shared_types::msg::{robot_flags, RobotState};
 use shared_types::{N_ARM, N_LEG};
 
-use crate::world::{RobotModel, World};
+use crate::world::{SimRobot, World};
 
 /// Gravity of the world, m/s² (Z up).
 pub const GRAVITY: DVec3 = DVec3::new(0.0, 0.0, -9.81);
@@ -33,7 +33,7 @@ pub struct BodyState {
 /// Everything measured in one step.
 #[derive(Debug, Clone)]
 pub struct Measurement {
-    /// Per body of [`RobotModel::bodies`], same order. Sized once.
+    /// Per body of [`SimRobot::bodies`], same order. Sized once.
     pub bodies: Vec<BodyState>,
     pub leg_q_rad: [f64; N_LEG],
     pub leg_qd_radps: [f64; N_LEG],
@@ -56,7 +56,7 @@ pub struct Measurement {
 
 impl Measurement {
     /// A measurement buffer for `model` (the only allocation; later reads reuse it).
-    pub fn new(model: &RobotModel) -> Self {
+    pub fn new(model: &SimRobot) -> Self {
         Self {
             bodies: vec![BodyState::default(); model.bodies.len()],
             leg_q_rad: [0.0; N_LEG],
@@ -147,7 +147,7 @@ impl Measurement {
     }
 
     /// Tool centre point in the world, m.
-    pub fn tcp_position(&self, model: &RobotModel) -> DVec3 {
+    pub fn tcp_position(&self, model: &SimRobot) -> DVec3 {
         let b = &self.bodies[model.tcp_body];
         b.origin + b.rotation * model.tcp_offset
     }
@@ -158,7 +158,7 @@ impl Measurement {
 pub fn fill_state(
     out: &mut RobotState,
     m: &Measurement,
-    model: &RobotModel,
+    model: &SimRobot,
     time_s: f64,
     specific_force: DVec3,
     fallen: bool,

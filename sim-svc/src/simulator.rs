@@ -1,7 +1,8 @@
 //! The façade: a simulated TITA-PiPER with its onboard control, stepped by the caller.
 //!
 //! ```no_run
-//! use shared_types::{config::Config, model::BUILTIN_URDF, msg::WholeBodyCommand};
+//! use shared_types::{config::Config, msg::WholeBodyCommand};
+//! use tita_model::BUILTIN_URDF;
 //! use sim_svc::Simulator;
 //!
 //! let cfg = Config::default();
@@ -25,7 +26,7 @@ use crate::error::SimError;
 use crate::legs::LegGeometry;
 use crate::onboard::{Diagnostics, Onboard, Torques};
 use crate::sensors::{self, Measurement, GRAVITY};
-use crate::world::{RobotModel, World};
+use crate::world::{SimRobot, World};
 use robot_side::{
     BaseReference, BaseTarget, CommandLimits, CommandRejection, Directive, RobotSide,
     ShapingLimits, Supervisor,
@@ -242,7 +243,7 @@ impl Simulator {
     }
 
     /// The robot model as loaded.
-    pub fn model(&self) -> &RobotModel {
+    pub fn model(&self) -> &SimRobot {
         &self.world.model
     }
 

@@ -2,9 +2,9 @@
 //! (reduced-coordinate) joints.
 //!
 //! Everything the onboard controllers need to know about the robot (which bodies are wheels,
-//! legs or upper body, joint axes and ranges, wheel radius, leg link vectors, the tool point) is
-//! read here from the URDF and the loaded Rapier bodies; nothing about the robot's geometry or
-//! masses is written in code.
+//! legs or upper body, joint axes and ranges, leg link vectors, the tool point) is read here
+//! from the URDF and the loaded Rapier bodies, the wheel radius from `tita_model` as everywhere;
+//! nothing about the robot's geometry or masses is written in code.
 
 use std::path::Path;
 
@@ -13,7 +13,8 @@ use rapier3d::prelude::*;
 use rapier3d_urdf::urdf_rs::{self, JointType};
 use rapier3d_urdf::{UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
 use shared_types::config::Config;
-use shared_types::model::{ARM_JOINTS, LEG_JOINTS, TCP_LINK, TORSO_LINK};
+use shared_types::joints::{ARM_JOINTS, LEG_JOINTS};
+use tita_model::{TCP_LINK, TORSO_LINK};
 
 use crate::error::SimError;
 
@@ -48,7 +49,7 @@ pub struct Body {
 #[derive(Debug, Clone)]
 pub struct JointInfo {
     pub name: String,
-    /// Index into [`RobotModel::bodies`] of the child and parent bodies.
+    /// Index into [`SimRobot::bodies`] of the child and parent bodies.
     pub child: usize,
     pub parent: usize,
     /// Multibody link id of the child (to read the joint coordinate).
@@ -77,7 +78,7 @@ pub struct Leg {
 
 /// The robot as loaded into the world.
 #[derive(Debug, Clone)]
-pub struct RobotModel {
+pub struct SimRobot {
     pub bodies: Vec<Body>,
     /// Index of the torso in [`Self::bodies`].
     pub torso: usize,
@@ -101,7 +102,7 @@ pub struct RobotModel {
 /// The physics world with the robot in it.
 pub struct World {
     pub physics: PhysicsWorld,
-    pub model: RobotModel,
+    pub model: SimRobot,
 }
 
 fn vec3(v: &urdf_rs::Vec3) -> DVec3 {
@@ -350,19 +351,8 @@ impl World {
         let arm_subtree: [Vec<usize>; 6] =
             std::array::from_fn(|i| subtree(&bodies[arm[i].child].name));
 
-        // Wheel radius from the wheel's collision sphere.
-        let wheel_link =
-            &robot.links[urdf_robot_link_index(&robot, &bodies[legs[0].wheel.child].name)?];
-        let wheel_radius_m = wheel_link
-            .collision
-            .iter()
-            .find_map(|c| match c.geometry {
-                urdf_rs::Geometry::Sphere { radius } => Some(radius),
-                urdf_rs::Geometry::Cylinder { radius, .. } => Some(radius),
-                _ => None,
-            })
-            .filter(|r| *r > 0.0)
-            .ok_or_else(|| SimError::Model("wheel link has no sphere/cylinder collision".into()))?;
+        // The wheel radius is the robot model's (one reading of the URDF for every process).
+        let wheel_radius_m = tita_model::RobotModel::from_urdf_str(urdf_text)?.wheel_radius_m;
 
         // The tool point: follow fixed joints up from `tcp` to a link with a body.
         let (tcp_body, tcp_offset) = {
@@ -400,7 +390,7 @@ impl World {
         };
         let wheel_colliders = [wheel_collider(0)?, wheel_collider(1)?];
 
-        let model = RobotModel {
+        let model = SimRobot {
             torso,
             legs,
             arm,
@@ -495,12 +485,4 @@ impl World {
         }
         Ok(())
     }
-}
-
-fn urdf_robot_link_index(robot: &urdf_rs::Robot, name: &str) -> Result<usize, SimError> {
-    robot
-        .links
-        .iter()
-        .position(|l| l.name == name)
-        .ok_or_else(|| SimError::MissingLink(name.to_owned()))
 }

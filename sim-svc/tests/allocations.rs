@@ -8,12 +8,12 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use shared_types::config::Config;
-use shared_types::model::BUILTIN_URDF;
 use shared_types::msg::RobotState;
 use sim_svc::arm::JointRef;
 use sim_svc::onboard::Onboard;
 use sim_svc::sensors::Measurement;
 use sim_svc::Simulator;
+use tita_model::BUILTIN_URDF;
 
 struct Counting;
 

@@ -3,9 +3,9 @@
 //! in the reported `RobotState`.
 
 use shared_types::config::Config;
-use shared_types::model::BUILTIN_URDF;
 use shared_types::msg::{robot_flags, RobotState, WholeBodyCommand};
 use sim_svc::{CommandRejection, Simulator};
+use tita_model::BUILTIN_URDF;
 
 fn simulator() -> Simulator {
     Simulator::new(&Config::default(), BUILTIN_URDF).expect("the built-in robot builds")

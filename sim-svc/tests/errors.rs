@@ -1,8 +1,8 @@
 //! Bad inputs to `Simulator::new` are typed errors, not panics.
 
 use shared_types::config::Config;
-use shared_types::model::BUILTIN_URDF;
 use sim_svc::{SimError, Simulator};
+use tita_model::BUILTIN_URDF;
 
 #[test]
 fn malformed_urdf_is_an_error() {
@@ -30,7 +30,15 @@ fn a_wheel_without_collision_shape_is_an_error() {
         start + BUILTIN_URDF[start..].find("</collision>").expect("end") + "</collision>".len();
     let urdf = format!("{}{}", &BUILTIN_URDF[..start], &BUILTIN_URDF[end..]);
     let err = Simulator::new(&Config::default(), &urdf).err();
-    assert!(matches!(err, Some(SimError::Model(_))), "{err:?}");
+    assert!(
+        matches!(
+            err,
+            Some(SimError::Description(
+                tita_model::ModelError::NoWheelRadius(_)
+            ))
+        ),
+        "{err:?}"
+    );
 }
 
 #[test]

@@ -22,9 +22,9 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use shared_types::ipc::{Domain, Role};
 use shared_types::msg::{robot_flags, RobotState, Task, TaskKind};
 use tests::{num, run_columns, scratch, tita_run_in, workspace_binary, NetNs};
+use tita_ipc::{Domain, Role};
 
 /// One real-time chain at a time.
 static SERIAL: Mutex<()> = Mutex::new(());
@@ -241,11 +241,7 @@ impl Drop for Proc {
 }
 
 /// The states that come within `d`.
-fn collect(
-    states: &mut shared_types::ipc::Inbox<RobotState>,
-    d: Duration,
-    out: &mut Vec<RobotState>,
-) {
+fn collect(states: &mut tita_ipc::Inbox<RobotState>, d: Duration, out: &mut Vec<RobotState>) {
     let t0 = Instant::now();
     while t0.elapsed() < d {
         states.drain(|s| out.push(s)).expect("states");

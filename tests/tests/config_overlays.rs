@@ -21,13 +21,14 @@ use std::cell::Cell;
 use std::error::Error;
 
 use one_process::{OneProcess, Sample};
-use planner_svc::kinematics::WholeBodyKinematics;
-use planner_svc::model::RobotModel;
-use planner_svc::plant::{home_configuration, paper_reach_target};
+use planner_svc::reach::paper_reach_target;
 use proptest::prelude::*;
 use proptest::test_runner::{RngSeed, TestCaseError, TestRunner};
 use shared_types::config::{Config, DEFAULT_TOML};
 use shared_types::msg::{PlannerStatus, RobotState, Task, TaskKind, TaskMode, WholeBodyCommand};
+use tita_model::home_configuration;
+use tita_model::kinematics::WholeBodyKinematics;
+use tita_model::RobotModel;
 
 /// Simulated time of each accepted overlay's reach, s.
 const REACH_S: f64 = 2.0;
@@ -336,7 +337,7 @@ fn try_overlay(entries: &[(String, toml::Value)]) -> Result<Outcome, String> {
         Ok(c) => c,
         Err(e) => return Ok(Outcome::Refused(e.to_string())),
     };
-    let urdf = match shared_types::model::urdf_text(cfg.model.urdf_path()) {
+    let urdf = match tita_model::urdf_text(cfg.model.urdf_path()) {
         Ok(u) => u,
         Err(e) => return Ok(Outcome::Refused(e.to_string())),
     };

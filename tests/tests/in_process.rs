@@ -6,8 +6,8 @@ mod one_process;
 
 use one_process::{OneProcess, Sample};
 use shared_types::config::{self, Config};
-use shared_types::model::BUILTIN_URDF;
 use shared_types::msg::{robot_flags, Task, TaskKind, TaskMode};
+use tita_model::BUILTIN_URDF;
 
 /// What the reach measured.
 #[derive(Debug)]
@@ -26,10 +26,10 @@ struct Reach {
 
 /// The paper's target: x = 2.0 m, z = 0.8 m, y of the EE at the configured home posture.
 fn paper_target(cfg: &Config) -> [f64; 3] {
-    let model = planner_svc::model::RobotModel::builtin().expect("model");
-    let kin = planner_svc::kinematics::WholeBodyKinematics::new(model, cfg.robot.arm_hold_j456_rad);
-    let home = kin.ee_position(&planner_svc::plant::home_configuration(&cfg.robot));
-    planner_svc::plant::paper_reach_target(home.into())
+    let model = tita_model::RobotModel::builtin().expect("model");
+    let kin = tita_model::kinematics::WholeBodyKinematics::new(model, cfg.robot.arm_hold_j456_rad);
+    let home = kin.ee_position(&tita_model::home_configuration(&cfg.robot));
+    planner_svc::reach::paper_reach_target(home.into())
 }
 
 /// The reach to `target_m` for `duration_s` with `cfg`; `Err` if it could not be set up or

@@ -18,11 +18,11 @@ use std::time::{Duration, Instant};
 use planner_svc::plant::KinematicPlant;
 use planner_svc::Planner;
 use shared_types::config::Config;
-use shared_types::ipc::{monotonic_ns, sleep_until_ns, Domain, Inbox, Outbox, WaitOutcome};
 use shared_types::msg::{
     CycleMode, PlannerStatus, RobotState, Task, TaskKind, TaskMode, WholeBodyCommand,
 };
 use shared_types::NQ;
+use tita_ipc::{monotonic_ns, sleep_until_ns, Domain, Inbox, Outbox, WaitOutcome};
 use tools::run::launch::Service as Launched;
 
 /// The `planner-svc` executable of the profile these tests were built with.
@@ -170,7 +170,7 @@ fn robot_state(plant: &KinematicPlant, hold_j456: [f64; 3], planner: &Planner) -
 }
 
 fn home(cfg: &Config) -> [f64; NQ] {
-    planner_svc::plant::home_configuration(&cfg.robot)
+    tita_model::home_configuration(&cfg.robot)
 }
 
 /// Applies a command's accelerations exactly (eq. 7), as the kinematic plant does.
@@ -192,7 +192,7 @@ fn lockstep_reach_converges_through_the_real_service() {
     let cfg = Config::default();
     let dt = cfg.timing.dt_s;
     // The test's own planner instance only evaluates the kinematics of the plant.
-    let model = Planner::new(&cfg, shared_types::model::BUILTIN_URDF).expect("planner");
+    let model = Planner::new(&cfg, tita_model::BUILTIN_URDF).expect("planner");
     let hold = cfg.robot.arm_hold_j456_rad;
     let mut plant = KinematicPlant::at_rest(home(&cfg), dt);
     let ee0 = model.kinematics().ee_position(&plant.q);
@@ -323,7 +323,7 @@ fn lockstep_reach_converges_through_the_real_service() {
 fn non_finite_state_is_skipped_and_silence_is_survived() {
     let domain = unique_domain("faults");
     let cfg = Config::default();
-    let model = Planner::new(&cfg, shared_types::model::BUILTIN_URDF).expect("planner");
+    let model = Planner::new(&cfg, tita_model::BUILTIN_URDF).expect("planner");
     let plant = KinematicPlant::at_rest(home(&cfg), cfg.timing.dt_s);
     let good = robot_state(&plant, cfg.robot.arm_hold_j456_rad, &model);
     let mut robot = Robot::open(&domain);
@@ -360,7 +360,7 @@ fn non_finite_state_is_skipped_and_silence_is_survived() {
 fn invalid_task_is_rejected_and_logged() {
     let domain = unique_domain("badtask");
     let cfg = Config::default();
-    let model = Planner::new(&cfg, shared_types::model::BUILTIN_URDF).expect("planner");
+    let model = Planner::new(&cfg, tita_model::BUILTIN_URDF).expect("planner");
     let plant = KinematicPlant::at_rest(home(&cfg), cfg.timing.dt_s);
     let state = robot_state(&plant, cfg.robot.arm_hold_j456_rad, &model);
     let mut robot = Robot::open(&domain);
@@ -406,7 +406,7 @@ fn sigterm_and_sigint_exit_cleanly() {
     for (name, sig) in [("term", libc::SIGTERM), ("int", libc::SIGINT)] {
         let domain = unique_domain(&format!("sig{name}"));
         let cfg = Config::default();
-        let model = Planner::new(&cfg, shared_types::model::BUILTIN_URDF).expect("planner");
+        let model = Planner::new(&cfg, tita_model::BUILTIN_URDF).expect("planner");
         let plant = KinematicPlant::at_rest(home(&cfg), cfg.timing.dt_s);
         let mut robot = Robot::open(&domain);
         let mut svc = Service::start(&domain, &["--state-timeout-ms", "100"]);
@@ -452,7 +452,7 @@ fn every_wake_mode_answers_a_paced_stream() {
         let domain = unique_domain(&format!("wake{mode}"));
         let cfg = Config::default();
         let dt = cfg.timing.dt_s;
-        let model = Planner::new(&cfg, shared_types::model::BUILTIN_URDF).expect("planner");
+        let model = Planner::new(&cfg, tita_model::BUILTIN_URDF).expect("planner");
         let hold = cfg.robot.arm_hold_j456_rad;
         let mut plant = KinematicPlant::at_rest(home(&cfg), dt);
         let mut robot = Robot::open(&domain);

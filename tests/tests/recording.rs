@@ -15,8 +15,8 @@ use std::time::{Duration, Instant};
 
 use recorder::reader::Recording;
 use serde_json::Value;
-use shared_types::ipc::{Domain, Inbox, Outbox};
 use shared_types::msg::{RobotState, Task, TaskKind, TaskMode, WholeBodyCommand};
+use tita_ipc::{Domain, Inbox, Outbox};
 use tungstenite::stream::MaybeTlsStream;
 use tungstenite::{ClientRequestBuilder, Message, WebSocket};
 
@@ -98,7 +98,7 @@ impl Stand {
         let start: RobotState = last.expect("a state");
         let task = Task {
             task_id: 77,
-            target_m: planner_svc::plant::paper_reach_target(start.tcp_position_m),
+            target_m: planner_svc::reach::paper_reach_target(start.tcp_position_m),
             kind: TaskKind::Reach as u32,
             mode: TaskMode::Auto as u32,
             ..Task::default()
@@ -134,7 +134,7 @@ impl Stand {
 }
 
 fn urdf_links() -> BTreeSet<String> {
-    recorder::frames::FrameModel::from_urdf_str(shared_types::model::BUILTIN_URDF)
+    recorder::frames::FrameModel::from_urdf_str(tita_model::BUILTIN_URDF)
         .expect("model")
         .links()
         .map(str::to_owned)
@@ -271,7 +271,7 @@ fn tita_record_attached_to_a_running_stand() {
     assert!(r.transform_messages > 0);
     assert_eq!(
         r.robot_description.as_deref(),
-        Some(shared_types::model::BUILTIN_URDF)
+        Some(tita_model::BUILTIN_URDF)
     );
     assert!(r.channels["/markers"].messages > 0);
 

@@ -6,8 +6,8 @@ use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use shared_types::ipc::{Domain, Outbox};
 use shared_types::msg::{robot_flags, RobotState, Task, TaskKind, TaskMode, WholeBodyCommand};
+use tita_ipc::{Domain, Outbox};
 
 use tests::{num, run_columns, scratch, tita, tita_run, vec3};
 use tools::run::launch::Service;
@@ -271,7 +271,7 @@ fn planner_killed_then_restarted() {
     tasks
         .send(&Task {
             task_id: 7,
-            target_m: planner_svc::plant::paper_reach_target(start.tcp_position_m),
+            target_m: planner_svc::reach::paper_reach_target(start.tcp_position_m),
             kind: TaskKind::Reach as u32,
             mode: TaskMode::Auto as u32,
             ..Task::default()

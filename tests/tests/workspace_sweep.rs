@@ -4,10 +4,10 @@
 //! within 0.1 mm of the target (the last 2 s of a run that lasts the trajectory plus 5 s); the
 //! peak tracking error is printed as a table (`-- --nocapture`).
 
-use planner_svc::plant::home_configuration;
 use planner_svc::Planner;
 use shared_types::config::Config;
 use tests::{num, tita_run, vec3};
+use tita_model::home_configuration;
 
 /// (name, target in the world, m).
 const TARGETS: [(&str, [f64; 3]); 9] = [
@@ -35,7 +35,7 @@ fn trajectory_s(cfg: &Config, start: [f64; 3], target: [f64; 3]) -> f64 {
 #[test]
 fn every_reachable_target_is_reached_to_a_tenth_of_a_millimetre() {
     let cfg = Config::default();
-    let planner = Planner::new(&cfg, shared_types::model::BUILTIN_URDF).expect("planner");
+    let planner = Planner::new(&cfg, tita_model::BUILTIN_URDF).expect("planner");
     let home = planner
         .kinematics()
         .ee_position(&home_configuration(&cfg.robot));

@@ -4,11 +4,11 @@ use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use planner_svc::kinematics::WholeBodyKinematics;
-use planner_svc::model::RobotModel;
 use serde::Serialize;
 use shared_types::config::Config;
 use shared_types::NQ;
+use tita_model::kinematics::WholeBodyKinematics;
+use tita_model::RobotModel;
 
 #[derive(Debug, Args)]
 pub struct KinArgs {
@@ -64,7 +64,7 @@ fn parse_vector(name: &str, text: &str) -> Result<[f64; NQ]> {
 
 pub fn run(args: &KinArgs, config: Option<&Path>) -> Result<()> {
     let cfg = Config::load(config)?;
-    let urdf = shared_types::model::urdf_text(cfg.model.urdf_path())?;
+    let urdf = tita_model::urdf_text(cfg.model.urdf_path())?;
     let model = RobotModel::from_urdf_str(&urdf)?;
     let q = parse_vector("q", &args.q)?;
     let qd = args

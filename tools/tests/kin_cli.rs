@@ -2,9 +2,9 @@
 
 use std::process::Command;
 
-use planner_svc::kinematics::WholeBodyKinematics;
-use planner_svc::model::RobotModel;
 use shared_types::config::Config;
+use tita_model::kinematics::WholeBodyKinematics;
+use tita_model::RobotModel;
 
 fn tita(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_tita"))

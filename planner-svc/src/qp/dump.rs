@@ -1,7 +1,7 @@
 //! Handing solved cycles from the real-time loop to a writer, without allocating or blocking.
 //!
 //! [`dump_queue`] allocates a fixed pool of [`CycleProblems`] once. The loop takes a free copy,
-//! fills it from the planner ([`Planner::copy_last_problems`]) and queues it
+//! fills it from the planner (`Planner::copy_last_problems`) and queues it
 //! ([`DumpSender::capture`]); a writer thread turns queued copies into [`QpRecord`]s and hands
 //! them back ([`DumpReceiver::take`]). When the writer falls behind, the pool runs dry and the
 //! loop drops the copy and counts it: the control cycle never waits for the dump.
@@ -18,7 +18,6 @@ use shared_types::NQ;
 use super::problem::DenseQp;
 use super::record::{QpKind, QpRecord};
 use super::{hard_structure, soft_structure};
-use crate::planner::Planner;
 
 /// One of a cycle's two problems as solved.
 #[derive(Debug, Clone, PartialEq)]
@@ -112,15 +111,15 @@ pub fn dump_queue(capacity: usize) -> (DumpSender, DumpReceiver) {
 }
 
 impl DumpSender {
-    /// Copies the problems of the planner's last cycle, labelled `cycle`, for the writer.
-    /// Returns `false` (and counts a drop) when no free copy is left or the writer is gone.
-    /// Allocates nothing.
-    pub fn capture(&mut self, planner: &Planner, cycle: u64) -> bool {
+    /// Queues a copy of a cycle's problems for the writer, filled by `fill` (the planner's
+    /// `copy_last_problems`). Returns `false` (and counts a drop) when no free copy is left or
+    /// the writer is gone. Allocates nothing.
+    pub fn capture(&mut self, fill: impl FnOnce(&mut CycleProblems)) -> bool {
         let Ok(mut slot) = self.free.try_recv() else {
             self.dropped += 1;
             return false;
         };
-        planner.copy_last_problems(cycle, &mut slot);
+        fill(&mut slot);
         match self.full.try_send(slot) {
             Ok(()) => {
                 self.captured += 1;

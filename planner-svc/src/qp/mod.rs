@@ -45,13 +45,13 @@ use nalgebra::{SMatrix, Vector3};
 use shared_types::config::RollingForm;
 use shared_types::NQ;
 
-use crate::kinematics::{coord, EeKinematics};
 use bounds::{
     approach_bound, braking_bound, continuity_bound, intersect_by_priority,
     jerk_limited_braking_bound, jerk_limited_velocity_bound, position_bound, velocity_bound,
     Interval,
 };
 use problem::{DenseQp, Pattern};
+use tita_model::kinematics::{coord, EeKinematics};
 
 /// Number of bounded directions.
 pub const N_DIR: usize = 6;

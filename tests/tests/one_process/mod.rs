@@ -11,9 +11,11 @@ use std::rc::Rc;
 use std::time::Duration;
 
 use planner_svc::node::Answer;
-use planner_svc::{NoClock, PlannerNode};
+use planner_svc::PlannerNode;
 use robot_side::driver::PortError;
-use robot_side::{Clock, CommandPort, Driver, Pace, Received, RobotSide, StatePort};
+use robot_side::{CommandPort, Driver, Pace, Received, RobotSide, StatePort};
+use shared_types::clock::NoClock;
+use shared_types::clock::{MonotonicClock, PacingClock};
 use shared_types::config::Config;
 use shared_types::msg::{PlannerStatus, RobotState, Task, WholeBodyCommand};
 use sim_svc::Simulator;
@@ -78,10 +80,13 @@ impl CommandPort for AnswerPort {
 /// Lockstep needs no clock: the planner always answers within the period.
 struct NoWait;
 
-impl Clock for NoWait {
+impl MonotonicClock for NoWait {
     fn now_ns(&self) -> u64 {
         0
     }
+}
+
+impl PacingClock for NoWait {
     fn sleep_until_ns(&self, _deadline_ns: u64) {}
 }
 

@@ -25,8 +25,8 @@ use clap::{Args, ValueEnum};
 use hdrhistogram::Histogram;
 use serde::Serialize;
 use shared_types::config::Config;
-use shared_types::ipc::{Domain, Role};
 use shared_types::msg::{PlannerStatus, RobotState, Task, TaskKind, TaskMode, WholeBodyCommand};
+use tita_ipc::{Domain, Role};
 
 use super::report::{finish, Summary};
 use super::rt::{self, ProcessRt, RtFlags};
@@ -292,7 +292,7 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
     let domain_name = format!("tita-jitter-{pid}");
 
     let domain = Domain::open_as(&domain_name, Role::Launcher)?;
-    // After the domain is open, so that these handlers replace iceoryx2's (see shared_types::ipc).
+    // After the domain is open, so that these handlers replace iceoryx2's (see `tita_ipc::domain`).
     let stop = Arc::new(AtomicBool::new(false));
     signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&stop))?;
     signal_hook::flag::register(signal_hook::consts::SIGTERM, Arc::clone(&stop))?;
@@ -380,7 +380,7 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
     // The paper's reach, so that the planner works as it does in a run.
     tasks.send(&Task {
         task_id: u64::from(pid) << 8 | 1,
-        target_m: planner_svc::plant::paper_reach_target(start.tcp_position_m),
+        target_m: planner_svc::reach::paper_reach_target(start.tcp_position_m),
         duration_s: 0.0,
         kind: TaskKind::Reach as u32,
         mode: TaskMode::Auto as u32,

@@ -8,8 +8,8 @@ use std::path::Path;
 use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
-use shared_types::ipc::monotonic_ns;
 use shared_types::msg::CycleMode;
+use tita_ipc::monotonic_ns;
 
 use super::report::{finish, Summary};
 use super::stats::{histogram, record, Attribution, Misses, Stats};

@@ -11,7 +11,7 @@
 use anyhow::Result;
 use hdrhistogram::Histogram;
 use serde::Serialize;
-use shared_types::ipc::{monotonic_ns, sleep_until_ns};
+use tita_ipc::{monotonic_ns, sleep_until_ns};
 
 use super::report::{finish, Summary};
 use super::rt::RtFlags;

@@ -6,9 +6,10 @@ use std::path::Path;
 
 use anyhow::Result;
 use planner_svc::plant::RepeatedReach;
-use planner_svc::{CycleOutput, MonotonicClock, Planner};
+use planner_svc::{CycleOutput, Planner};
+use shared_types::clock::MonotonicClock;
 use shared_types::config::Config;
-use shared_types::ipc::monotonic_ns;
+use tita_ipc::monotonic_ns;
 
 /// Plant time of one reach before the plant and the task restart, s.
 const REACH_S: f64 = 10.0;
@@ -32,7 +33,7 @@ impl ReachWorkload {
     /// call it before measuring.
     pub fn new(config: Option<&Path>) -> Result<Self> {
         let cfg = Config::load(config)?;
-        let urdf = shared_types::model::urdf_text(cfg.model.urdf_path())?;
+        let urdf = tita_model::urdf_text(cfg.model.urdf_path())?;
         let planner = Planner::new(&cfg, &urdf)?;
         Ok(Self {
             reach: RepeatedReach::new(planner, &cfg.robot, cfg.timing.dt_s, REACH_S),

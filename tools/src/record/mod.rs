@@ -21,7 +21,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use recorder::{ConfigOverlay, RecordOptions, Recorder, RecordingSummary, Sample};
 use shared_types::config::Config;
-use shared_types::ipc::Domain;
+use tita_ipc::Domain;
 
 pub use plot::{plot, PlotArgs};
 pub use replay::{replay, ReplayArgs};
@@ -55,7 +55,7 @@ fn check_duration(d: Option<f64>) -> Result<Option<Duration>> {
     }
 }
 
-/// Opens the domain and installs the stop flag (after the domain: see `shared_types::ipc`).
+/// Opens the domain and installs the stop flag (after the domain: see `tita_ipc::domain`).
 fn open_domain(name: &str, node: &str) -> Result<(Domain, Arc<AtomicBool>)> {
     shared_types::service::validate_domain(name).with_context(|| format!("--domain {name:?}"))?;
     let domain = Domain::open(name, node)?;
@@ -67,7 +67,7 @@ fn open_domain(name: &str, node: &str) -> Result<(Domain, Arc<AtomicBool>)> {
 
 fn urdf(config: Option<&Path>) -> Result<String> {
     let cfg = Config::load(config)?;
-    Ok(shared_types::model::urdf_text(cfg.model.urdf_path())?)
+    Ok(tita_model::urdf_text(cfg.model.urdf_path())?)
 }
 
 /// The text of the `--config` overlay, recorded with the data (a replay starts from it).

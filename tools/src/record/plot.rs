@@ -68,7 +68,7 @@ pub fn plot(args: &PlotArgs) -> Result<()> {
     let urdf = rec
         .robot_description
         .clone()
-        .unwrap_or_else(|| shared_types::model::BUILTIN_URDF.to_owned());
+        .unwrap_or_else(|| tita_model::BUILTIN_URDF.to_owned());
     let mut plot = Decimated::new(PLOT_POINTS);
     for r in cycle_records(&rec, &urdf)? {
         plot.push(&r);

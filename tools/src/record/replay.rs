@@ -12,10 +12,10 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use planner_svc::MonotonicClock;
 use recorder::replay::{ReplayOptions, ReplayReport};
 use recorder::Recording;
 use serde::Serialize;
+use shared_types::clock::MonotonicClock;
 use shared_types::config::Config;
 
 use super::plot::write_command_plot;
@@ -43,7 +43,7 @@ struct SystemClock;
 
 impl MonotonicClock for SystemClock {
     fn now_ns(&self) -> u64 {
-        shared_types::ipc::monotonic_ns()
+        tita_ipc::monotonic_ns()
     }
 }
 
@@ -88,7 +88,7 @@ pub fn replay(args: &ReplayArgs, overlay: Option<&Path>) -> Result<()> {
     let cfg = Config::from_overlays(&layers)?;
     let urdf = match &rec.robot_description {
         Some(u) => u.clone(),
-        None => shared_types::model::urdf_text(cfg.model.urdf_path())?,
+        None => tita_model::urdf_text(cfg.model.urdf_path())?,
     };
     let opts = ReplayOptions {
         state_timeout_ns: args.state_timeout_ms.saturating_mul(1_000_000),

@@ -2,8 +2,8 @@
 
 use anyhow::Result;
 use recorder::Sample;
-use shared_types::ipc::{Domain, Inbox};
 use shared_types::msg::{PlannerStatus, RobotState, Task, WholeBodyCommand};
+use tita_ipc::{Domain, Inbox};
 
 /// One recorder inbox per service ([`Domain::recorder`]: the services' largest buffers, so that
 /// a drain every few milliseconds loses nothing; the publishers never wait for them).

@@ -9,8 +9,8 @@ use std::os::unix::process::CommandExt;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{bail, Context, Result};
-use shared_types::ipc::{Inbox, Outbox};
 use shared_types::msg::{PlannerStatus, RobotState, Task};
+use tita_ipc::{Inbox, Outbox};
 
 /// The binary `name` next to the running `tita`.
 pub fn sibling_binary(name: &str) -> Result<PathBuf> {

@@ -48,7 +48,7 @@ impl RobotSide {
             RobotKind::Bridge => {
                 sibling_binary("robot-emulator")?;
                 sibling_binary("robot-bridge")?;
-                let urdf = shared_types::model::urdf_text(cfg.model.urdf_path())?;
+                let urdf = tita_model::urdf_text(cfg.model.urdf_path())?;
                 robot_bridge::bridge::check_config(cfg, &urdf)?;
                 Ok(())
             }

@@ -10,15 +10,15 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
-use planner_svc::model::JointRange;
-use planner_svc::plant::paper_reach_target;
 use planner_svc::qp::record::QpRecord;
+use planner_svc::reach::paper_reach_target;
 use shared_types::config::Config;
-use shared_types::ipc::{Domain, Role};
 use shared_types::msg::{
     robot_flags, task_flags, CycleMode, PlannerStatus, RobotState, Task, TaskKind, TaskMode,
     WholeBodyCommand,
 };
+use tita_ipc::{Domain, Role};
+use tita_model::JointRange;
 
 use super::launch::{deliver_task, service_args, sibling_binary, Service};
 use super::plot::write_plot;
@@ -167,8 +167,8 @@ pub(crate) fn joint_ranges(urdf: &str) -> Result<(IndexedRanges, IndexedRanges)>
             .collect()
     };
     Ok((
-        find(&shared_types::model::LEG_JOINTS),
-        find(&shared_types::model::ARM_JOINTS),
+        find(&shared_types::joints::LEG_JOINTS),
+        find(&shared_types::joints::ARM_JOINTS),
     ))
 }
 
@@ -252,10 +252,10 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         bail!("--target applies to the reach scenario only");
     }
     let cfg = Config::load(config)?;
-    let urdf = shared_types::model::urdf_text(cfg.model.urdf_path())?;
+    let urdf = tita_model::urdf_text(cfg.model.urdf_path())?;
     let (leg_ranges, arm_ranges) = joint_ranges(&urdf)?;
     // The postures the planner and the robot side check against the URDF, before either starts.
-    planner_svc::model::RobotModel::from_urdf_str(&urdf)?.check_postures(&cfg.robot)?;
+    tita_model::RobotModel::from_urdf_str(&urdf)?.check_postures(&cfg.robot)?;
     let domain_name = args
         .domain
         .clone()
@@ -268,7 +268,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
 
     let domain = Domain::open_as(&domain_name, Role::Launcher)?;
     // After the domain is open: iceoryx2 installs its own handlers on first use, ours replace
-    // them (see shared_types::ipc).
+    // them (see `tita_ipc::domain`).
     let stop = Arc::new(AtomicBool::new(false));
     signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&stop))?;
     signal_hook::flag::register(signal_hook::consts::SIGTERM, Arc::clone(&stop))?;
@@ -796,9 +796,9 @@ fn print_summary(s: &RunSummary, dir: &Path) {
 /// The EE at the start of a run: the home configuration (torso at the origin, nominal height,
 /// arm at home) through the planner's model of the URDF. The simulator starts there.
 fn home_tcp_m(cfg: &Config, urdf: &str) -> Result<[f64; 3]> {
-    let model = planner_svc::model::RobotModel::from_urdf_str(urdf)?;
-    let kin = planner_svc::kinematics::WholeBodyKinematics::new(model, cfg.robot.arm_hold_j456_rad);
+    let model = tita_model::RobotModel::from_urdf_str(urdf)?;
+    let kin = tita_model::kinematics::WholeBodyKinematics::new(model, cfg.robot.arm_hold_j456_rad);
     Ok(kin
-        .ee_position(&planner_svc::plant::home_configuration(&cfg.robot))
+        .ee_position(&tita_model::home_configuration(&cfg.robot))
         .into())
 }

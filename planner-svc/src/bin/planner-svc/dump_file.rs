@@ -37,7 +37,8 @@ impl QpDump {
     /// Queues the problems of `cycle` if it is one to dump (never waits for the writer).
     pub fn capture(&mut self, planner: &Planner, cycle: u64) {
         if cycle.is_multiple_of(self.every) {
-            self.sender.capture(planner, cycle);
+            self.sender
+                .capture(|slot| planner.copy_last_problems(cycle, slot));
         }
     }
 

@@ -17,10 +17,10 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 use cli::Cli;
 use planner_svc::node::Answer;
-use planner_svc::{MonotonicClock, PlannerNode};
+use planner_svc::PlannerNode;
 use shared_types::config::Config;
-use shared_types::ipc::{monotonic_ns, Domain, Role, WaitOutcome};
 use shared_types::msg::{PlannerStatus, RobotState, Task, WholeBodyCommand};
+use tita_ipc::{monotonic_ns, Domain, Role, SystemClock, WaitOutcome};
 use tracing::{info, warn};
 
 use dump_file::QpDump;
@@ -30,18 +30,9 @@ mod cli;
 mod dump_file;
 mod waiting;
 
-/// `CLOCK_MONOTONIC`, as in the message headers.
-struct SystemClock;
-
-impl MonotonicClock for SystemClock {
-    fn now_ns(&self) -> u64 {
-        monotonic_ns()
-    }
-}
-
 fn run(cli: &Cli) -> Result<()> {
     let cfg = Config::load(cli.config.as_deref())?;
-    let urdf = shared_types::model::urdf_text(cfg.model.urdf_path())?;
+    let urdf = tita_model::urdf_text(cfg.model.urdf_path())?;
     let mut node = PlannerNode::new(&cfg, &urdf).context("building the planner")?;
     let mut dump = match &cli.dump_qp {
         Some(path) => Some(QpDump::start(path, cli.dump_qp_every)?),
@@ -61,7 +52,7 @@ fn run(cli: &Cli) -> Result<()> {
     let mut statuses = domain.outbox::<PlannerStatus>()?;
 
     // After the domain is open, so that iceoryx2's own handlers are installed first and ours
-    // replace them (see shared_types::ipc). A second signal ends the process at once.
+    // replace them (see `tita_ipc::domain`). A second signal ends the process at once.
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
         signal_hook::flag::register_conditional_shutdown(sig, 1, Arc::clone(&stop))

@@ -4,8 +4,8 @@ use std::time::Duration;
 
 use clap::ValueEnum;
 use planner_svc::wake::{ArrivalPredictor, NextWake, WakeCounters, WakeParams};
-use shared_types::ipc::{monotonic_ns, sleep_until_ns, Inbox, IpcError, WaitOutcome};
 use shared_types::msg::RobotState;
+use tita_ipc::{monotonic_ns, sleep_until_ns, Inbox, ReceiveError, WaitOutcome};
 use tracing::info;
 
 /// Wake-up strategy.
@@ -65,7 +65,7 @@ impl StateWaiter {
         &mut self,
         states: &mut Inbox<RobotState>,
         timeout: Duration,
-    ) -> Result<WaitOutcome<RobotState>, IpcError> {
+    ) -> Result<WaitOutcome<RobotState>, ReceiveError> {
         let outcome = match self.mode {
             WakeMode::Event => states.wait(timeout)?,
             WakeMode::Poll => states.poll_until_ns(deadline_after(timeout))?,
@@ -83,7 +83,7 @@ impl StateWaiter {
         &mut self,
         states: &mut Inbox<RobotState>,
         timeout: Duration,
-    ) -> Result<WaitOutcome<RobotState>, IpcError> {
+    ) -> Result<WaitOutcome<RobotState>, ReceiveError> {
         let start_ns = monotonic_ns();
         if let NextWake::Predicted {
             sleep_until_ns: wake_ns,

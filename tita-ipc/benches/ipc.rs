@@ -16,8 +16,8 @@ use std::time::{Duration, Instant};
 
 use criterion::measurement::WallTime;
 use criterion::{criterion_group, criterion_main, BenchmarkGroup, Criterion};
-use shared_types::ipc::{monotonic_ns, Domain, Inbox, Payload, WaitOutcome};
 use shared_types::msg::{RobotState, WholeBodyCommand};
+use tita_ipc::{monotonic_ns, Domain, Inbox, Payload, WaitOutcome};
 
 /// How the receiving ends wait.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -10,26 +10,12 @@
 //! height is the mean over both wheels.
 
 use nalgebra::{Isometry3, UnitQuaternion, UnitVector3, Vector3};
-use planner_svc::model::urdf_pose;
-use shared_types::model::{LEG_JOINTS, TORSO_LINK};
+use shared_types::joints::LEG_JOINTS;
 use shared_types::N_LEG;
 
-/// Why the legs could not be read from the URDF.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum LegError {
-    #[error("URDF does not parse: {0}")]
-    Parse(String),
-    #[error("URDF has no joint {0:?}")]
-    MissingJoint(String),
-    #[error("URDF joint {joint:?} is a child of link {parent:?}, expected {expected:?}")]
-    Chain {
-        joint: String,
-        parent: String,
-        expected: String,
-    },
-    #[error("URDF joint {0:?} has a zero axis")]
-    Axis(String),
-}
+use crate::robot::unit_axis;
+use crate::urdf::{parse, urdf_pose, TORSO_LINK};
+use crate::ModelError;
 
 /// One joint of a leg chain: its fixed origin, then a rotation about `axis` by the angle.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -47,9 +33,9 @@ pub struct Legs {
 }
 
 impl Legs {
-    /// Reads the eight leg joints (`shared_types::model::LEG_JOINTS`) from URDF text.
-    pub fn from_urdf_str(urdf: &str) -> Result<Self, LegError> {
-        let robot = urdf_rs::read_from_string(urdf).map_err(|e| LegError::Parse(e.to_string()))?;
+    /// Reads the eight leg joints (`shared_types::joints::LEG_JOINTS`) from URDF text.
+    pub fn from_urdf_str(urdf: &str) -> Result<Self, ModelError> {
+        let robot = parse(urdf)?;
         let mut joints = [[LegJoint {
             origin: Isometry3::identity(),
             axis: Vector3::x_axis(),
@@ -62,19 +48,17 @@ impl Legs {
                     .joints
                     .iter()
                     .find(|j| j.name == name)
-                    .ok_or_else(|| LegError::MissingJoint(name.to_owned()))?;
+                    .ok_or_else(|| ModelError::MissingJoint(name.to_owned()))?;
                 if j.parent.link != parent {
-                    return Err(LegError::Chain {
+                    return Err(ModelError::LegChain {
                         joint: name.to_owned(),
                         parent: j.parent.link.clone(),
                         expected: parent,
                     });
                 }
-                let [ax, ay, az] = *j.axis.xyz;
                 *slot = LegJoint {
                     origin: urdf_pose(&j.origin),
-                    axis: UnitVector3::try_new(Vector3::new(ax, ay, az), 1e-9)
-                        .ok_or_else(|| LegError::Axis(name.to_owned()))?,
+                    axis: unit_axis(j)?,
                 };
                 parent = j.child.link.clone();
             }
@@ -109,7 +93,7 @@ impl Legs {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared_types::model::BUILTIN_URDF;
+    use crate::urdf::BUILTIN_URDF;
 
     fn standing(hip: f64) -> [f64; N_LEG] {
         [0.0, hip, -2.0 * hip, 0.0, 0.0, hip, -2.0 * hip, 0.0]
@@ -146,9 +130,9 @@ mod tests {
     #[test]
     fn a_missing_leg_joint_is_named() {
         let urdf = BUILTIN_URDF.replace("\"right_leg_3\"", "\"right_knee\"");
-        assert_eq!(
+        assert!(matches!(
             Legs::from_urdf_str(&urdf),
-            Err(LegError::MissingJoint("right_leg_3".into()))
-        );
+            Err(ModelError::MissingJoint(j)) if j == "right_leg_3"
+        ));
     }
 }

@@ -6,9 +6,9 @@
 
 use std::time::{Duration, Instant};
 
-use shared_types::ipc::{monotonic_ns, Domain, Inbox, Payload, WaitOutcome};
 use shared_types::msg::{PlannerStatus, RobotState, Task, WholeBodyCommand};
 use shared_types::PROTOCOL_VERSION;
+use tita_ipc::{monotonic_ns, Domain, Inbox, Payload, WaitOutcome};
 
 fn domain(test: &str) -> Domain {
     let name = format!("t{}_{test}", std::process::id());
@@ -126,19 +126,24 @@ fn wait_wakes_when_another_node_publishes() {
     let name = format!("t{}_wake", std::process::id());
     let d = Domain::open(&name, "receiver").unwrap();
     let mut inbox = d.inbox::<RobotState>().unwrap();
+    // The receiver says when it is about to sleep in `wait`, and when it has read; the sender
+    // publishes after the first and stays alive until the second (its node owns the sample).
+    let (waiting_tx, waiting_rx) = std::sync::mpsc::channel::<()>();
+    let (read_tx, read_rx) = std::sync::mpsc::channel::<()>();
     let publisher = std::thread::spawn(move || {
         let d = Domain::open(&name, "sender").unwrap();
         let mut outbox = d.outbox::<RobotState>().unwrap();
-        std::thread::sleep(Duration::from_millis(30));
+        waiting_rx.recv().unwrap();
         let sent = monotonic_ns();
         outbox.send(&RobotState::default()).unwrap();
-        // Keep the publisher alive until the receiver has certainly read.
-        std::thread::sleep(Duration::from_millis(200));
+        read_rx.recv().unwrap();
         sent
     });
     let t0 = Instant::now();
+    waiting_tx.send(()).unwrap();
     let got = received(&mut inbox);
     let woke = monotonic_ns();
+    read_tx.send(()).unwrap();
     let sent = publisher.join().unwrap();
     assert!(t0.elapsed() < Duration::from_secs(1));
     assert!(woke >= sent);

@@ -1,40 +1,23 @@
-//! The robot model the planner needs, read from the URDF.
-//!
-//! The planner plans the torso (x, y, z, yaw) and arm J1..J3; J4..J6 are held at a configured
-//! posture. From the URDF it takes the kinematic chain from the torso (`base_link`) to the tool
-//! centre point (`tcp`), the arm's joint ranges and the wheel radius. Nothing here is a second
-//! copy of the URDF's numbers.
+//! The arm chain from the torso to the tool, the arm's joint ranges and the wheel radius: what
+//! the planner, the bridge and the tools read from the URDF. Nothing here is a second copy of
+//! the URDF's numbers.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, UnitVector3, Vector3};
 use shared_types::config::RobotConfig;
 use shared_types::contract::ArmJointLimits;
-use shared_types::model::{ARM_JOINTS, TCP_LINK, TORSO_LINK};
+use shared_types::joints::ARM_JOINTS;
 use shared_types::N_ARM;
 
-/// Errors building the model from a URDF.
-#[derive(Debug, thiserror::Error)]
-pub enum ModelError {
-    #[error("URDF does not parse: {0}")]
-    Parse(String),
-    #[error("URDF has no link named {0:?}")]
-    MissingLink(String),
-    #[error("URDF chain from {TORSO_LINK:?} to {TCP_LINK:?} is broken at link {0:?}")]
-    BrokenChain(String),
-    #[error(
-        "URDF chain from {TORSO_LINK:?} to {TCP_LINK:?} must hold the revolute joints \
-         joint1..joint6 in order, found {0:?}"
-    )]
-    UnexpectedArmJoints(Vec<String>),
-    #[error("URDF joint {joint:?}: {reason}")]
-    BadJoint { joint: String, reason: &'static str },
-    #[error("URDF wheel link {0:?} needs a sphere or cylinder collision shape for its radius")]
-    NoWheelRadius(String),
-}
+use crate::urdf::{parse, urdf_pose, BUILTIN_URDF, TCP_LINK, TORSO_LINK};
+use crate::ModelError;
 
-/// A configured value that does not fit the model (names the key).
+/// The wheel link whose collision shape gives the wheel radius.
+const WHEEL_LINK: &str = "left_wheel";
+
+/// A configured posture that does not fit the model (names the key).
 #[derive(Debug, thiserror::Error)]
 #[error("config: {key}: {reason}")]
-pub struct ConfigMismatch {
+pub struct PostureMismatch {
     pub key: &'static str,
     pub reason: String,
 }
@@ -66,9 +49,18 @@ impl JointRange {
     pub fn contains(&self, q: f64) -> bool {
         (self.lower_rad..=self.upper_rad).contains(&q)
     }
+
+    /// The range of a URDF `<limit>`.
+    pub(crate) fn of(limit: &urdf_rs::JointLimit) -> Self {
+        Self {
+            lower_rad: limit.lower,
+            upper_rad: limit.upper,
+            velocity_radps: limit.velocity,
+        }
+    }
 }
 
-/// What the planner knows of the robot.
+/// The arm chain, the arm's ranges and the wheel radius.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotModel {
     /// Chain from the torso frame to the tool centre point.
@@ -79,21 +71,10 @@ pub struct RobotModel {
     pub wheel_radius_m: f64,
 }
 
-/// Rigid transform of a URDF `<origin>`: translation, then fixed-axis roll-pitch-yaw.
-pub fn urdf_pose(pose: &urdf_rs::Pose) -> Isometry3<f64> {
-    let [x, y, z] = *pose.xyz;
-    let [roll, pitch, yaw] = *pose.rpy;
-    Isometry3::from_parts(
-        Translation3::new(x, y, z),
-        UnitQuaternion::from_euler_angles(roll, pitch, yaw),
-    )
-}
-
 impl RobotModel {
     /// Builds the model from URDF text.
     pub fn from_urdf_str(urdf: &str) -> Result<Self, ModelError> {
-        let robot =
-            urdf_rs::read_from_string(urdf).map_err(|e| ModelError::Parse(e.to_string()))?;
+        let robot = parse(urdf)?;
         for name in [TORSO_LINK, TCP_LINK] {
             if !robot.links.iter().any(|l| l.name == name) {
                 return Err(ModelError::MissingLink(name.to_owned()));
@@ -137,22 +118,14 @@ impl RobotModel {
             let revolute = match j.joint_type {
                 urdf_rs::JointType::Fixed => None,
                 urdf_rs::JointType::Revolute => {
-                    let axis = Vector3::from(*j.axis.xyz);
-                    let axis = UnitVector3::try_new(axis, 1e-9).ok_or(ModelError::BadJoint {
-                        joint: j.name.clone(),
-                        reason: "axis has zero length",
-                    })?;
+                    let axis = unit_axis(j)?;
                     if j.limit.lower.partial_cmp(&j.limit.upper) != Some(std::cmp::Ordering::Less) {
                         return Err(ModelError::BadJoint {
                             joint: j.name.clone(),
                             reason: "limit lower must be below upper",
                         });
                     }
-                    arm_ranges[arm_index] = JointRange {
-                        lower_rad: j.limit.lower,
-                        upper_rad: j.limit.upper,
-                        velocity_radps: j.limit.velocity,
-                    };
+                    arm_ranges[arm_index] = JointRange::of(&j.limit);
                     arm_index += 1;
                     Some((axis, arm_index - 1))
                 }
@@ -170,12 +143,11 @@ impl RobotModel {
             });
         }
 
-        let wheel_link = "left_wheel";
         let wheel = robot
             .links
             .iter()
-            .find(|l| l.name == wheel_link)
-            .ok_or_else(|| ModelError::MissingLink(wheel_link.to_owned()))?;
+            .find(|l| l.name == WHEEL_LINK)
+            .ok_or_else(|| ModelError::MissingLink(WHEEL_LINK.to_owned()))?;
         let wheel_radius_m = wheel
             .collision
             .iter()
@@ -185,7 +157,7 @@ impl RobotModel {
                 _ => None,
             })
             .filter(|r| *r > 0.0)
-            .ok_or_else(|| ModelError::NoWheelRadius(wheel_link.to_owned()))?;
+            .ok_or_else(|| ModelError::NoWheelRadius(WHEEL_LINK.to_owned()))?;
 
         Ok(Self {
             chain,
@@ -196,16 +168,16 @@ impl RobotModel {
 
     /// The built-in model (`models/tita_piper.urdf`).
     pub fn builtin() -> Result<Self, ModelError> {
-        Self::from_urdf_str(shared_types::model::BUILTIN_URDF)
+        Self::from_urdf_str(BUILTIN_URDF)
     }
 
     /// Checks the configured arm postures (`robot.arm_home_rad` for J1..J3,
     /// `robot.arm_hold_j456_rad` for J4..J6) against the URDF's joint ranges.
-    pub fn check_postures(&self, robot: &RobotConfig) -> Result<(), ConfigMismatch> {
+    pub fn check_postures(&self, robot: &RobotConfig) -> Result<(), PostureMismatch> {
         let postures = robot.arm_home_rad.iter().chain(&robot.arm_hold_j456_rad);
         for (i, (&q, range)) in postures.zip(&self.arm_ranges).enumerate() {
             if !range.contains(q) {
-                return Err(ConfigMismatch {
+                return Err(PostureMismatch {
                     key: if i < 3 {
                         "robot.arm_home_rad"
                     } else {
@@ -274,101 +246,12 @@ impl RobotModel {
     }
 }
 
-/// One joint of the whole URDF tree (legs, wheels, arm, fixed mounts).
-#[derive(Debug, Clone, PartialEq)]
-pub struct TreeJoint {
-    /// The URDF joint's name.
-    pub name: String,
-    /// Parent link.
-    pub parent_link: String,
-    /// Child link.
-    pub child_link: String,
-    /// Joint origin in the parent link's frame.
-    pub origin: Isometry3<f64>,
-    /// Rotation axis in the joint frame for revolute and continuous joints; `None` for fixed.
-    pub axis: Option<UnitVector3<f64>>,
-}
-
-impl TreeJoint {
-    /// Pose of the child link's frame in the parent link's frame at joint angle `q_rad` (ignored
-    /// for a fixed joint): the origin, then the rotation about the axis, as in
-    /// [`RobotModel::link_pose_in_torso`].
-    pub fn child_pose(&self, q_rad: f64) -> Isometry3<f64> {
-        match &self.axis {
-            Some(axis) => self.origin * UnitQuaternion::from_axis_angle(axis, q_rad),
-            None => self.origin,
-        }
-    }
-}
-
-/// Every link and joint of the URDF, for tools that show the whole robot (frame transforms of a
-/// viewer). The planner itself needs only [`RobotModel`]'s arm chain.
-#[derive(Debug, Clone, PartialEq)]
-pub struct JointTree {
-    /// The root link (the torso, [`TORSO_LINK`]).
-    pub root_link: String,
-    /// Every link of the URDF, in file order.
-    pub links: Vec<String>,
-    /// Every joint of the URDF, in file order.
-    pub joints: Vec<TreeJoint>,
-}
-
-impl JointTree {
-    /// Reads the tree from URDF text. Joints must be revolute, continuous or fixed; the root must
-    /// be [`TORSO_LINK`] and every other link must hang from exactly one joint.
-    pub fn from_urdf_str(urdf: &str) -> Result<Self, ModelError> {
-        let robot =
-            urdf_rs::read_from_string(urdf).map_err(|e| ModelError::Parse(e.to_string()))?;
-        let links: Vec<String> = robot.links.iter().map(|l| l.name.clone()).collect();
-        if !links.iter().any(|l| l == TORSO_LINK) {
-            return Err(ModelError::MissingLink(TORSO_LINK.to_owned()));
-        }
-        let mut joints = Vec::with_capacity(robot.joints.len());
-        for j in &robot.joints {
-            let axis = match j.joint_type {
-                urdf_rs::JointType::Fixed => None,
-                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
-                    let axis = Vector3::from(*j.axis.xyz);
-                    Some(
-                        UnitVector3::try_new(axis, 1e-9).ok_or(ModelError::BadJoint {
-                            joint: j.name.clone(),
-                            reason: "axis has zero length",
-                        })?,
-                    )
-                }
-                _ => {
-                    return Err(ModelError::BadJoint {
-                        joint: j.name.clone(),
-                        reason: "joints must be revolute, continuous or fixed",
-                    })
-                }
-            };
-            for link in [&j.parent.link, &j.child.link] {
-                if !links.contains(link) {
-                    return Err(ModelError::MissingLink(link.clone()));
-                }
-            }
-            joints.push(TreeJoint {
-                name: j.name.clone(),
-                parent_link: j.parent.link.clone(),
-                child_link: j.child.link.clone(),
-                origin: urdf_pose(&j.origin),
-                axis,
-            });
-        }
-        for link in &links {
-            let parents = joints.iter().filter(|j| &j.child_link == link).count();
-            let expected = usize::from(link != TORSO_LINK);
-            if parents != expected {
-                return Err(ModelError::BrokenChain(link.clone()));
-            }
-        }
-        Ok(Self {
-            root_link: TORSO_LINK.to_owned(),
-            links,
-            joints,
-        })
-    }
+/// The unit rotation axis of a URDF joint.
+pub(crate) fn unit_axis(j: &urdf_rs::Joint) -> Result<UnitVector3<f64>, ModelError> {
+    UnitVector3::try_new(Vector3::from(*j.axis.xyz), 1e-9).ok_or(ModelError::BadJoint {
+        joint: j.name.clone(),
+        reason: "axis has zero length",
+    })
 }
 
 #[cfg(test)]
@@ -402,45 +285,18 @@ mod tests {
         assert!((p.z - 213.27).abs() < 0.1, "z = {} mm", p.z);
     }
 
-    /// The whole tree composed from the torso to the tool agrees with the planner's chain.
-    #[test]
-    fn joint_tree_agrees_with_the_arm_chain() {
-        let m = RobotModel::builtin().expect("built-in URDF");
-        let tree = JointTree::from_urdf_str(shared_types::model::BUILTIN_URDF).expect("tree");
-        assert_eq!(tree.links.len(), tree.joints.len() + 1);
-        let q = [0.3, 1.1, -1.4, 0.2, -0.5, 0.7];
-        let mut link = TCP_LINK.to_owned();
-        let mut pose = Isometry3::identity();
-        while link != TORSO_LINK {
-            let j = tree
-                .joints
-                .iter()
-                .find(|j| j.child_link == link)
-                .expect("parent joint");
-            let angle = ARM_JOINTS
-                .iter()
-                .position(|n| *n == j.name)
-                .map_or(0.0, |i| q[i]);
-            pose = j.child_pose(angle) * pose;
-            link = j.parent_link.clone();
-        }
-        let chain = m.link_pose_in_torso(&q, "tcp_joint").expect("tcp");
-        assert!((pose.translation.vector - chain.translation.vector).norm() < 1e-12);
-        assert!(pose.rotation.angle_to(&chain.rotation) < 1e-12);
-    }
-
     #[test]
     fn broken_urdfs_are_reported() {
         assert!(matches!(
             RobotModel::from_urdf_str("<robot"),
             Err(ModelError::Parse(_))
         ));
-        let no_tcp = shared_types::model::BUILTIN_URDF.replace("\"tcp\"", "\"tool\"");
+        let no_tcp = BUILTIN_URDF.replace("\"tcp\"", "\"tool\"");
         assert!(matches!(
             RobotModel::from_urdf_str(&no_tcp),
             Err(ModelError::MissingLink(_))
         ));
-        let renamed = shared_types::model::BUILTIN_URDF.replace("\"joint3\"", "\"elbow\"");
+        let renamed = BUILTIN_URDF.replace("\"joint3\"", "\"elbow\"");
         assert!(matches!(
             RobotModel::from_urdf_str(&renamed),
             Err(ModelError::UnexpectedArmJoints(_))
