@@ -32,8 +32,6 @@
 
 use std::fmt;
 
-use shared_types::config::Config;
-
 use crate::codec::{
     self, ArmStatus, ArmStatusCode, CtrlMode, Message, MotionControl1, MotionMode, MotorEnable,
     MotorSelect, MoveMode,
@@ -100,10 +98,12 @@ pub enum SettingsError {
 }
 
 impl ArmSettings {
-    /// From `[bridge.arm]` and `robot.arm_hold_j456_rad` of a validated configuration.
-    pub fn from_config(cfg: &Config) -> Result<Self, SettingsError> {
+    /// From `[bridge.arm]` and `robot.arm_hold_j456_rad` of a validated configuration
+    /// (feature `config`).
+    #[cfg(feature = "config")]
+    pub fn from_config(cfg: &shared_types::config::Config) -> Result<Self, SettingsError> {
         let a = &cfg.bridge.arm;
-        let s = Self {
+        Self::new(Self {
             command_rate_hz: a.command_rate_hz,
             speed_percent: a.speed_percent,
             enable_timeout_s: a.enable_timeout_s,
@@ -114,9 +114,13 @@ impl ArmSettings {
                 offset_rad: a.joint_offset_rad,
             },
             hold_j456_rad: cfg.robot.arm_hold_j456_rad,
-        };
-        s.check()?;
-        Ok(s)
+        })
+    }
+
+    /// `settings` if they can drive the arm.
+    pub fn new(settings: Self) -> Result<Self, SettingsError> {
+        settings.check()?;
+        Ok(settings)
     }
 
     fn check(&self) -> Result<(), SettingsError> {

@@ -33,7 +33,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         },
         ..RobotFeedback::at_rest(FsmMode::new("transform_up")?)
     };
-    let mut base = EmulatedBase::start(&cfg, feedback)?;
+    let mut base = EmulatedBase::start(&tita_ros::RobotSettings::from_config(&cfg)?, feedback)?;
     println!(
         "emulated base: ROS domain {}, namespace {:?}, 127.0.0.1 only, for {seconds} s",
         cfg.domain_id, cfg.namespace

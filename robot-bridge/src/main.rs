@@ -288,7 +288,9 @@ fn run(cli: Cli) -> Result<()> {
     signal_hook::flag::register(signal_hook::consts::SIGUSR1, Arc::clone(&reset))?;
 
     let b = &cfg.bridge.base;
-    let base = BaseClient::start(b).context("starting the ROS 2 link to the base")?;
+    let base = tita_ros::ClientSettings::from_config(b)
+        .and_then(|s| BaseClient::start(&s))
+        .context("starting the ROS 2 link to the base")?;
     info!(
         ros_domain = b.domain_id,
         namespace = %b.namespace,

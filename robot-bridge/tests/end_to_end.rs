@@ -137,7 +137,11 @@ fn bridge_binary_inside_the_namespace() {
         },
         ..RobotFeedback::at_rest(FsmMode::new("transform_up").expect("mode"))
     };
-    let mut base = EmulatedBase::start(&base_cfg, feedback).expect("emulated base");
+    let mut base = EmulatedBase::start(
+        &tita_ros::RobotSettings::from_config(&base_cfg).expect("robot settings"),
+        feedback,
+    )
+    .expect("emulated base");
 
     let log = dir.join("arm.log");
     let stderr = std::fs::File::create(dir.join("bridge.stderr")).expect("stderr file");

@@ -116,8 +116,9 @@ fn run(cli: Cli) -> Result<()> {
     let (local, peer) = cli.can_udp;
     let mut can = UdpCan::connect(local, peer).context("--can-udp")?;
     let b = &cfg.bridge.base;
-    let mut base =
-        EmulatedBase::start(b, robot.base_feedback()).context("starting the base's DDS side")?;
+    let mut base = tita_ros::RobotSettings::from_config(b)
+        .and_then(|s| EmulatedBase::start(&s, robot.base_feedback()))
+        .context("starting the base's DDS side")?;
     let stop = robot_side::service::stop_on_signals()?;
     info!(
         %local, %peer,

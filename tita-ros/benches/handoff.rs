@@ -17,8 +17,14 @@ fn handoff(c: &mut Criterion) {
     cfg.loopback_only = true;
     cfg.startup_timeout_s = 600.0;
     let ready = FsmMode::new("transform_up").expect("valid");
-    let mut robot = EmulatedBase::start(&cfg, RobotFeedback::at_rest(ready)).expect("robot");
-    let mut client = BaseClient::start(&cfg).expect("client");
+    let mut robot = EmulatedBase::start(
+        &tita_ros::RobotSettings::from_config(&cfg).expect("robot settings"),
+        RobotFeedback::at_rest(ready),
+    )
+    .expect("robot");
+    let mut client =
+        BaseClient::start(&tita_ros::ClientSettings::from_config(&cfg).expect("client settings"))
+            .expect("client");
     client
         .wait_until_ready(Duration::from_secs(60))
         .expect("robot seen");

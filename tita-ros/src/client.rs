@@ -19,19 +19,17 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
 use ros2_client::{Publisher, Subscription};
-use shared_types::config::BaseLinkConfig;
-use shared_types::N_LEG;
 
 use crate::command::locomotion_cmd;
 use crate::feedback::{
     imu_sample, joint_sample, odometry_sample, ImuSample, JointSample, OdometrySample,
 };
-use crate::fsm_mode::{FsmMode, FsmModeSet};
+use crate::fsm_mode::FsmMode;
 use crate::msg::{type_names, Imu, JointState, LocomotionCmd, Odometry, StringMsg, Time};
 use crate::participant::{next_deadline, publisher_qos, subscription_qos, Participant};
+use crate::settings::{ClientSettings, LinkSettings};
 use crate::supervision::{
     BaseCommand, BasePhase, CommandError, CommandLimits, Setpoint, Stream, StreamTimes, Supervisor,
-    SupervisorLimits,
 };
 use crate::LinkError;
 
@@ -129,41 +127,12 @@ pub struct BaseClient {
     thread: Option<JoinHandle<()>>,
 }
 
-/// Everything the DDS thread needs, validated before it starts.
-struct ClientPlan {
-    cfg: BaseLinkConfig,
-    joint_names: [String; N_LEG],
-    command_fsm_mode: FsmMode,
-    period: Duration,
-    limits: SupervisorLimits,
-}
-
 impl BaseClient {
     /// Joins the domain and starts the DDS thread. Returns once the participant, the publisher
     /// and the subscriptions exist (not once the robot is seen: see [`Self::wait_until_ready`]).
-    pub fn start(cfg: &BaseLinkConfig) -> Result<Self, LinkError> {
-        let config = |e: crate::fsm_mode::FsmModeError| LinkError::Config(e.to_string());
-        let joint_names: [String; N_LEG] =
-            cfg.joint_names.clone().try_into().map_err(|_| {
-                LinkError::Config("bridge.base.joint_names must name 8 joints".into())
-            })?;
-        let plan = ClientPlan {
-            joint_names,
-            command_fsm_mode: FsmMode::new(&cfg.command_fsm_mode).map_err(config)?,
-            period: Duration::from_secs_f64(1.0 / cfg.command_rate_hz),
-            limits: SupervisorLimits {
-                feedback_stale: Duration::from_secs_f64(cfg.feedback_stale_s),
-                command_timeout: Duration::from_secs_f64(cfg.command_timeout_s),
-                startup_timeout: Duration::from_secs_f64(cfg.startup_timeout_s),
-                ready_modes: FsmModeSet::new(&cfg.ready_fsm_modes).map_err(config)?,
-            },
-            cfg: cfg.clone(),
-        };
-        let limits = CommandLimits {
-            max_forward_speed_mps: cfg.max_forward_speed_mps,
-            max_yaw_rate_radps: cfg.max_yaw_rate_radps,
-            body_height_range_m: cfg.body_height_range_m,
-        };
+    pub fn start(settings: &ClientSettings) -> Result<Self, LinkError> {
+        let plan = settings.clone();
+        let limits = settings.limits;
         let (feedback_in, feedback) = triple_buffer::triple_buffer(&BaseFeedback::default());
         let (commands, commands_out) = triple_buffer::triple_buffer(&CommandSlot::default());
         let stop = Arc::new(AtomicBool::new(false));
@@ -272,16 +241,12 @@ struct ClientEndpoints {
     _participant: Participant,
 }
 
-fn open_client(cfg: &BaseLinkConfig) -> Result<(ClientEndpoints, Poll), LinkError> {
-    let mut p = Participant::open(cfg, "tita_bridge_base")?;
+fn open_client(link: &LinkSettings) -> Result<(ClientEndpoints, Poll), LinkError> {
+    let mut p = Participant::open(link, "tita_bridge_base")?;
+    let topics = &link.topics;
     let pub_qos = publisher_qos();
     let sub_qos = subscription_qos();
-    let t = p.topic(
-        cfg,
-        &cfg.command_topic,
-        type_names::LOCOMOTION_CMD,
-        &pub_qos,
-    )?;
+    let t = p.topic(link, &topics.command, type_names::LOCOMOTION_CMD, &pub_qos)?;
     let dds = |what: &'static str| {
         move |e: ros2_client::CreateError| LinkError::Dds {
             what,
@@ -293,8 +258,8 @@ fn open_client(cfg: &BaseLinkConfig) -> Result<(ClientEndpoints, Poll), LinkErro
         .create_publisher(&t, Some(pub_qos))
         .map_err(dds("create the LocomotionCmd publisher"))?;
     let t = p.topic(
-        cfg,
-        &cfg.joint_states_topic,
+        link,
+        &topics.joint_states,
         type_names::JOINT_STATE,
         &sub_qos,
     )?;
@@ -302,17 +267,17 @@ fn open_client(cfg: &BaseLinkConfig) -> Result<(ClientEndpoints, Poll), LinkErro
         .node
         .create_subscription(&t, Some(sub_qos.clone()))
         .map_err(dds("subscribe to joint states"))?;
-    let t = p.topic(cfg, &cfg.imu_topic, type_names::IMU, &sub_qos)?;
+    let t = p.topic(link, &topics.imu, type_names::IMU, &sub_qos)?;
     let mut imu = p
         .node
         .create_subscription(&t, Some(sub_qos.clone()))
         .map_err(dds("subscribe to the IMU"))?;
-    let t = p.topic(cfg, &cfg.odometry_topic, type_names::ODOMETRY, &sub_qos)?;
+    let t = p.topic(link, &topics.odometry, type_names::ODOMETRY, &sub_qos)?;
     let mut odometry = p
         .node
         .create_subscription(&t, Some(sub_qos.clone()))
         .map_err(dds("subscribe to odometry"))?;
-    let t = p.topic(cfg, &cfg.fsm_mode_topic, type_names::STRING, &sub_qos)?;
+    let t = p.topic(link, &topics.fsm_mode, type_names::STRING, &sub_qos)?;
     let mut fsm_mode = p
         .node
         .create_subscription(&t, Some(sub_qos))
@@ -374,13 +339,13 @@ where
 }
 
 fn client_thread(
-    plan: ClientPlan,
+    plan: ClientSettings,
     mut feedback_in: triple_buffer::Input<BaseFeedback>,
     mut commands_out: triple_buffer::Output<CommandSlot>,
     stop: Arc<AtomicBool>,
     ready: mpsc::Sender<Result<(), LinkError>>,
 ) {
-    let (ep, mut poll) = match open_client(&plan.cfg) {
+    let (ep, mut poll) = match open_client(&plan.link) {
         Ok(v) => v,
         Err(e) => {
             let _ = ready.send(Err(e));
@@ -390,8 +355,8 @@ fn client_thread(
     let _ = ready.send(Ok(()));
     let mut events = Events::with_capacity(16);
     let mut fb = BaseFeedback::default();
-    let mut supervisor = Supervisor::new(plan.limits, Instant::now());
-    let mut deadline = Instant::now() + plan.period;
+    let mut supervisor = Supervisor::new(plan.supervision, Instant::now());
+    let mut deadline = Instant::now() + plan.command_period;
     while !stop.load(Ordering::Relaxed) {
         let timeout = deadline.saturating_duration_since(Instant::now());
         // A failed poll only costs a tick: the subscriptions are drained below regardless.
@@ -399,7 +364,7 @@ fn client_thread(
             std::thread::sleep(timeout.min(Duration::from_millis(1)));
         }
         let mut changed = false;
-        let names = &plan.joint_names;
+        let names = &plan.link.joint_names;
         if let Some(v) = drain(&ep.joints, Stream::JointStates, &mut fb.stats, |m| {
             joint_sample(m, names)
         }) {
@@ -445,7 +410,7 @@ fn client_thread(
                     Err(_) => fb.stats.publish_failures += 1,
                 }
             }
-            deadline = next_deadline(deadline, plan.period, now);
+            deadline = next_deadline(deadline, plan.command_period, now);
             changed = true;
         }
         if changed {

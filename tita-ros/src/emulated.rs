@@ -14,8 +14,6 @@ use std::time::{Duration, Instant};
 
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
 use ros2_client::{Publisher, Subscription};
-use shared_types::config::BaseLinkConfig;
-use shared_types::N_LEG;
 
 use crate::client::{ros_now, Stamped};
 use crate::command::{received_command, ReceivedCommand};
@@ -25,6 +23,7 @@ use crate::feedback::{
 use crate::fsm_mode::FsmMode;
 use crate::msg::{type_names, Imu, JointState, LocomotionCmd, Odometry, StringMsg};
 use crate::participant::{next_deadline, publisher_qos, subscription_qos, Participant};
+use crate::settings::{LinkSettings, RobotSettings};
 use crate::supervision::Stream;
 use crate::LinkError;
 
@@ -75,30 +74,10 @@ pub struct EmulatedBase {
     thread: Option<JoinHandle<()>>,
 }
 
-struct RobotPlan {
-    cfg: BaseLinkConfig,
-    joint_names: [String; N_LEG],
-    periods: [Duration; 4],
-}
-
 impl EmulatedBase {
     /// Joins the domain as the robot and starts publishing `initial`.
-    pub fn start(cfg: &BaseLinkConfig, initial: RobotFeedback) -> Result<Self, LinkError> {
-        let joint_names: [String; N_LEG] =
-            cfg.joint_names.clone().try_into().map_err(|_| {
-                LinkError::Config("bridge.base.joint_names must name 8 joints".into())
-            })?;
-        let plan = RobotPlan {
-            joint_names,
-            periods: [
-                cfg.robot_joint_states_rate_hz,
-                cfg.robot_imu_rate_hz,
-                cfg.robot_odometry_rate_hz,
-                cfg.robot_fsm_mode_rate_hz,
-            ]
-            .map(|hz| Duration::from_secs_f64(1.0 / hz)),
-            cfg: cfg.clone(),
-        };
+    pub fn start(settings: &RobotSettings, initial: RobotFeedback) -> Result<Self, LinkError> {
+        let plan = settings.clone();
         let (feedback, feedback_out) = triple_buffer::triple_buffer(&initial);
         let (inbox_in, inbox) = triple_buffer::triple_buffer(&CommandInbox::default());
         let stop = Arc::new(AtomicBool::new(false));
@@ -112,7 +91,7 @@ impl EmulatedBase {
             Ok(Ok(())) => Ok(Self {
                 feedback,
                 inbox,
-                silence_limit: Duration::from_secs_f64(cfg.robot_command_silence_s),
+                silence_limit: settings.command_silence,
                 stop,
                 thread: Some(thread),
             }),
@@ -177,8 +156,9 @@ struct RobotEndpoints {
     _participant: Participant,
 }
 
-fn open_robot(cfg: &BaseLinkConfig) -> Result<(RobotEndpoints, Poll), LinkError> {
-    let mut p = Participant::open(cfg, "tita_emulated_base")?;
+fn open_robot(link: &LinkSettings) -> Result<(RobotEndpoints, Poll), LinkError> {
+    let mut p = Participant::open(link, "tita_emulated_base")?;
+    let topics = &link.topics;
     let pub_qos = publisher_qos();
     let sub_qos = subscription_qos();
     let dds = |what: &'static str| {
@@ -188,8 +168,8 @@ fn open_robot(cfg: &BaseLinkConfig) -> Result<(RobotEndpoints, Poll), LinkError>
         }
     };
     let t = p.topic(
-        cfg,
-        &cfg.joint_states_topic,
+        link,
+        &topics.joint_states,
         type_names::JOINT_STATE,
         &pub_qos,
     )?;
@@ -197,27 +177,22 @@ fn open_robot(cfg: &BaseLinkConfig) -> Result<(RobotEndpoints, Poll), LinkError>
         .node
         .create_publisher(&t, Some(pub_qos.clone()))
         .map_err(dds("create the joint state publisher"))?;
-    let t = p.topic(cfg, &cfg.imu_topic, type_names::IMU, &pub_qos)?;
+    let t = p.topic(link, &topics.imu, type_names::IMU, &pub_qos)?;
     let imu = p
         .node
         .create_publisher(&t, Some(pub_qos.clone()))
         .map_err(dds("create the IMU publisher"))?;
-    let t = p.topic(cfg, &cfg.odometry_topic, type_names::ODOMETRY, &pub_qos)?;
+    let t = p.topic(link, &topics.odometry, type_names::ODOMETRY, &pub_qos)?;
     let odometry = p
         .node
         .create_publisher(&t, Some(pub_qos.clone()))
         .map_err(dds("create the odometry publisher"))?;
-    let t = p.topic(cfg, &cfg.fsm_mode_topic, type_names::STRING, &pub_qos)?;
+    let t = p.topic(link, &topics.fsm_mode, type_names::STRING, &pub_qos)?;
     let fsm_mode = p
         .node
         .create_publisher(&t, Some(pub_qos))
         .map_err(dds("create the fsm mode publisher"))?;
-    let t = p.topic(
-        cfg,
-        &cfg.command_topic,
-        type_names::LOCOMOTION_CMD,
-        &sub_qos,
-    )?;
+    let t = p.topic(link, &topics.command, type_names::LOCOMOTION_CMD, &sub_qos)?;
     let mut command = p
         .node
         .create_subscription(&t, Some(sub_qos))
@@ -240,13 +215,13 @@ fn open_robot(cfg: &BaseLinkConfig) -> Result<(RobotEndpoints, Poll), LinkError>
 }
 
 fn robot_thread(
-    plan: RobotPlan,
+    plan: RobotSettings,
     mut feedback_out: triple_buffer::Output<RobotFeedback>,
     mut inbox_in: triple_buffer::Input<CommandInbox>,
     stop: Arc<AtomicBool>,
     ready: mpsc::Sender<Result<(), LinkError>>,
 ) {
-    let (ep, mut poll) = match open_robot(&plan.cfg) {
+    let (ep, mut poll) = match open_robot(&plan.link) {
         Ok(v) => v,
         Err(e) => {
             let _ = ready.send(Err(e));
@@ -257,7 +232,7 @@ fn robot_thread(
     let mut events = Events::with_capacity(8);
     let mut inbox = CommandInbox::default();
     let start = Instant::now();
-    let mut deadlines = plan.periods.map(|p| start + p);
+    let mut deadlines = plan.feedback_periods.map(|p| start + p);
     while !stop.load(Ordering::Relaxed) {
         let first = deadlines.iter().min().copied().unwrap_or(start);
         // Wake at least every 10 ms to notice `stop`.
@@ -297,7 +272,7 @@ fn robot_thread(
             if now < deadlines[i] {
                 continue;
             }
-            deadlines[i] = next_deadline(deadlines[i], plan.periods[i], now);
+            deadlines[i] = next_deadline(deadlines[i], plan.feedback_periods[i], now);
             if !fb.publishing[i] {
                 continue;
             }
@@ -305,7 +280,7 @@ fn robot_thread(
             let sent = match s {
                 Stream::JointStates => ep
                     .joints
-                    .publish(joint_state_msg(&fb.joints, &plan.joint_names, stamp))
+                    .publish(joint_state_msg(&fb.joints, &plan.link.joint_names, stamp))
                     .is_ok(),
                 Stream::Imu => ep.imu.publish(imu_msg(&fb.imu, stamp)).is_ok(),
                 Stream::Odometry => ep

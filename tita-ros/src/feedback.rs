@@ -4,7 +4,7 @@
 //! Pure functions: no I/O, no clocks. A message with a missing joint, mismatched array lengths,
 //! a non-finite value or an invalid quaternion is rejected with the reason, never half-used.
 
-use shared_types::N_LEG;
+use crate::settings::JOINTS as N_LEG;
 
 use crate::attitude;
 use crate::msg::{

@@ -1,12 +1,13 @@
 //! The robot's fsm mode name as a fixed-size value, so that it travels through the lock-free
 //! hand-offs (and a control loop) without allocating.
 
-use shared_types::config::MAX_FSM_MODE_LEN;
+/// Longest fsm mode name the link carries, bytes.
+pub const MAX_LEN: usize = 32;
 
-/// An fsm mode name of at most [`MAX_FSM_MODE_LEN`] bytes of ASCII (`transform_up`, ...).
+/// An fsm mode name of at most [`MAX_LEN`] bytes of ASCII (`transform_up`, ...).
 #[derive(Clone, Copy, PartialEq, Eq, Hash)]
 pub struct FsmMode {
-    bytes: [u8; MAX_FSM_MODE_LEN],
+    bytes: [u8; MAX_LEN],
     len: u8,
 }
 
@@ -20,12 +21,12 @@ pub struct FsmModeError {
 impl FsmMode {
     /// The name, if it is 1..=32 ASCII characters.
     pub fn new(name: &str) -> Result<Self, FsmModeError> {
-        if name.is_empty() || name.len() > MAX_FSM_MODE_LEN || !name.is_ascii() {
+        if name.is_empty() || name.len() > MAX_LEN || !name.is_ascii() {
             return Err(FsmModeError {
                 name: name.to_owned(),
             });
         }
-        let mut bytes = [0; MAX_FSM_MODE_LEN];
+        let mut bytes = [0; MAX_LEN];
         bytes[..name.len()].copy_from_slice(name.as_bytes());
         Ok(Self {
             bytes,

@@ -10,6 +10,8 @@
 //! * Pure parts, plain data in, no I/O, no clocks: [`msg`] (the ROS messages in CDR layout),
 //!   [`feedback`] and [`command`] (per-message conversions), [`attitude`] (torso pitch and roll
 //!   from the IMU quaternion), [`supervision`], [`fsm_mode`].
+//! * [`settings`]: what the link is told (topics, rates, limits); the stack's configuration
+//!   fills them with feature `config`.
 //!
 //! Both sides do their DDS work on a thread of their own and talk to their caller through
 //! wait-free triple buffers: the caller's loop never blocks on DDS, never takes a lock, never
@@ -25,12 +27,14 @@ pub mod feedback;
 pub mod fsm_mode;
 pub mod msg;
 pub mod participant;
+pub mod settings;
 pub mod supervision;
 
 pub use client::{BaseClient, BaseFeedback, LinkStats, Stamped};
 pub use command::ReceivedCommand;
 pub use emulated::{CommandInbox, EmulatedBase, RobotFeedback};
 pub use fsm_mode::FsmMode;
+pub use settings::{ClientSettings, LinkSettings, RobotSettings, Topics};
 pub use supervision::{BaseCommand, BaseFault, BasePhase, Setpoint, Stream};
 
 /// Errors of the DDS link.

@@ -10,12 +10,11 @@
 use std::net::{IpAddr, Ipv4Addr};
 use std::time::Duration;
 
+use crate::settings::LinkSettings;
+use crate::LinkError;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{Context, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile};
-use shared_types::config::BaseLinkConfig;
-
-use crate::LinkError;
 
 /// Reliable, keep-last 1, volatile, never blocking on a full window.
 pub fn publisher_qos() -> QosProfile {
@@ -52,9 +51,9 @@ pub struct Participant {
 impl Participant {
     /// Joins the configured domain as node `node_name` (under the configured namespace);
     /// loopback-only restricts discovery and traffic to 127.0.0.1.
-    pub fn open(cfg: &BaseLinkConfig, node_name: &str) -> Result<Self, LinkError> {
-        let mut builder = DomainParticipantBuilder::new(cfg.domain_id);
-        if cfg.loopback_only {
+    pub fn open(link: &LinkSettings, node_name: &str) -> Result<Self, LinkError> {
+        let mut builder = DomainParticipantBuilder::new(link.domain_id);
+        if link.loopback_only {
             builder = builder
                 .with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)])
                 .same_host_loopback(true);
@@ -67,7 +66,7 @@ impl Participant {
             what: "create the ROS 2 context",
             reason: e.to_string(),
         })?;
-        let ns = format!("/{}", cfg.namespace);
+        let ns = format!("/{}", link.namespace);
         let name = NodeName::new(&ns, node_name).map_err(|e| LinkError::Name {
             name: format!("{ns}/{node_name}"),
             reason: format!("{e:?}"),
@@ -92,12 +91,12 @@ impl Participant {
     /// The topic `topic` (relative to the namespace) of message type `ty`.
     pub fn topic(
         &mut self,
-        cfg: &BaseLinkConfig,
+        link: &LinkSettings,
         topic: &str,
         ty: (&str, &str),
         qos: &QosProfile,
     ) -> Result<ros2_client::dds::rustdds::Topic, LinkError> {
-        let full = ros_topic_name(&cfg.namespace, topic);
+        let full = ros_topic_name(&link.namespace, topic);
         let name = Name::parse(&full).map_err(|e| LinkError::Name {
             name: full.clone(),
             reason: format!("{e:?}"),

@@ -314,7 +314,9 @@ fn cyclonedds_peer_inside_the_namespace() {
     let peer = Reap(&mut peer);
 
     let client_start_unix = unix_s();
-    let mut client = BaseClient::start(&cfg).expect("client starts");
+    let mut client =
+        BaseClient::start(&tita_ros::ClientSettings::from_config(&cfg).expect("client settings"))
+            .expect("client starts");
     client
         .wait_until_ready(Duration::from_secs(90))
         .expect("the Cyclone DDS peer is seen with a ready fsm mode");

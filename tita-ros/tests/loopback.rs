@@ -96,8 +96,14 @@ const CMD: BaseCommand = BaseCommand {
 fn client_and_emulated_base_exchange_commands_and_feedback() {
     let cfg = private_config("exchange");
     let state = robot_state();
-    let mut robot = EmulatedBase::start(&cfg, state).expect("emulated base starts");
-    let mut client = BaseClient::start(&cfg).expect("client starts");
+    let mut robot = EmulatedBase::start(
+        &tita_ros::RobotSettings::from_config(&cfg).expect("robot settings"),
+        state,
+    )
+    .expect("emulated base starts");
+    let mut client =
+        BaseClient::start(&tita_ros::ClientSettings::from_config(&cfg).expect("client settings"))
+            .expect("client starts");
 
     // Start-up: every stream arrives with the robot's values, then the phase is Ready.
     client
@@ -156,9 +162,14 @@ fn client_and_emulated_base_exchange_commands_and_feedback() {
 #[test]
 fn no_motion_before_a_ready_fsm_mode() {
     let cfg = private_config("startup");
-    let mut robot = EmulatedBase::start(&cfg, RobotFeedback::at_rest(mode("passive")))
-        .expect("emulated base starts");
-    let mut client = BaseClient::start(&cfg).expect("client starts");
+    let mut robot = EmulatedBase::start(
+        &tita_ros::RobotSettings::from_config(&cfg).expect("robot settings"),
+        RobotFeedback::at_rest(mode("passive")),
+    )
+    .expect("emulated base starts");
+    let mut client =
+        BaseClient::start(&tita_ros::ClientSettings::from_config(&cfg).expect("client settings"))
+            .expect("client starts");
     // All feedback arrives, but the robot reports a mode that is not ready.
     let fb = drive_until(&mut client, CMD, "all feedback", |c| {
         let fb = *c.feedback();
@@ -192,8 +203,14 @@ fn no_motion_before_a_ready_fsm_mode() {
 fn stale_odometry_faults_zeroes_the_twist_and_holds_until_reset() {
     let cfg = private_config("stale");
     let state = robot_state();
-    let mut robot = EmulatedBase::start(&cfg, state).expect("emulated base starts");
-    let mut client = BaseClient::start(&cfg).expect("client starts");
+    let mut robot = EmulatedBase::start(
+        &tita_ros::RobotSettings::from_config(&cfg).expect("robot settings"),
+        state,
+    )
+    .expect("emulated base starts");
+    let mut client =
+        BaseClient::start(&tita_ros::ClientSettings::from_config(&cfg).expect("client settings"))
+            .expect("client starts");
     client
         .wait_until_ready(DISCOVERY_LIMIT)
         .expect("robot seen with a ready fsm mode");
@@ -251,7 +268,9 @@ fn stale_odometry_faults_zeroes_the_twist_and_holds_until_reset() {
 #[test]
 fn commands_the_robot_would_refuse_are_rejected_and_counted() {
     let cfg = private_config("reject");
-    let mut client = BaseClient::start(&cfg).expect("client starts");
+    let mut client =
+        BaseClient::start(&tita_ros::ClientSettings::from_config(&cfg).expect("client settings"))
+            .expect("client starts");
     let now = Instant::now();
     for bad in [
         BaseCommand {
