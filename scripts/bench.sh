@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# Runs every criterion benchmark of the workspace and refreshes the performance table of
-# README.md (the block between the `<!-- bench:begin -->` and `<!-- bench:end -->` lines).
-# Without those markers the table is printed instead.
+# Runs every criterion benchmark of the workspace and refreshes the benchmark table of
+# docs/performance.md (the block between the `<!-- bench:begin -->` and `<!-- bench:end -->`
+# lines). Without those markers the table is printed instead.
 #
 #   scripts/bench.sh                 # full criterion runs (several minutes on 2 cores)
 #   scripts/bench.sh --quick         # any arguments go to every benchmark binary (criterion's)
@@ -16,11 +16,14 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 command -v jq >/dev/null || { echo "bench.sh: jq is required (apt-get install jq)" >&2; exit 1; }
 
-# package, bench target: the planner, the IPC layer, the simulator.
+# package, bench target: every benchmark of the workspace.
 benches=(
   "planner-svc planner"
-  "shared-types ipc"
+  "tita-ipc ipc"
   "sim-svc step"
+  "piper-can arm_period"
+  "tita-ros handoff"
+  "robot-bridge period"
 )
 if [[ "${BENCH_SKIP_RUN:-0}" != 1 ]]; then
   for b in "${benches[@]}"; do
@@ -46,6 +49,15 @@ rows=(
   "step/driving|sim step, driving and turning, arm moving"
   "parts/sense|sim part: reading the bodies into the measurement"
   "parts/control|sim part: onboard controllers"
+  "arm/period|arm: one period of the state machine (decode the period's feedback, plan the frames)"
+  "arm/decode_frame|arm: decode one feedback frame"
+  "arm/encode_targets|arm: encode the three joint-target frames"
+  "handoff/client_feedback|base link: the newest feedback snapshot, copied out (DDS threads running)"
+  "handoff/client_command|base link: hand a command to the DDS thread"
+  "handoff/robot_set_feedback|emulated base: hand the feedback to the DDS thread"
+  "handoff/robot_active_command|emulated base: the command in force"
+  "bridge/period|bridge: one period (offer + advance + fill_state, in-memory bus)"
+  "bridge/assemble|bridge: the state assembly (legs and arm kinematics)"
 )
 
 # ns -> "123 ns" / "1.23 µs" / "12.3 µs" / "1.23 ms": three significant digits or more
@@ -82,8 +94,8 @@ trap 'rm -f "$table"' EXIT
   done
 } >"$table"
 
-# BENCH_README: another file to update (to try the script without touching README.md).
-readme="${BENCH_README:-$root/README.md}"
+# BENCH_DOC: another file to update (to try the script without touching the document).
+readme="${BENCH_DOC:-$root/docs/performance.md}"
 begin='<!-- bench:begin -->'
 end='<!-- bench:end -->'
 if grep -qxF "$begin" "$readme" && grep -qxF "$end" "$readme"; then

@@ -10,7 +10,7 @@
 //!   match.
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 use piper_can::codec::{
@@ -51,14 +51,15 @@ fn oracle_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/oracle")
 }
 
-/// The virtual environment's python, created on first use.
-fn oracle_python() -> PathBuf {
+/// The virtual environment's python, created on first use (`None`: skipped, see
+/// `tests::SKIP_UNAVAILABLE`).
+fn oracle_python() -> Option<PathBuf> {
     let venv = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("piper-sdk-venv");
     tests::oracle_python(&venv, &["piper_sdk==0.6.2"])
 }
 
-fn run_oracle(request: &Value) -> Value {
-    let mut child = Command::new(oracle_python())
+fn run_oracle(python: &Path, request: &Value) -> Value {
+    let mut child = Command::new(python)
         .arg(oracle_dir().join("piper_sdk_oracle.py"))
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
@@ -287,7 +288,10 @@ fn codec_matches_the_vendor_sdk_in_both_directions() {
         "encode": commands.iter().map(|(_, a)| a.clone()).collect::<Vec<_>>(),
         "decode": decodes.iter().map(|(m, _)| frame_json(m)).collect::<Vec<_>>(),
     });
-    let reply = run_oracle(&request);
+    let Some(python) = oracle_python() else {
+        return;
+    };
+    let reply = run_oracle(&python, &request);
 
     let encoded = reply["encode"].as_array().expect("encode list");
     assert_eq!(encoded.len(), commands.len());

@@ -10,21 +10,22 @@
 //! * [`writer`]: [`Recorder`], the MCAP file (chunked, flushed periodically, finished on close).
 //! * [`live`]: [`LiveView`], the same channels over the Foxglove WebSocket protocol, with a
 //!   viewer rate that drops when the viewer falls behind.
-//! * [`reader`]: [`Recording::read`], the recorded tasks, states, commands and statuses in
-//!   order (replay, tests).
-//! * [`replay`]: the recorded tasks and states through the planner node, each answer compared
-//!   with the recorded command bit for bit.
+//! * [`cdr`]: the payloads' encoding (ROS 2 CDR) and `ros2msg` schemas, derived from the types.
+//! * [`reader`]: [`RecordingReader`], a recording as a stream of decoded messages in flat
+//!   memory; [`Recording`], a short one in memory (tests).
+//! * [`join`]: [`join::CycleJoin`], states, commands and statuses joined into cycles.
 //!
 //! Nothing here sits in a control loop: the samples come from recorder inboxes of other
 //! processes' services (iceoryx2 never makes a publisher wait for a subscriber).
 
 #![forbid(unsafe_code)]
 
+pub mod cdr;
 pub mod frames;
+pub mod join;
 pub mod live;
 pub mod logger;
 pub mod reader;
-pub mod replay;
 pub mod scene;
 pub mod sequence;
 pub mod topics;
@@ -33,8 +34,8 @@ pub mod writer;
 use shared_types::msg::{PlannerStatus, RobotState, Task, WholeBodyCommand};
 
 pub use live::{LiveOptions, LiveView};
-pub use reader::Recording;
-pub use writer::{ConfigOverlay, RecordOptions, Recorder, RecordingSummary};
+pub use reader::{Entry, Message, Recording, RecordingReader};
+pub use writer::{ConfigOverlay, RecordOptions, Recorder, RecordingSummary, ReplayWriter};
 
 /// One sample taken from one of the stack's services.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -71,26 +72,42 @@ impl Sample {
 /// Errors of recording, viewing and reading.
 #[derive(Debug, thiserror::Error)]
 pub enum RecorderError {
-    #[error("cannot create {path}: {source}")]
+    #[error("cannot create {path}")]
     Create {
         path: String,
+        #[source]
         source: std::io::Error,
     },
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}")]
     Read {
         path: String,
+        #[source]
         source: std::io::Error,
     },
-    #[error("MCAP: {0}")]
+    #[error("MCAP")]
     Mcap(#[from] mcap::McapError),
-    #[error("Foxglove SDK: {0}")]
+    #[error("Foxglove SDK")]
     Foxglove(#[from] foxglove::FoxgloveError),
-    #[error("robot model: {0}")]
+    #[error("robot model")]
     Model(#[from] tita_model::ModelError),
-    #[error("JSON: {0}")]
-    Json(#[from] serde_json::Error),
+    #[error("CDR encoding")]
+    Cdr(#[from] cdr_encoding::Error),
+    #[error("payload layout")]
+    Layout(#[from] cdr::LayoutError),
+    #[error("{path}: a message on {topic} does not decode")]
+    Decode {
+        path: String,
+        topic: String,
+        #[source]
+        source: cdr::DecodeError,
+    },
+    #[error(
+        "{path} holds JSON payloads (a recording made before they were recorded as CDR); this \
+         build reads CDR recordings only: read it with the build that recorded it"
+    )]
+    JsonEra { path: String },
     #[error("{path}: {reason}")]
     Invalid { path: String, reason: String },
-    #[error("cannot start the WebSocket runtime: {0}")]
-    Runtime(std::io::Error),
+    #[error("cannot start the WebSocket runtime")]
+    Runtime(#[source] std::io::Error),
 }

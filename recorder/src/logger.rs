@@ -3,7 +3,8 @@
 //! The context's sinks decide where the messages go: an MCAP file ([`crate::Recorder`]) or a
 //! WebSocket server ([`crate::LiveView`]). Per sample:
 //!
-//! * the payload, JSON-encoded, on its service's topic with log time = `header.stamp_ns`;
+//! * the payload, CDR-encoded ([`crate::cdr`]), on its service's topic with log time =
+//!   `header.stamp_ns`;
 //! * a [`SequenceEvent`] on `/recorder/gap` if its sequence number skipped or went back;
 //! * before the first sample: the URDF on `/robot_description`;
 //! * for a state, every [`LoggerOptions::frames_period_s`] of robot time: the link frames on
@@ -20,6 +21,7 @@ use serde::Serialize;
 use shared_types::msg::{TaskKind, WholeBodyCommand};
 use shared_types::service::Service;
 
+use crate::cdr::{self, MessageLayout};
 use crate::frames::FrameModel;
 use crate::scene::EeMarkers;
 use crate::sequence::{SequenceCounts, SequenceEvent, SequenceTracker};
@@ -125,24 +127,39 @@ impl std::fmt::Debug for Logger {
     }
 }
 
-fn json_channel(
+/// A CDR channel on `ctx` with the `ros2msg` schema of `layout`.
+pub fn cdr_channel(
     ctx: &Arc<Context>,
     topic: &str,
-    schema_name: &str,
-    schema: &serde_json::Value,
+    layout: &MessageLayout,
     metadata: BTreeMap<String, String>,
 ) -> Result<Arc<RawChannel>, RecorderError> {
     let schema = Schema::new(
-        schema_name,
-        topics::JSON_SCHEMA_ENCODING,
-        serde_json::to_vec(schema)?,
+        layout.schema_name.as_str(),
+        cdr::SCHEMA_ENCODING,
+        layout.definition.as_bytes().to_vec(),
     );
     Ok(ctx
         .channel_builder(topic)
-        .message_encoding(topics::JSON_ENCODING)
+        .message_encoding(cdr::MESSAGE_ENCODING)
         .schema(schema)
         .metadata(metadata)
         .build_raw()?)
+}
+
+/// Logs `value` CDR-encoded on `channel` at `stamp_ns` (nothing when the channel has no sink).
+pub fn log_cdr<T: Serialize>(
+    buf: &mut Vec<u8>,
+    channel: &RawChannel,
+    value: &T,
+    stamp_ns: u64,
+) -> Result<(), RecorderError> {
+    if !channel.has_sinks() {
+        return Ok(());
+    }
+    cdr::encode(value, buf)?;
+    channel.log_with_meta(buf, PartialMetadata::with_log_time(stamp_ns));
+    Ok(())
 }
 
 impl Logger {
@@ -150,12 +167,11 @@ impl Logger {
     pub fn new(ctx: &Arc<Context>, opts: &LoggerOptions) -> Result<Self, RecorderError> {
         let frames = FrameModel::from_urdf_str(&opts.urdf)?;
         let meta = |s: Option<Service>| topics::channel_metadata(&opts.domain, s);
-        let service_channel = |s: Service| {
-            json_channel(
+        let service_channel = |s: Service| -> Result<_, RecorderError> {
+            cdr_channel(
                 ctx,
                 topics::topic(s),
-                topics::schema_name(s),
-                &topics::service_schema(s),
+                &topics::service_layout(s)?,
                 meta(Some(s)),
             )
         };
@@ -165,18 +181,16 @@ impl Logger {
             service_channel(Service::Task)?,
             service_channel(Service::PlannerStatus)?,
         ];
-        let gap = json_channel(
+        let gap = cdr_channel(
             ctx,
             topics::GAP,
-            "tita.SequenceEvent",
-            &topics::json_schema::<SequenceEvent>(),
+            &MessageLayout::of::<SequenceEvent>()?,
             meta(None),
         )?;
-        let description = json_channel(
+        let description = cdr_channel(
             ctx,
             topics::ROBOT_DESCRIPTION,
-            topics::ROBOT_DESCRIPTION_SCHEMA,
-            &topics::json_schema::<RobotDescription>(),
+            &MessageLayout::of::<RobotDescription>()?.named(topics::ROBOT_DESCRIPTION_SCHEMA),
             meta(None),
         )?;
         let transforms = ctx
@@ -207,21 +221,6 @@ impl Logger {
         })
     }
 
-    fn log_json<T: Serialize>(
-        buf: &mut Vec<u8>,
-        channel: &RawChannel,
-        value: &T,
-        stamp_ns: u64,
-    ) -> Result<(), RecorderError> {
-        if !channel.has_sinks() {
-            return Ok(());
-        }
-        buf.clear();
-        serde_json::to_writer(&mut *buf, value)?;
-        channel.log_with_meta(buf, PartialMetadata::with_log_time(stamp_ns));
-        Ok(())
-    }
-
     fn maybe_log_description(&mut self, stamp_ns: u64) -> Result<(), RecorderError> {
         let due = match (self.description_logged_at, self.description_repeat_s) {
             (None, _) => true,
@@ -232,7 +231,7 @@ impl Logger {
             let d = RobotDescription {
                 data: self.urdf.clone(),
             };
-            Self::log_json(&mut self.buf, &self.description, &d, stamp_ns)?;
+            log_cdr(&mut self.buf, &self.description, &d, stamp_ns)?;
             self.description_logged_at = Some(std::time::Instant::now());
         }
         Ok(())
@@ -260,14 +259,14 @@ impl Logger {
         let i = index(service);
         if let Some(event) = self.trackers[i].observe(h.seq) {
             self.events += 1;
-            Self::log_json(&mut self.buf, &self.gap, &event, h.stamp_ns)?;
+            log_cdr(&mut self.buf, &self.gap, &event, h.stamp_ns)?;
         }
         let channel = &self.services[i];
         match sample {
             Sample::State(s) => {
                 self.ee.actual.push(s.tcp_position_m);
                 if self.kept(h.seq) {
-                    Self::log_json(&mut self.buf, channel, s, h.stamp_ns)?;
+                    log_cdr(&mut self.buf, channel, s, h.stamp_ns)?;
                 }
                 if self.frames_pace.due(s.time_s) && self.transforms.has_sinks() {
                     self.transforms
@@ -280,19 +279,19 @@ impl Logger {
             }
             Sample::Command(c) => {
                 if self.kept(c.answers_state_seq) {
-                    Self::log_json::<WholeBodyCommand>(&mut self.buf, channel, c, h.stamp_ns)?;
+                    log_cdr::<WholeBodyCommand>(&mut self.buf, channel, c, h.stamp_ns)?;
                 }
             }
             Sample::Status(s) => {
                 self.ee.desired.push(s.ee_desired_m);
                 if self.kept(s.answers_state_seq) {
-                    Self::log_json(&mut self.buf, channel, s, h.stamp_ns)?;
+                    log_cdr(&mut self.buf, channel, s, h.stamp_ns)?;
                 }
             }
             Sample::Task(t) => {
                 self.ee.target_m =
                     (TaskKind::from_u32(t.kind) == Some(TaskKind::Reach)).then_some(t.target_m);
-                Self::log_json(&mut self.buf, channel, t, h.stamp_ns)?;
+                log_cdr(&mut self.buf, channel, t, h.stamp_ns)?;
             }
         }
         Ok(())

@@ -1,10 +1,11 @@
 //! The channels of a recording or a live view, their schemas and metadata.
 //!
-//! One JSON channel per service, named after it (`/robot_state`, `/command`,
-//! `/planner_status`, `/task`), whose JSON schema is derived from the payload type: the schema's
-//! field descriptions are the payloads' doc comments, which end with the field's unit. The 3-D
-//! view adds `/robot_description` (the URDF text), `/tf` (`foxglove.FrameTransforms`) and
-//! `/markers` (`foxglove.SceneUpdate`); `/recorder/gap` holds sequence gaps as events.
+//! One CDR channel per service, named after it (`/robot_state`, `/command`,
+//! `/planner_status`, `/task`), whose `ros2msg` schema is derived from the payload type
+//! ([`crate::cdr::MessageLayout`]): its comments are the payloads' doc comments, which end with
+//! the field's unit. The 3-D view adds `/robot_description` (the URDF text as a
+//! `std_msgs/msg/String`), `/tf` (`foxglove.FrameTransforms`) and `/markers`
+//! (`foxglove.SceneUpdate`); `/recorder/gap` holds sequence gaps as events.
 
 use std::collections::BTreeMap;
 
@@ -14,6 +15,8 @@ use serde::{Deserialize, Serialize};
 use shared_types::msg::{PlannerStatus, RobotState, Task, WholeBodyCommand};
 use shared_types::service::Service;
 use shared_types::PROTOCOL_VERSION;
+
+use crate::cdr::{LayoutError, MessageLayout};
 
 /// Topic of [`RobotState`].
 pub const ROBOT_STATE: &str = "/robot_state";
@@ -32,21 +35,27 @@ pub const TRANSFORMS: &str = "/tf";
 /// Topic of the EE markers (`foxglove.SceneUpdate`).
 pub const MARKERS: &str = "/markers";
 
-/// Message encoding of the JSON channels.
+/// Message encoding of the channels of recordings made before CDR (protocol 3 and older): a
+/// reader names it when it refuses such a file.
 pub const JSON_ENCODING: &str = "json";
-/// Schema encoding of the JSON channels.
-pub const JSON_SCHEMA_ENCODING: &str = "jsonschema";
 
-/// The URDF text. The field name and the schema name are those of a ROS `std_msgs/String`,
-/// which Foxglove's URDF layer reads from a topic.
+/// Name of the metadata record holding the per-service sequence counts, written at the end.
+pub const SUMMARY_METADATA: &str = "tita.recording";
+/// Name of the metadata record holding the configuration overlay of the recorded run (keys
+/// `origin`, the file it came from, and `overlay_toml`, its text; empty: the defaults), written
+/// at the start.
+pub const CONFIG_METADATA: &str = "tita.config";
+
+/// Schema name of [`RobotDescription`]: a ROS 2 `std_msgs/msg/String`, which Foxglove's URDF
+/// layer reads from a topic.
+pub const ROBOT_DESCRIPTION_SCHEMA: &str = "std_msgs/msg/String";
+
+/// The URDF text, as a ROS 2 `std_msgs/msg/String` (same field, same encoding).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct RobotDescription {
     /// URDF XML text of the robot, dimensionless.
     pub data: String,
 }
-
-/// Schema name of [`RobotDescription`].
-pub const ROBOT_DESCRIPTION_SCHEMA: &str = "std_msgs/String";
 
 /// The topic of a service.
 pub fn topic(service: Service) -> &'static str {
@@ -63,18 +72,19 @@ pub fn service_of_topic(topic: &str) -> Option<Service> {
     Service::ALL.into_iter().find(|s| self::topic(*s) == topic)
 }
 
-/// The schema name of a service's payload: `tita.<Type>`.
-pub fn schema_name(service: Service) -> &'static str {
+/// The CDR layout (schema name `tita_msgs/msg/<Type>`, `ros2msg` definition, fields) of a
+/// service's payload.
+pub fn service_layout(service: Service) -> Result<MessageLayout, LayoutError> {
     match service {
-        Service::RobotState => "tita.RobotState",
-        Service::Command => "tita.WholeBodyCommand",
-        Service::PlannerStatus => "tita.PlannerStatus",
-        Service::Task => "tita.Task",
+        Service::RobotState => MessageLayout::of::<RobotState>(),
+        Service::Command => MessageLayout::of::<WholeBodyCommand>(),
+        Service::PlannerStatus => MessageLayout::of::<PlannerStatus>(),
+        Service::Task => MessageLayout::of::<Task>(),
     }
 }
 
-/// The JSON schema of `T` with every nested type inlined (no `$ref`: viewers resolve nested
-/// fields without a reference resolver). Descriptions come from the doc comments.
+/// The JSON schema of `T` with every nested type inlined (no `$ref`). Its descriptions are the
+/// doc comments: the source of the `ros2msg` comments.
 pub fn json_schema<T: JsonSchema>() -> serde_json::Value {
     SchemaSettings::draft07()
         .with(|s| s.inline_subschemas = true)
@@ -157,7 +167,7 @@ mod tests {
             let props = schema["properties"].as_object().expect("properties");
             assert!(props.len() >= 6, "{service:?}: {schema}");
             let mut missing = Vec::new();
-            missing_units(&schema, schema_name(service), &mut missing);
+            missing_units(&schema, topic(service), &mut missing);
             assert!(missing.is_empty(), "without unit: {missing:#?}");
             // Nested types are inlined.
             assert!(!schema.to_string().contains("$ref"), "{schema}");

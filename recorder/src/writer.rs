@@ -4,7 +4,8 @@
 //! chunk is closed and the file flushed, so a recorder that is killed leaves a file whose
 //! complete chunks any MCAP reader recovers (`mcap recover`, [`crate::Recording::recover`]): at
 //! most the last period is lost. [`Recorder::finish`] writes the per-service sequence counts as
-//! an MCAP metadata record named [`SUMMARY_METADATA`], then the summary section and footer.
+//! an MCAP metadata record named [`topics::SUMMARY_METADATA`], then the summary section and
+//! footer.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -15,16 +16,13 @@ use std::time::{Duration, Instant};
 
 use foxglove::{Context, McapCompression, McapWriteOptions, McapWriter, McapWriterHandle};
 use serde::Serialize;
+use shared_types::msg::{PlannerStatus, WholeBodyCommand};
+use shared_types::service::Service;
 
-use crate::logger::{Logger, LoggerOptions};
+use crate::logger::{cdr_channel, log_cdr, Logger, LoggerOptions};
 use crate::sequence::SequenceCounts;
+use crate::topics::{self, CONFIG_METADATA, SUMMARY_METADATA};
 use crate::{RecorderError, Sample};
-
-/// Name of the metadata record holding the sequence counts.
-pub const SUMMARY_METADATA: &str = "tita.recording";
-/// Name of the metadata record holding the configuration overlay of the recorded run (keys
-/// `origin`, the file it came from, and `overlay_toml`, its text; empty: the defaults).
-pub const CONFIG_METADATA: &str = "tita.config";
 
 /// The configuration overlay a recording was made with (a replay starts from it).
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -44,7 +42,8 @@ pub struct RecordOptions {
     pub chunk_size_bytes: u64,
     /// Wall time between two flushes (chunk closed, file flushed).
     pub flush_period: Duration,
-    /// The configuration overlay of the recorded services, written as [`CONFIG_METADATA`].
+    /// The configuration overlay of the recorded services, written as
+    /// [`topics::CONFIG_METADATA`].
     pub config: ConfigOverlay,
 }
 
@@ -202,67 +201,86 @@ pub const REPLAY_COMMAND: &str = "/replay/command";
 /// Topic of the replayed statuses in a replay's MCAP file.
 pub const REPLAY_PLANNER_STATUS: &str = "/replay/planner_status";
 
-/// Writes the answers of a replay to a new MCAP file: `/replay/command` and
+/// The answers of a replay, written as they are made to a new MCAP file: `/replay/command` and
 /// `/replay/planner_status` (the schemas of `/command` and `/planner_status`), each message
 /// logged at the stamp of the recorded state it answers, so that opened next to the recording
-/// in Foxglove the two line up. Returns the file size, bytes.
-pub fn write_replay(
-    path: &Path,
-    domain: &str,
-    answers: &crate::replay::ReplayedAnswers,
-) -> Result<u64, RecorderError> {
-    use foxglove::{PartialMetadata, Schema};
-    use shared_types::service::Service;
+/// in Foxglove the two line up.
+pub struct ReplayWriter {
+    // Declared before the context: the writer unregisters from it when dropped.
+    mcap: McapWriterHandle<BufWriter<File>>,
+    commands: Arc<foxglove::RawChannel>,
+    statuses: Arc<foxglove::RawChannel>,
+    _context: Arc<Context>,
+    buf: Vec<u8>,
+    path: PathBuf,
+}
 
-    use crate::topics;
+impl std::fmt::Debug for ReplayWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ReplayWriter")
+            .field("path", &self.path)
+            .finish_non_exhaustive()
+    }
+}
 
-    let context = Context::new();
-    let channel = |topic: &str, service: Service| -> Result<_, RecorderError> {
-        let schema = Schema::new(
-            topics::schema_name(service),
-            topics::JSON_SCHEMA_ENCODING,
-            serde_json::to_vec(&topics::service_schema(service))?,
-        );
-        Ok(context
-            .channel_builder(topic)
-            .message_encoding(topics::JSON_ENCODING)
-            .schema(schema)
-            .metadata(topics::channel_metadata(domain, Some(service)))
-            .build_raw()?)
-    };
-    let commands = channel(REPLAY_COMMAND, Service::Command)?;
-    let statuses = channel(REPLAY_PLANNER_STATUS, Service::PlannerStatus)?;
-    let file = File::create(path).map_err(|source| RecorderError::Create {
-        path: path.display().to_string(),
-        source,
-    })?;
-    let mcap = McapWriter::with_options(
-        McapWriteOptions::new()
-            .compression(Some(McapCompression::Zstd))
-            .compression_threads(0),
-    )
-    .context(&context)
-    .create(BufWriter::new(file))?;
-    let mut buf = Vec::with_capacity(4096);
-    for (stamp, c) in &answers.commands {
-        buf.clear();
-        serde_json::to_writer(&mut buf, c)?;
-        commands.log_with_meta(&buf, PartialMetadata::with_log_time(*stamp));
-    }
-    for (stamp, s) in &answers.statuses {
-        buf.clear();
-        serde_json::to_writer(&mut buf, s)?;
-        statuses.log_with_meta(&buf, PartialMetadata::with_log_time(*stamp));
-    }
-    let mut file = mcap.close()?;
-    file.flush().map_err(|source| RecorderError::Create {
-        path: path.display().to_string(),
-        source,
-    })?;
-    std::fs::metadata(path)
-        .map(|m| m.len())
-        .map_err(|source| RecorderError::Read {
+impl ReplayWriter {
+    /// Creates (or truncates) `path`; `domain` goes into the channels' metadata.
+    pub fn create(path: &Path, domain: &str) -> Result<Self, RecorderError> {
+        let context = Context::new();
+        let channel = |topic: &str, service: Service| -> Result<_, RecorderError> {
+            cdr_channel(
+                &context,
+                topic,
+                &topics::service_layout(service)?,
+                topics::channel_metadata(domain, Some(service)),
+            )
+        };
+        let commands = channel(REPLAY_COMMAND, Service::Command)?;
+        let statuses = channel(REPLAY_PLANNER_STATUS, Service::PlannerStatus)?;
+        let file = File::create(path).map_err(|source| RecorderError::Create {
             path: path.display().to_string(),
             source,
+        })?;
+        let mcap = McapWriter::with_options(
+            McapWriteOptions::new()
+                .compression(Some(McapCompression::Zstd))
+                .compression_threads(0),
+        )
+        .context(&context)
+        .create(BufWriter::new(file))?;
+        Ok(Self {
+            mcap,
+            commands,
+            statuses,
+            _context: context,
+            buf: Vec::with_capacity(1024),
+            path: path.to_owned(),
         })
+    }
+
+    /// Logs one replayed cycle at `stamp_ns`, the stamp of the state it answers.
+    pub fn log(
+        &mut self,
+        stamp_ns: u64,
+        command: &WholeBodyCommand,
+        status: &PlannerStatus,
+    ) -> Result<(), RecorderError> {
+        log_cdr(&mut self.buf, &self.commands, command, stamp_ns)?;
+        log_cdr(&mut self.buf, &self.statuses, status, stamp_ns)
+    }
+
+    /// Closes the file; returns its size, bytes.
+    pub fn finish(self) -> Result<u64, RecorderError> {
+        let mut file = self.mcap.close()?;
+        file.flush().map_err(|source| RecorderError::Create {
+            path: self.path.display().to_string(),
+            source,
+        })?;
+        std::fs::metadata(&self.path)
+            .map(|m| m.len())
+            .map_err(|source| RecorderError::Read {
+                path: self.path.display().to_string(),
+                source,
+            })
+    }
 }

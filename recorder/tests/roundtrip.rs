@@ -60,14 +60,10 @@ fn task() -> Task {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(16))]
 
-    /// Any finite numbers come back bit for bit (a replay compares bits).
+    /// Any bit pattern comes back bit for bit, NaN payloads included (a replay compares bits).
     #[test]
     fn numbers_come_back_bit_for_bit(bits in prop::collection::vec(any::<u64>(), 60)) {
-        let vals: Vec<f64> = bits
-            .iter()
-            .map(|b| f64::from_bits(*b))
-            .map(|v| if v.is_finite() { v } else { 1.0 / 3.0 })
-            .collect();
+        let vals: Vec<f64> = bits.iter().map(|b| f64::from_bits(*b)).collect();
         let mut s = state(1, vals[0]);
         s.leg_q_rad.copy_from_slice(&vals[1..9]);
         s.arm_qd_radps.copy_from_slice(&vals[9..15]);
@@ -99,6 +95,55 @@ proptest! {
         prop_assert_eq!(bc.forward_speed_mps.to_bits(), c.forward_speed_mps.to_bits());
         std::fs::remove_file(&path).ok();
     }
+}
+
+/// The values a fault produces (NaN with any payload, ±inf, −0.0, subnormals) in a state, a
+/// command and a task: recorded and read back, every bit is the same.
+#[test]
+fn special_values_come_back_bit_for_bit() {
+    let special = [
+        f64::NAN,
+        -f64::NAN,
+        f64::from_bits(0x7ff0_0000_0000_0001),
+        f64::from_bits(0xfff8_0000_dead_beef),
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        -0.0,
+        f64::MIN_POSITIVE / 2.0,
+        -f64::from_bits(1),
+    ];
+    let mut s = state(1, special[0]);
+    s.leg_q_rad.copy_from_slice(&special[1..9]);
+    s.feedback_age_s.copy_from_slice(&special[5..9]);
+    let mut c = command(1, 1, special[6]);
+    c.q.copy_from_slice(&special[..7]);
+    c.qd.copy_from_slice(&special[2..9]);
+    let mut t = task();
+    t.target_m.copy_from_slice(&special[..3]);
+    t.duration_s = special[7];
+    let path = scratch("special.mcap");
+    let mut r = Recorder::create(&path, &options()).expect("create");
+    r.log(&Sample::Task(t)).expect("log");
+    r.log(&Sample::State(s)).expect("log");
+    r.log(&Sample::Command(c)).expect("log");
+    r.finish().expect("finish");
+    let back = Recording::read(&path).expect("a recording with NaN and inf reads back");
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let b = &back.states[0];
+    assert_eq!(
+        b.torso_position_m[0].to_bits(),
+        s.torso_position_m[0].to_bits()
+    );
+    assert_eq!(bits(&b.leg_q_rad), bits(&s.leg_q_rad));
+    assert_eq!(bits(&b.feedback_age_s), bits(&s.feedback_age_s));
+    let bc = &back.commands[0];
+    assert_eq!(bits(&bc.q), bits(&c.q));
+    assert_eq!(bits(&bc.qd), bits(&c.qd));
+    assert_eq!(bc.forward_speed_mps.to_bits(), (-0.0f64).to_bits());
+    let bt = &back.tasks[0];
+    assert_eq!(bits(&bt.target_m), bits(&t.target_m));
+    assert_eq!(bt.duration_s.to_bits(), t.duration_s.to_bits());
+    std::fs::remove_file(&path).ok();
 }
 
 /// A short run: every payload in order, a gap as an event, the summary counts, the 3-D view's
@@ -165,17 +210,24 @@ fn a_recorded_run_reads_back_in_order() {
     assert_eq!(rec.framed_links, all);
     // 0.3 s of robot time at one frame message per 20 ms.
     assert!(rec.transform_messages >= 14, "{}", rec.transform_messages);
-    let meta = &rec.metadata[recorder::writer::SUMMARY_METADATA];
+    let meta = &rec.metadata[recorder::topics::SUMMARY_METADATA];
     assert_eq!(meta["robot_state.received"], "297");
     assert_eq!(meta["robot_state.first_seq"], "1");
     assert_eq!(meta["robot_state.last_seq"], "300");
     for topic in ["/robot_state", "/command", "/planner_status", "/task"] {
         let c = &rec.channels[topic];
-        assert_eq!(c.message_encoding, "json");
-        assert_eq!(c.schema_encoding, "jsonschema");
-        assert!(c.schema_name.starts_with("tita."));
-        let schema: serde_json::Value = serde_json::from_slice(&c.schema).expect("schema JSON");
-        assert_eq!(schema["type"], "object");
+        assert_eq!(c.message_encoding, "cdr");
+        assert_eq!(c.schema_encoding, "ros2msg");
+        assert!(
+            c.schema_name.starts_with("tita_msgs/msg/"),
+            "{}",
+            c.schema_name
+        );
+        let schema = std::str::from_utf8(&c.schema).expect("ros2msg text");
+        assert!(
+            schema.starts_with("tita_msgs/Header header  # "),
+            "{schema}"
+        );
         assert_eq!(c.metadata["domain"], "unit");
         assert_eq!(
             c.metadata["protocol_version"],
@@ -242,4 +294,40 @@ fn an_unfinished_recording_is_recovered() {
     assert_eq!(n, rec.states.len());
     std::fs::remove_file(&path).ok();
     std::fs::remove_file(&copy).ok();
+}
+
+/// A recording from before CDR (JSON payloads, as this stack wrote them before) is refused
+/// with a message that names its format, not misread.
+#[test]
+fn a_json_era_recording_is_refused_by_name() {
+    let path = scratch("json-era.mcap");
+    {
+        let file = std::io::BufWriter::new(std::fs::File::create(&path).expect("create"));
+        let mut w = mcap::Writer::new(file).expect("writer");
+        let schema = w
+            .add_schema("tita.RobotState", "jsonschema", b"{\"type\":\"object\"}")
+            .expect("schema");
+        let channel = w
+            .add_channel(schema, "/robot_state", "json", &Default::default())
+            .expect("channel");
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: 1,
+            log_time: 1,
+            publish_time: 1,
+        };
+        w.write_to_known_channel(&header, b"{\"time_s\":null}")
+            .expect("message");
+        w.finish().expect("finish");
+    }
+    let err = recorder::RecordingReader::open(&path)
+        .and_then(|mut r| r.next_message())
+        .expect_err("refused");
+    let msg = err.to_string();
+    assert!(
+        matches!(err, recorder::RecorderError::JsonEra { .. }),
+        "{msg}"
+    );
+    assert!(msg.contains("JSON payloads"), "{msg}");
+    std::fs::remove_file(&path).ok();
 }

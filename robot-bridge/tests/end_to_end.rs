@@ -12,7 +12,7 @@
 //! root), and both DDS participants are restricted to 127.0.0.1.
 
 use std::io::Read;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -44,7 +44,9 @@ fn bridge_binary_end_to_end_in_a_private_network_namespace() {
         unique_nanos()
     ));
     std::fs::create_dir_all(&dir).expect("scratch dir");
-    let ns = NetNs::create("robot-bridge");
+    let Some(ns) = NetNs::create("robot-bridge") else {
+        return;
+    };
     let links = Command::new("ip")
         .args(["-n", ns.name(), "-o", "link", "show"])
         .output()
@@ -108,9 +110,12 @@ fn next_state(states: &mut tita_ipc::Inbox<RobotState>) -> RobotState {
 #[test]
 #[ignore = "runs inside the network namespace of bridge_binary_end_to_end_in_a_private_network_namespace"]
 fn bridge_binary_inside_the_namespace() {
-    let dir = PathBuf::from(std::env::var(INNER_ENV).unwrap_or_else(|_| {
-        panic!("run through bridge_binary_end_to_end_in_a_private_network_namespace")
-    }));
+    let Some(dir) = tests::inside_namespace(
+        INNER_ENV,
+        "bridge_binary_end_to_end_in_a_private_network_namespace",
+    ) else {
+        return;
+    };
     let pid = std::process::id();
     let namespace = format!("e2e_{pid}");
     let ros_domain = 17u16;

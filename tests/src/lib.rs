@@ -182,9 +182,25 @@ pub fn run_columns(v: &Value) -> HashMap<String, Vec<f64>> {
     names.into_iter().zip(cols).collect()
 }
 
+/// The environment variable that turns a missing prerequisite of a test (root for a network
+/// namespace, Python and PyPI for an oracle) from a failure into a skip with the same message.
+pub const SKIP_UNAVAILABLE: &str = "TITA_TESTS_SKIP_UNAVAILABLE";
+
+/// A prerequisite of the calling test is missing: panics with `why`, or, with
+/// [`SKIP_UNAVAILABLE`] set, says so and returns `None` (the test then returns).
+pub fn unavailable<T>(why: &str) -> Option<T> {
+    if std::env::var_os(SKIP_UNAVAILABLE).is_some() {
+        println!("skipped ({SKIP_UNAVAILABLE} is set): {why}");
+        None
+    } else {
+        panic!("{why} (set {SKIP_UNAVAILABLE}=1 to skip such tests instead)");
+    }
+}
+
 /// The Python of the virtual environment `venv` holding `requirements` from PyPI (test
-/// oracles), created on first use by `scripts/oracle_venv.sh`.
-pub fn oracle_python(venv: &Path, requirements: &[&str]) -> PathBuf {
+/// oracles), created on first use by `scripts/oracle_venv.sh`; `None` (after saying why) when
+/// they cannot be installed and [`SKIP_UNAVAILABLE`] is set.
+pub fn oracle_python(venv: &Path, requirements: &[&str]) -> Option<PathBuf> {
     let out = Command::new("bash")
         .arg(concat!(
             env!("CARGO_MANIFEST_DIR"),
@@ -192,14 +208,37 @@ pub fn oracle_python(venv: &Path, requirements: &[&str]) -> PathBuf {
         ))
         .arg(venv)
         .args(requirements)
-        .output()
-        .expect("bash runs scripts/oracle_venv.sh");
-    assert!(
-        out.status.success(),
-        "installing the Python oracles {requirements:?} from PyPI failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
+        .output();
+    match out {
+        Ok(out) if out.status.success() => {
+            Some(PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()))
+        }
+        Ok(out) => unavailable(&format!(
+            "the test needs the Python oracles {requirements:?} from PyPI, which could not be \
+             installed: {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        )),
+        Err(e) => unavailable(&format!(
+            "the test needs bash to install the Python oracles {requirements:?}: {e}"
+        )),
+    }
+}
+
+/// The directory an outer test handed to the test that runs inside its network namespace
+/// ([`NetNs::run_ignored_test`] sets the variable `env`); `None`, after saying so, when the
+/// test was started on its own (`cargo test -- --ignored`): it skips, naming the outer test
+/// that runs it.
+pub fn inside_namespace(env: &str, outer: &str) -> Option<PathBuf> {
+    match std::env::var_os(env) {
+        Some(dir) => Some(PathBuf::from(dir)),
+        None => {
+            println!(
+                "skipped: this test runs inside the private network namespace that `{outer}` \
+                 creates (as root) and only there ({env} is not set)"
+            );
+            None
+        }
+    }
 }
 
 /// A network namespace of its own with only `lo` up, deleted on drop: the DDS tests run their
@@ -209,34 +248,44 @@ pub fn oracle_python(venv: &Path, requirements: &[&str]) -> PathBuf {
 pub struct NetNs(String);
 
 impl NetNs {
-    /// A new namespace named after `prefix`, this process and the clock.
-    pub fn create(prefix: &str) -> Self {
+    /// A new namespace named after `prefix`, this process and the clock; `None` (after
+    /// saying why) when it cannot be made and [`SKIP_UNAVAILABLE`] is set.
+    pub fn create(prefix: &str) -> Option<Self> {
         let ip_ok = Command::new("ip")
             .arg("-V")
             .output()
             .is_ok_and(|o| o.status.success());
-        assert!(
-            ip_ok,
-            "the test needs iproute2 (`ip`) to create a network namespace"
-        );
+        if !ip_ok {
+            return unavailable("the test needs iproute2 (`ip`) to create a network namespace");
+        }
         let nanos = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map(|d| d.as_nanos())
             .unwrap_or(0);
         let name = format!("{prefix}-{}-{}", std::process::id(), nanos % 1_000_000_000);
-        let run = |args: &[&str]| {
-            let out = Command::new("ip").args(args).output().expect("ip runs");
-            assert!(
-                out.status.success(),
-                "`ip {}` failed (the test needs root to create a network namespace): {}",
-                args.join(" "),
-                String::from_utf8_lossy(&out.stderr)
-            );
+        let run = |args: &[&str]| -> Result<(), String> {
+            let out = Command::new("ip")
+                .args(args)
+                .output()
+                .map_err(|e| e.to_string())?;
+            if out.status.success() {
+                Ok(())
+            } else {
+                Err(format!(
+                    "`ip {}` failed (the test needs root to create a network namespace): {}",
+                    args.join(" "),
+                    String::from_utf8_lossy(&out.stderr).trim()
+                ))
+            }
         };
-        run(&["netns", "add", &name]);
+        if let Err(why) = run(&["netns", "add", &name]) {
+            return unavailable(&why);
+        }
         let ns = NetNs(name);
-        run(&["-n", ns.name(), "link", "set", "lo", "up"]);
-        ns
+        if let Err(why) = run(&["-n", ns.name(), "link", "set", "lo", "up"]) {
+            return unavailable(&why);
+        }
+        Some(ns)
     }
 
     /// The namespace's name (for `ip -n NAME`, `ip netns exec NAME`).

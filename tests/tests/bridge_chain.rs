@@ -42,7 +42,9 @@ fn emulator_report(v: &Value) -> &Value {
 #[test]
 fn the_papers_reach_through_the_bridge_meets_the_papers_numbers() {
     let _one = serial();
-    let ns = NetNs::create("chain-reach");
+    let Some(ns) = NetNs::create("chain-reach") else {
+        return;
+    };
     let run = tita_run_in(Some(&ns), "chain-reach", &["reach", "--robot", "bridge"]);
     assert!(run.success, "{}\n{}", run.stdout, run.stderr);
     let v = &run.result;
@@ -108,10 +110,11 @@ fn moved_after(v: &Value, from_s: f64) -> f64 {
 /// A 5 s reach through the bridge with the fault `inject` (at 2.5 s on the robot's clock):
 /// the run must fail naming `problem`, with more than a second of cycles flagged `cycles_key`;
 /// by the robot's own account (the emulator's ground truth) the base was sent zero twist and
-/// stopped, and did not fall. Returns the result and the first fault's time in the run.
-fn faulted_run(name: &str, inject: &str, problem: &str, cycles_key: &str) -> (Value, f64) {
+/// stopped, and did not fall. Returns the result and the first fault's time in the run
+/// (`None`: skipped, see `tests::SKIP_UNAVAILABLE`).
+fn faulted_run(name: &str, inject: &str, problem: &str, cycles_key: &str) -> Option<(Value, f64)> {
     let _one = serial();
-    let ns = NetNs::create(name);
+    let ns = NetNs::create(name)?;
     let run = tita_run_in(
         Some(&ns),
         name,
@@ -140,17 +143,19 @@ fn faulted_run(name: &str, inject: &str, problem: &str, cycles_key: &str) -> (Va
     let speed = num(e, &["final_forward_speed_mps"]);
     assert!(speed.abs() < 0.02, "the robot still rolls at {speed} m/s");
     assert!(e["fell_at_s"].is_null());
-    (v, t)
+    Some((v, t))
 }
 
 #[test]
 fn an_arm_over_its_limit_stops_the_base_and_fails_the_run() {
-    let (v, t) = faulted_run(
+    let Some((v, t)) = faulted_run(
         "chain-arm",
         "arm-over-limit:J2@2.5",
         "arm fault",
         "arm_fault_cycles",
-    );
+    ) else {
+        return;
+    };
     // Driving at about 0.5 m/s when the fault came; then the base got zero twist and the arm
     // froze: the EE stands still (a second on, it has not moved more than 2 cm).
     let moved = moved_after(&v, t + 1.0);
@@ -173,7 +178,9 @@ const INNER_ENV: &str = "TITA_CHAIN_RESTART_INNER";
 fn a_killed_bridge_stops_the_robot_and_a_restarted_one_carries_on() {
     let _one = serial();
     let dir = scratch("chain-restart");
-    let ns = NetNs::create("chain-restart");
+    let Some(ns) = NetNs::create("chain-restart") else {
+        return;
+    };
     // Built outside the namespace (cargo may need the registry).
     for (p, b) in [
         ("planner-svc", "planner-svc"),
@@ -261,9 +268,12 @@ fn wait_for<F: FnMut() -> bool>(what: &str, limit: Duration, mut f: F) {
 #[test]
 #[ignore = "runs inside the network namespace of a_killed_bridge_stops_the_robot_and_a_restarted_one_carries_on"]
 fn restart_inside_the_namespace() {
-    let dir = PathBuf::from(std::env::var(INNER_ENV).unwrap_or_else(|_| {
-        panic!("run through a_killed_bridge_stops_the_robot_and_a_restarted_one_carries_on")
-    }));
+    let Some(dir) = tests::inside_namespace(
+        INNER_ENV,
+        "a_killed_bridge_stops_the_robot_and_a_restarted_one_carries_on",
+    ) else {
+        return;
+    };
     let pid = std::process::id();
     let domain = format!("chain-restart-{pid}");
     let namespace = format!("restart_{pid}");
@@ -405,7 +415,9 @@ fn restart_inside_the_namespace() {
 #[test]
 fn jitter_e2e_through_the_bridge_measures_the_chains_latencies() {
     let _one = serial();
-    let ns = NetNs::create("chain-jitter");
+    let Some(ns) = NetNs::create("chain-jitter") else {
+        return;
+    };
     let dir = scratch("chain-jitter");
     let json = dir.join("jitter.json");
     let out = Command::new("ip")

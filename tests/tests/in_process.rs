@@ -139,6 +139,20 @@ fn paper_reach_in_one_process_meets_the_papers_numbers() {
     let cfg = Config::default();
     let r = reach(&cfg, paper_target(&cfg), 12.0).expect("reach");
     assert_papers_numbers(&r);
+    // Regression bounds at 2-3x the figures measured here (docs/testing.md).
+    assert!(
+        r.tracking_error_max_m <= 1.5e-3,
+        "{}",
+        r.tracking_error_max_m
+    );
+    assert!(r.speed_error_max_mps <= 0.03, "{}", r.speed_error_max_mps);
+    assert!(r.attitude_max_rad <= 5e-5, "{}", r.attitude_max_rad);
+    assert!(
+        r.steady_error_max_m.iter().all(|e| *e <= 1e-5),
+        "{:?}",
+        r.steady_error_max_m
+    );
+    assert_eq!((r.relaxed_cycles, r.failed_cycles), (0, 0));
 }
 
 /// At the longest control period the configuration accepts, the reach still meets the paper's

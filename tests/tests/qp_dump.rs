@@ -10,10 +10,14 @@ use tests::{num, oracle_python, scratch, tita, tita_run, workspace_binary};
 
 const EVERY: u64 = 7;
 
-/// Re-solves every record of `dump` with quadprog; returns the oracle's line per record.
-fn resolve(dump: &Path) -> Vec<Value> {
+/// The oracle's Python (`None`: skipped, see `tests::SKIP_UNAVAILABLE`).
+fn quadprog() -> Option<std::path::PathBuf> {
     let venv = Path::new(env!("CARGO_TARGET_TMPDIR")).join("qp-oracle-venv");
-    let python = oracle_python(&venv, &["quadprog==0.1.13", "numpy"]);
+    oracle_python(&venv, &["quadprog==0.1.13", "numpy"])
+}
+
+/// Re-solves every record of `dump` with quadprog; returns the oracle's line per record.
+fn resolve(python: &Path, dump: &Path) -> Vec<Value> {
     let out = Command::new(python)
         .arg(concat!(
             env!("CARGO_MANIFEST_DIR"),
@@ -36,7 +40,7 @@ fn resolve(dump: &Path) -> Vec<Value> {
 
 /// Runs `args` with a dump of every `EVERY`th cycle and checks it against the oracle. Returns
 /// the kinds of the records ("hard" / "soft").
-fn dump_and_resolve(test: &str, args: &[&str]) -> Vec<String> {
+fn dump_and_resolve(python: &Path, test: &str, args: &[&str]) -> Vec<String> {
     let dump = scratch(test).join("qp.jsonl");
     let dump_arg = dump.display().to_string();
     let every = EVERY.to_string();
@@ -67,7 +71,7 @@ fn dump_and_resolve(test: &str, args: &[&str]) -> Vec<String> {
     let expected: Vec<u64> = (1..=dumped).map(|k| k * EVERY).collect();
     assert_eq!(distinct, expected, "cycle labels");
 
-    let oracle = resolve(&dump);
+    let oracle = resolve(python, &dump);
     assert_eq!(oracle.len(), labels.len());
     let mut kinds = Vec::new();
     for r in &oracle {
@@ -97,11 +101,18 @@ fn dump_and_resolve(test: &str, args: &[&str]) -> Vec<String> {
 
 #[test]
 fn dumped_qps_re_solve_to_the_same_solution_with_an_independent_solver() {
+    let Some(python) = quadprog() else {
+        return;
+    };
     // The paper reach in the default (auto) mode: hard problems.
-    let kinds = dump_and_resolve("dump-reach", &["reach", "--duration", "4"]);
+    let kinds = dump_and_resolve(&python, "dump-reach", &["reach", "--duration", "4"]);
     assert!(kinds.iter().all(|k| k == "hard"), "{kinds:?}");
     // The EE task as a cost: soft problems.
-    let kinds = dump_and_resolve("dump-soft", &["reach", "--duration", "3", "--mode", "soft"]);
+    let kinds = dump_and_resolve(
+        &python,
+        "dump-soft",
+        &["reach", "--duration", "3", "--mode", "soft"],
+    );
     assert!(kinds.iter().all(|k| k == "soft"), "{kinds:?}");
 }
 

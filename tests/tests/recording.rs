@@ -238,7 +238,7 @@ fn tita_record_attached_to_a_running_stand() {
     assert!(r.log_time_is_stamp);
 
     // The recorder's own counts, in the file, equal what is in it.
-    let meta = &r.metadata[recorder::writer::SUMMARY_METADATA];
+    let meta = &r.metadata[recorder::topics::SUMMARY_METADATA];
     assert_eq!(meta["robot_state.received"], r.states.len().to_string());
     assert_eq!(meta["robot_state.missing"], "0");
     assert_eq!(meta["command.received"], r.commands.len().to_string());
@@ -248,19 +248,21 @@ fn tita_record_attached_to_a_running_stand() {
     );
 
     for (topic, schema) in [
-        ("/robot_state", "tita.RobotState"),
-        ("/command", "tita.WholeBodyCommand"),
-        ("/planner_status", "tita.PlannerStatus"),
-        ("/task", "tita.Task"),
+        ("/robot_state", "tita_msgs/msg/RobotState"),
+        ("/command", "tita_msgs/msg/WholeBodyCommand"),
+        ("/planner_status", "tita_msgs/msg/PlannerStatus"),
+        ("/task", "tita_msgs/msg/Task"),
     ] {
         let c = &r.channels[topic];
         assert_eq!(c.schema_name, schema);
-        assert_eq!(c.schema_encoding, "jsonschema");
-        let s: Value = serde_json::from_slice(&c.schema).expect("schema");
-        let desc = s["properties"]["header"]["properties"]["stamp_ns"]["description"]
-            .as_str()
-            .expect("description");
-        assert!(desc.ends_with(", ns."), "{desc}");
+        assert_eq!(c.schema_encoding, "ros2msg");
+        assert_eq!(c.message_encoding, "cdr");
+        let text = std::str::from_utf8(&c.schema).expect("ros2msg text");
+        let stamp = text
+            .lines()
+            .find(|l| l.starts_with("uint64 stamp_ns"))
+            .expect("the header's stamp");
+        assert!(stamp.ends_with(", ns."), "{stamp}");
         assert_eq!(c.metadata["domain"], stand.domain);
         assert_eq!(
             c.metadata["protocol_version"],
@@ -392,8 +394,8 @@ fn advertised(ws: &mut Client, want: &[&str]) -> BTreeMap<String, u64> {
             for c in v["channels"].as_array().expect("channels") {
                 let topic = c["topic"].as_str().expect("topic").to_owned();
                 if topic.starts_with("/robot_state") || topic == "/command" {
-                    assert_eq!(c["encoding"], "json");
-                    assert_eq!(c["schemaEncoding"], "jsonschema");
+                    assert_eq!(c["encoding"], "cdr");
+                    assert_eq!(c["schemaEncoding"], "ros2msg");
                 }
                 channels.insert(topic, c["id"].as_u64().expect("id"));
             }
@@ -484,7 +486,7 @@ fn tita_view_serves_the_channels_live() {
         let sub = u32::from_le_bytes(data[1..5].try_into().expect("4 bytes"));
         let topic = subs.get(&sub).cloned().unwrap_or_default();
         if topic == "/robot_state" && a_state.is_none() {
-            let s: RobotState = serde_json::from_slice(&data[13..]).expect("a RobotState");
+            let s: RobotState = recorder::cdr::decode(&data[13..]).expect("a RobotState");
             let stamp = u64::from_le_bytes(data[5..13].try_into().expect("8 bytes"));
             assert_eq!(stamp, s.header.stamp_ns, "log time is the header's stamp");
             a_state = Some(s);
@@ -582,6 +584,9 @@ fn lockstep_run_is_recorded_cycle_for_cycle() {
     assert_eq!(r.framed_links, urdf_links());
     let counts = mcap_counts(Path::new(&file), true);
     assert_eq!(counts["/robot_state"], r.states.len() as u64);
+    // The MCAP project's own Python readers decode every channel from its schema alone, to the
+    // same bits.
+    independent_decoder_agrees(Path::new(&file), &r);
 
     // `tita plot` draws the run's figure from it.
     let png = Path::new(&file).with_extension("replot.png");
@@ -598,6 +603,112 @@ fn lockstep_run_is_recorded_cycle_for_cycle() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert_eq!(&std::fs::read(&png).expect("png")[1..4], b"PNG");
+}
+
+/// The IEEE-754 bits of `x`, as the Python oracle prints them.
+fn bits(x: f64) -> String {
+    format!("{:016x}", x.to_bits())
+}
+
+fn bits_of(v: &[f64]) -> Value {
+    v.iter().map(|x| Value::from(bits(*x))).collect()
+}
+
+/// Reads `file` with the Python oracle (`mcap`, `mcap-ros2-support`, `mcap-protobuf-support`
+/// from PyPI) and compares what it decoded on every channel with `r`, this project's reading.
+fn independent_decoder_agrees(file: &Path, r: &Recording) {
+    let venv = Path::new(env!("CARGO_TARGET_TMPDIR")).join("mcap-oracle-venv");
+    let Some(python) = tests::oracle_python(
+        &venv,
+        &[
+            "mcap==1.3.0",
+            "mcap-ros2-support==0.5.7",
+            "mcap-protobuf-support==0.5.4",
+        ],
+    ) else {
+        return;
+    };
+    let out = Command::new(python)
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/oracle/read_recording.py"
+        ))
+        .arg(file)
+        .output()
+        .expect("the oracle runs");
+    assert!(
+        out.status.success(),
+        "read_recording.py failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let py: Value = serde_json::from_slice(&out.stdout).expect("oracle JSON");
+    // Every channel of the file, with its schema and every message decoded.
+    let channels: BTreeSet<&str> = r.channels.keys().map(String::as_str).collect();
+    let decoded: BTreeSet<&str> = py
+        .as_object()
+        .expect("topics")
+        .keys()
+        .map(String::as_str)
+        .collect();
+    assert_eq!(decoded, channels, "channels the oracle decoded");
+    for (topic, c) in &r.channels {
+        assert_eq!(py[topic]["messages"], c.messages, "{topic}: messages");
+        assert_eq!(
+            py[topic]["schema"],
+            c.schema_name.as_str(),
+            "{topic}: schema"
+        );
+    }
+    let state = |s: &RobotState| {
+        serde_json::json!({
+            "seq": s.header.seq,
+            "time_s": bits(s.time_s),
+            "leg_q_rad": bits_of(&s.leg_q_rad),
+            "tcp_position_m": bits_of(&s.tcp_position_m),
+            "flags": s.flags,
+        })
+    };
+    let command = |c: &WholeBodyCommand| {
+        serde_json::json!({
+            "seq": c.header.seq,
+            "answers_state_seq": c.answers_state_seq,
+            "qdd": bits_of(&c.qdd),
+            "arm_q_rad": bits_of(&c.arm_q_rad),
+            "mode": c.mode,
+        })
+    };
+    let first_last = |topic: &str, first: Value, last: Value, seq_sum: u64| {
+        assert_eq!(py[topic]["first"], first, "{topic}: first message");
+        assert_eq!(py[topic]["last"], last, "{topic}: last message");
+        assert_eq!(py[topic]["seq_sum"], seq_sum, "{topic}: sequence numbers");
+    };
+    let (s0, s1) = (&r.states[0], r.states.last().expect("a state"));
+    first_last(
+        "/robot_state",
+        state(s0),
+        state(s1),
+        r.states.iter().map(|s| s.header.seq).sum(),
+    );
+    let (c0, c1) = (&r.commands[0], r.commands.last().expect("a command"));
+    first_last(
+        "/command",
+        command(c0),
+        command(c1),
+        r.commands.iter().map(|c| c.header.seq).sum(),
+    );
+    let t = r.tasks.last().expect("a task");
+    assert_eq!(py["/task"]["last"]["target_m"], bits_of(&t.target_m));
+    let st = r.statuses.last().expect("a status");
+    assert_eq!(
+        py["/planner_status"]["last"]["ee_desired_m"],
+        bits_of(&st.ee_desired_m)
+    );
+    assert_eq!(
+        py["/robot_description"]["last"]["chars"],
+        r.robot_description.as_deref().map_or(0, str::len)
+    );
+    // One transform per URDF link in every /tf message.
+    assert_eq!(py["/tf"]["last"]["transforms"], r.framed_links.len());
 }
 
 /// Runs `tita replay` and returns its report.
@@ -717,7 +828,7 @@ fn tita_run_live_serves_the_run() {
         if data.first() == Some(&1) && data.len() > 13 {
             let sub = u32::from_le_bytes(data[1..5].try_into().expect("4 bytes"));
             if subs.get(&sub).map(String::as_str) == Some("/robot_state") {
-                let _: RobotState = serde_json::from_slice(&data[13..]).expect("a RobotState");
+                let _: RobotState = recorder::cdr::decode(&data[13..]).expect("a RobotState");
                 states += 1;
             }
         }

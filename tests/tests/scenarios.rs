@@ -42,6 +42,28 @@ fn paper_reach_meets_the_papers_numbers() {
     assert!(num(&v, &["cycles"]) >= 11_000.0);
     let target = vec3(&v, &["target_m"]);
     assert_eq!((target[0], target[2]), (2.0, 0.8));
+    // What was won stays won: regression bounds at 2-3x the figures measured on the simulated
+    // robot (docs/testing.md lists them with the values they guard).
+    let bound = |path: &[&str], max: f64, measured: f64| {
+        let x = num(&v, path);
+        assert!(
+            x <= max,
+            "{}: {x} beyond its regression bound {max} (measured {measured})",
+            path.join(".")
+        );
+    };
+    bound(&["ee", "tracking_error_max_m"], 1.5e-3, 0.585e-3);
+    bound(&["ee", "tracking_error_rms_m"], 0.6e-3, 0.229e-3);
+    bound(&["torso", "velocity_error_max_mps"], 0.035, 0.0140);
+    bound(&["torso", "pitch_max_rad"], 5e-5, 1.6e-5);
+    bound(&["torso", "roll_max_rad"], 5e-5, 1.6e-7);
+    for (axis, e) in steady.iter().enumerate() {
+        assert!(
+            *e <= 1e-5,
+            "steady EE error {axis}: {e} m beyond its regression bound 0.01 mm (measured \
+             0.0028 mm at most)"
+        );
+    }
 }
 
 /// A target to the side needs the base to turn; the wheels must not slip sideways.

@@ -33,19 +33,22 @@ fn handoff(c: &mut Criterion) {
         yaw_rate_radps: 0.0,
         body_height_m: 0.2,
     };
-    c.bench_function("client.feedback (newest snapshot, copied)", |b| {
+    let mut g = c.benchmark_group("handoff");
+    // The newest feedback snapshot, copied out.
+    g.bench_function("client_feedback", |b| {
         b.iter(|| std::hint::black_box(*client.feedback()))
     });
-    c.bench_function("client.command", |b| {
+    g.bench_function("client_command", |b| {
         b.iter(|| client.command(std::hint::black_box(cmd), Instant::now()))
     });
     let state = RobotFeedback::at_rest(ready);
-    c.bench_function("robot.set_feedback", |b| {
+    g.bench_function("robot_set_feedback", |b| {
         b.iter(|| robot.set_feedback(std::hint::black_box(state)))
     });
-    c.bench_function("robot.active_command", |b| {
+    g.bench_function("robot_active_command", |b| {
         b.iter(|| std::hint::black_box(robot.active_command(Instant::now())))
     });
+    g.finish();
     let fb = *client.feedback();
     println!(
         "link while benchmarking: {} commands published, received {:?}",

@@ -27,8 +27,9 @@ use tita_ros::{BaseClient, BaseCommand, BasePhase, Stream};
 
 const INTEROP_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/interop");
 
-/// The oracles' Python, installing them on first use. Panics with the installer's message.
-fn oracle_python() -> PathBuf {
+/// The oracles' Python, installing them on first use (`None`: skipped, see
+/// `tests::SKIP_UNAVAILABLE`).
+fn oracle_python() -> Option<PathBuf> {
     let venv = Path::new(env!("CARGO_TARGET_TMPDIR")).join("tita-ros-python");
     tests::oracle_python(&venv, &["cyclonedds==11.0.1", "rosbags==0.11.9"])
 }
@@ -154,7 +155,9 @@ fn hex(bytes: &[u8]) -> String {
 
 #[test]
 fn cdr_bytes_match_rosbags() {
-    let python = oracle_python();
+    let Some(python) = oracle_python() else {
+        return;
+    };
     let dir = scratch_dir("cdr");
     let cases: Vec<_> = sample_messages()
         .into_iter()
@@ -196,9 +199,13 @@ const INNER_ENV: &str = "TITA_ROS_INTEROP_INNER";
 
 #[test]
 fn cyclonedds_peer_in_a_private_network_namespace() {
-    let python = oracle_python();
+    let Some(python) = oracle_python() else {
+        return;
+    };
     let dir = scratch_dir("dds");
-    let ns = NetNs::create("tita-ros");
+    let Some(ns) = NetNs::create("tita-ros") else {
+        return;
+    };
     // Only `lo` exists in the namespace: nothing can leave it.
     let links = Command::new("ip")
         .args(["-n", ns.name(), "-o", "link", "show"])
@@ -248,9 +255,11 @@ const CMD: BaseCommand = BaseCommand {
 #[test]
 #[ignore = "runs inside the network namespace of cyclonedds_peer_in_a_private_network_namespace"]
 fn cyclonedds_peer_inside_the_namespace() {
-    let dir = PathBuf::from(std::env::var(INNER_ENV).unwrap_or_else(|_| {
-        panic!("run through cyclonedds_peer_in_a_private_network_namespace, which sets {INNER_ENV}")
-    }));
+    let Some(dir) =
+        tests::inside_namespace(INNER_ENV, "cyclonedds_peer_in_a_private_network_namespace")
+    else {
+        return;
+    };
     let python = std::env::var("TITA_ROS_INTEROP_PYTHON").expect("python of the oracles");
     let mut cfg = Config::default().bridge.base;
     cfg.loopback_only = true;

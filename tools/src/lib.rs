@@ -9,9 +9,12 @@
 //! * [`record`]: record a running domain as MCAP (`tita record`), serve it live to Foxglove
 //!   (`tita view`), replay a recording through the planner (`tita replay`), plot it
 //!   (`tita plot`).
+//! * [`replay`]: a recording streamed through the planner node, each answer compared with the
+//!   recorded command.
 
 pub mod can;
 pub mod jitter;
 pub mod kin;
 pub mod record;
+pub mod replay;
 pub mod run;

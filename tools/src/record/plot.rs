@@ -1,19 +1,19 @@
 //! `tita plot FILE.mcap`: the run figure (`run.png`'s, same code) from a recording, and the
 //! figure of recorded vs replayed commands of `tita replay --config`.
 
-use std::collections::HashMap;
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::Args;
 use plotters::style::{BLUE, RED};
-use recorder::replay::ReplayedAnswers;
-use recorder::Recording;
-use shared_types::msg::{PlannerStatus, TaskKind, WholeBodyCommand};
+use recorder::join::{Cycle, CycleJoin};
+use recorder::{Entry, RecordingReader, Sample};
+use shared_types::joints::{ARM_JOINTS, LEG_JOINTS};
+use shared_types::msg::{TaskKind, WholeBodyCommand};
 
 use crate::run::plot::{write_plot, write_series_plot, Series, SeriesPanel};
-use crate::run::scenario::{joint_ranges, record, PLOT_POINTS};
-use crate::run::trace::{CycleRecord, Decimated};
+use crate::run::scenario::{record, PLOT_POINTS};
+use crate::run::trace::Decimated;
 
 #[derive(Debug, Args)]
 pub struct PlotArgs {
@@ -25,104 +25,120 @@ pub struct PlotArgs {
     out: Option<PathBuf>,
 }
 
-/// Every recorded state as the run's trace has it: with the command and status answering it,
-/// or unanswered.
-pub fn cycle_records(rec: &Recording, urdf: &str) -> Result<Vec<CycleRecord>> {
-    let (legs, arm) = joint_ranges(urdf)?;
-    let statuses: HashMap<u64, &PlannerStatus> = rec
-        .statuses
-        .iter()
-        .map(|s| (s.answers_state_seq, s))
-        .collect();
-    let commands: HashMap<u64, &WholeBodyCommand> = rec
-        .commands
-        .iter()
-        .map(|c| (c.answers_state_seq, c))
-        .collect();
-    let mut states: Vec<_> = rec.states.iter().collect();
-    states.sort_by_key(|s| s.header.seq);
-    Ok(states
-        .into_iter()
-        .map(|s| {
-            let seq = s.header.seq;
-            let v_plan = commands.get(&seq).map_or(f64::NAN, |c| c.forward_speed_mps);
-            record(s, statuses.get(&seq).copied(), v_plan, &legs, &arm)
-        })
-        .collect())
-}
+/// States a recording's join holds while it waits for their answers (a recorder's drain batch
+/// is far shorter).
+const JOIN_CAPACITY: usize = 4096;
 
 pub fn plot(args: &PlotArgs) -> Result<()> {
-    let rec = match Recording::read(&args.file) {
-        Ok(r) => r,
-        Err(e) => {
-            let r = Recording::recover(&args.file)
-                .with_context(|| format!("reading {}", args.file.display()))?;
-            eprintln!(
-                "tita plot: {}: {e:#}; plotting the {} states it holds",
-                args.file.display(),
-                r.states.len()
-            );
-            r
-        }
-    };
-    let urdf = rec
-        .robot_description
-        .clone()
-        .unwrap_or_else(|| tita_model::BUILTIN_URDF.to_owned());
+    let path = &args.file;
+    // A recording whose recorder was killed is plotted as far as it goes.
+    let mut reader =
+        RecordingReader::recover(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut urdf = None;
+    let mut ranges = None;
+    let mut join = CycleJoin::new(JOIN_CAPACITY);
     let mut plot = Decimated::new(PLOT_POINTS);
-    for r in cycle_records(&rec, &urdf)? {
-        plot.push(&r);
+    let mut target_m = None;
+    let mut states = 0u64;
+    let add = |c: Cycle, ranges: &(Vec<_>, Vec<_>), plot: &mut Decimated| {
+        let v_plan = c.command.map_or(f64::NAN, |c| c.forward_speed_mps);
+        plot.push(&record(
+            &c.state,
+            c.status.as_ref(),
+            v_plan,
+            &ranges.0,
+            &ranges.1,
+        ));
+    };
+    while let Some(m) = reader
+        .next_message()
+        .with_context(|| format!("reading {}", path.display()))?
+    {
+        let sample = match m.entry {
+            Entry::RobotDescription(d) => {
+                urdf.get_or_insert(d);
+                continue;
+            }
+            Entry::Sample(s) => s,
+            _ => continue,
+        };
+        if ranges.is_none() {
+            // The recorded URDF comes before the payloads; without one, the built-in robot.
+            let text = urdf.as_deref().unwrap_or(tita_model::BUILTIN_URDF);
+            let tree = tita_model::JointTree::from_urdf_str(text)?;
+            ranges = Some((tree.ranges_of(&LEG_JOINTS), tree.ranges_of(&ARM_JOINTS)));
+        }
+        let Some(ranges) = ranges.as_ref() else {
+            continue;
+        };
+        match sample {
+            Sample::State(s) => {
+                states += 1;
+                join.state(s, &mut |c| add(c, ranges, &mut plot));
+            }
+            Sample::Command(c) => join.command(c),
+            Sample::Status(s) => join.status(s),
+            Sample::Task(t) => {
+                if TaskKind::from_u32(t.kind) == Some(TaskKind::Reach) {
+                    target_m = Some(t.target_m);
+                }
+            }
+        }
+        join.drain(u64::MAX, &mut |c| add(c, ranges, &mut plot));
     }
-    let target_m = rec
-        .tasks
-        .iter()
-        .rev()
-        .find(|t| TaskKind::from_u32(t.kind) == Some(TaskKind::Reach))
-        .map(|t| t.target_m);
+    if let Some(ranges) = &ranges {
+        join.flush(u64::MAX, &mut |c| add(c, ranges, &mut plot));
+    }
+    if reader.truncated() {
+        eprintln!(
+            "tita plot: {} ends before its footer (the recorder did not finish it); plotting \
+             the {states} states it holds",
+            path.display()
+        );
+    }
+    if states == 0 {
+        bail!(
+            "{} holds no robot state: nothing to plot (is it a recording of the stack's \
+             services?)",
+            path.display()
+        );
+    }
     let out = args
         .out
         .clone()
         .unwrap_or_else(|| args.file.with_extension("png"));
     write_plot(plot.points(), target_m, &out)?;
     println!(
-        "{} states of {} plotted to {}",
-        rec.states.len(),
+        "{states} states of {} plotted to {}",
         args.file.display(),
         out.display()
     );
     Ok(())
 }
 
+/// One point of the recorded-vs-replayed figure.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandPoint {
+    /// Robot time of the state the commands answer, s.
+    pub time_s: f64,
+    pub recorded: WholeBodyCommand,
+    pub replayed: WholeBodyCommand,
+}
+
 /// Recorded vs replayed commands over robot time: forward speed, yaw rate, body height and the
 /// arm's J1..J3 targets.
-pub fn write_command_plot(
-    rec: &Recording,
-    answers: &ReplayedAnswers,
-    path: &std::path::Path,
-) -> Result<()> {
-    let time: HashMap<u64, f64> = rec
-        .states
-        .iter()
-        .map(|s| (s.header.seq, s.time_s))
-        .collect();
-    // About 4000 points per line.
-    let step = (answers.commands.len() / 4000).max(1);
-    let line = |cmds: &mut dyn Iterator<Item = &WholeBodyCommand>,
-                f: &dyn Fn(&WholeBodyCommand) -> f64|
-     -> Vec<(f64, f64)> {
-        cmds.step_by(step)
-            .filter_map(|c| time.get(&c.answers_state_seq).map(|t| (*t, f(c))))
+pub fn write_command_plot(points: &[CommandPoint], path: &std::path::Path) -> Result<()> {
+    let line = |f: &dyn Fn(&CommandPoint) -> f64| -> Vec<(f64, f64)> {
+        points
+            .iter()
+            .map(|p| (p.time_s, f(p)))
             .filter(|(t, v)| t.is_finite() && v.is_finite())
             .collect()
     };
     let both = |f: &dyn Fn(&WholeBodyCommand) -> f64| -> Vec<Series<'static>> {
         vec![
-            ("recorded", BLUE, line(&mut answers.recorded.iter(), f)),
-            (
-                "replayed",
-                RED,
-                line(&mut answers.commands.iter().map(|(_, c)| c), f),
-            ),
+            ("recorded", BLUE, line(&|p| f(&p.recorded))),
+            ("replayed", RED, line(&|p| f(&p.replayed))),
         ]
     };
     let mut panels = vec![

@@ -12,13 +12,16 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use recorder::replay::{ReplayOptions, ReplayReport};
-use recorder::Recording;
-use serde::Serialize;
-use shared_types::clock::MonotonicClock;
-use shared_types::config::Config;
+use std::sync::mpsc;
 
-use super::plot::write_command_plot;
+use recorder::{Entry, RecordingReader, ReplayWriter, Sample};
+use serde::Serialize;
+use shared_types::config::Config;
+use tita_ipc::SystemClock;
+
+use super::plot::{write_command_plot, CommandPoint};
+use crate::replay::{Replay, ReplayOptions, ReplayReport, ReplayedCycle};
+use crate::run::trace::Decimated;
 
 #[derive(Debug, Args)]
 pub struct ReplayArgs {
@@ -36,15 +39,6 @@ pub struct ReplayArgs {
     /// counts as a silence, as `planner-svc --state-timeout-ms`.
     #[arg(long, value_name = "MS", default_value_t = 500)]
     state_timeout_ms: u64,
-}
-
-/// The planner's clock for the statuses' timing fields.
-struct SystemClock;
-
-impl MonotonicClock for SystemClock {
-    fn now_ns(&self) -> u64 {
-        tita_ipc::monotonic_ns()
-    }
 }
 
 /// The report of `tita replay`.
@@ -69,10 +63,71 @@ fn output_path(file: &Path, out: Option<&Path>, name: &str, suffix: &str) -> Pat
     }
 }
 
+/// Points of the recorded-vs-replayed figure, whatever the recording's length.
+const PLOT_POINTS: usize = 8192;
+/// Samples per batch from the reader thread, and batches it may read ahead.
+const BATCH: usize = 4096;
+const READ_AHEAD: usize = 4;
+
+/// Reads the recording's samples to its end and hands them over in batches; an error ends
+/// the stream.
+fn read_samples(mut reader: RecordingReader, out: mpsc::SyncSender<Result<Vec<(u64, Sample)>>>) {
+    let mut batch = Vec::with_capacity(BATCH);
+    loop {
+        match reader.next_message() {
+            Ok(Some(m)) => {
+                if let Entry::Sample(s) = m.entry {
+                    batch.push((m.log_time_ns, s));
+                }
+                if batch.len() < BATCH {
+                    continue;
+                }
+            }
+            Ok(None) => {
+                if !batch.is_empty() {
+                    let _ = out.send(Ok(batch));
+                }
+                return;
+            }
+            Err(e) => {
+                let path = reader.path().to_owned();
+                let _ = out.send(Err(anyhow::Error::new(e).context(format!("reading {path}"))));
+                return;
+            }
+        }
+        let full = std::mem::replace(&mut batch, Vec::with_capacity(BATCH));
+        if out.send(Ok(full)).is_err() {
+            return;
+        }
+    }
+}
+
 pub fn replay(args: &ReplayArgs, overlay: Option<&Path>) -> Result<()> {
-    let rec =
-        Recording::read(&args.file).with_context(|| format!("reading {}", args.file.display()))?;
-    let recorded = rec.config_overlay().unwrap_or_default();
+    let path = &args.file;
+    let mut reader =
+        RecordingReader::open(path).with_context(|| format!("reading {}", path.display()))?;
+    // The configuration and the URDF come at the start of a recording, before the payloads.
+    let mut first = Vec::new();
+    let mut urdf = None;
+    while let Some(m) = reader
+        .next_message()
+        .with_context(|| format!("reading {}", path.display()))?
+    {
+        match m.entry {
+            Entry::RobotDescription(d) => {
+                urdf = Some(d);
+                break;
+            }
+            Entry::Sample(_) => {
+                first.push(m);
+                if first.len() > 64 {
+                    break;
+                }
+            }
+            _ => {}
+        }
+    }
+    let recorded = reader.config_overlay().unwrap_or_default();
     let user = overlay
         .map(|p| {
             std::fs::read_to_string(p)
@@ -80,50 +135,99 @@ pub fn replay(args: &ReplayArgs, overlay: Option<&Path>) -> Result<()> {
                 .map(|t| (t, p.display().to_string()))
         })
         .transpose()?;
-    let recorded_origin = format!("{} (recorded in {})", recorded.origin, args.file.display());
+    let recorded_origin = format!("{} (recorded in {})", recorded.origin, path.display());
     let mut layers: Vec<(&str, &str)> = vec![(&recorded.toml, &recorded_origin)];
     if let Some((text, origin)) = &user {
         layers.push((text, origin));
     }
     let cfg = Config::from_overlays(&layers)?;
-    let urdf = match &rec.robot_description {
-        Some(u) => u.clone(),
+    let urdf = match urdf {
+        Some(u) => u,
         None => tita_model::urdf_text(cfg.model.urdf_path())?,
     };
     let opts = ReplayOptions {
         state_timeout_ns: args.state_timeout_ms.saturating_mul(1_000_000),
-        keep_answers: user.is_some(),
+        ..ReplayOptions::default()
     };
-    let t0 = Instant::now();
-    let (report, answers) = recorder::replay::replay(&rec, &cfg, &urdf, &SystemClock, opts)
-        .with_context(|| format!("replaying {}", args.file.display()))?;
-    let wall_time_s = t0.elapsed().as_secs_f64();
-
-    let (mut replay_mcap, mut plot) = (None, None);
-    if user.is_some() {
+    let mut replay = Replay::new(&cfg, &urdf, opts)?;
+    // With an overlay the answers differ: they go to a file of their own and a figure.
+    let (mut writer, mut points, mcap_path, png) = if user.is_some() {
         if let Some(d) = &args.out {
             std::fs::create_dir_all(d).with_context(|| format!("--out {}", d.display()))?;
         }
-        let domain = rec
-            .channels
-            .values()
-            .find_map(|c| c.metadata.get("domain").cloned())
-            .unwrap_or_default();
-        let mcap_path = output_path(
-            &args.file,
-            args.out.as_deref(),
-            "replay.mcap",
-            "replay.mcap",
-        );
-        recorder::writer::write_replay(&mcap_path, &domain, &answers)
+        let mcap_path = output_path(path, args.out.as_deref(), "replay.mcap", "replay.mcap");
+        let png = output_path(path, args.out.as_deref(), "replay.png", "replay.png");
+        let w = ReplayWriter::create(&mcap_path, &reader.domain().unwrap_or_default())
             .with_context(|| format!("writing {}", mcap_path.display()))?;
-        let png = output_path(&args.file, args.out.as_deref(), "replay.png", "replay.png");
-        write_command_plot(&rec, &answers, &png)?;
-        replay_mcap = Some(mcap_path.display().to_string());
-        plot = Some(png.display().to_string());
+        (
+            Some(w),
+            Some(Decimated::new(PLOT_POINTS)),
+            Some(mcap_path),
+            Some(png),
+        )
+    } else {
+        (None, None, None, None)
+    };
+    let mut write_error = None;
+    let mut on_cycle = |c: ReplayedCycle<'_>| {
+        if let Some(w) = writer.as_mut() {
+            if let Err(e) = w.log(c.state.header.stamp_ns, c.command, c.status) {
+                write_error.get_or_insert(e);
+            }
+        }
+        if let Some(p) = points.as_mut() {
+            p.push(&CommandPoint {
+                time_s: c.state.time_s,
+                recorded: *c.recorded,
+                replayed: *c.command,
+            });
+        }
+    };
+    let t0 = Instant::now();
+    for m in first {
+        if let Entry::Sample(s) = m.entry {
+            replay.push(m.log_time_ns, &s, &SystemClock, &mut on_cycle)?;
+        }
     }
+    // The file is read and decoded on a thread of its own while this one replays (two cores:
+    // about twice the speed), a bounded queue of batches between them (flat memory).
+    let (batches, from_reader) = mpsc::sync_channel::<Result<Vec<(u64, Sample)>>>(READ_AHEAD);
+    let reading = std::thread::Builder::new()
+        .name("replay-reader".into())
+        .spawn(move || read_samples(reader, batches))
+        .context("starting the reader thread")?;
+    for batch in from_reader {
+        for (log_time_ns, s) in batch? {
+            replay.push(log_time_ns, &s, &SystemClock, &mut on_cycle)?;
+        }
+    }
+    reading
+        .join()
+        .map_err(|_| anyhow::anyhow!("the reader thread panicked"))?;
+    let report = replay
+        .finish(&SystemClock, &mut on_cycle)
+        .with_context(|| format!("replaying {}", path.display()))?;
+    let wall_time_s = t0.elapsed().as_secs_f64();
+    if let Some(e) = write_error {
+        return Err(e).context("writing the replayed commands");
+    }
+    let replay_mcap = match (writer, &mcap_path) {
+        (Some(w), Some(p)) => {
+            w.finish()
+                .with_context(|| format!("writing {}", p.display()))?;
+            Some(p.display().to_string())
+        }
+        _ => None,
+    };
+    let plot = match (&points, &png) {
+        (Some(points), Some(png)) => {
+            write_command_plot(points.points(), png)?;
+            Some(png.display().to_string())
+        }
+        _ => None,
+    };
     let summary = ReplaySummary {
-        file: args.file.display().to_string(),
+        file: path.display().to_string(),
         config_overlay: user.map(|u| u.1),
         cycles_per_s: report.compared as f64 / wall_time_s.max(1e-9),
         report,

@@ -1,6 +1,5 @@
 //! The scenarios and the run loop.
 
-use std::collections::VecDeque;
 use std::fs::File;
 use std::io::{BufRead, BufReader, IsTerminal};
 use std::path::{Path, PathBuf};
@@ -13,6 +12,7 @@ use clap::{Args, ValueEnum};
 use planner_svc::qp::record::QpRecord;
 use planner_svc::reach::paper_reach_target;
 use shared_types::config::Config;
+use shared_types::joints::{ARM_JOINTS, LEG_JOINTS};
 use shared_types::msg::{
     robot_flags, task_flags, CycleMode, PlannerStatus, RobotState, Task, TaskKind, TaskMode,
     WholeBodyCommand,
@@ -29,6 +29,7 @@ use super::report::{
 use super::robot::{RobotKind, RobotSide};
 use super::trace::{CycleRecord, Decimated, TraceWriter};
 use crate::record::{view_options, ViewThread, WriterThread};
+use recorder::join::{Cycle, CycleJoin};
 use recorder::{RecordOptions, Sample};
 
 /// What to run.
@@ -138,47 +139,13 @@ fn parse_target(text: &str) -> Result<[f64; 3]> {
     Ok(v)
 }
 
-/// Index into a `RobotState` joint array and that joint's range.
-pub(crate) type IndexedRanges = Vec<(usize, JointRange)>;
-
-/// Joint ranges of the legs (revolute joints only) and the arm, from the URDF.
-pub(crate) fn joint_ranges(urdf: &str) -> Result<(IndexedRanges, IndexedRanges)> {
-    let robot = urdf_rs::read_from_string(urdf).map_err(|e| anyhow::anyhow!("URDF: {e}"))?;
-    let find = |names: &[&str]| -> Vec<(usize, JointRange)> {
-        names
-            .iter()
-            .enumerate()
-            .filter_map(|(i, n)| {
-                robot
-                    .joints
-                    .iter()
-                    .find(|j| j.name == *n && j.joint_type == urdf_rs::JointType::Revolute)
-                    .map(|j| {
-                        (
-                            i,
-                            JointRange {
-                                lower_rad: j.limit.lower,
-                                upper_rad: j.limit.upper,
-                                velocity_radps: j.limit.velocity,
-                            },
-                        )
-                    })
-            })
-            .collect()
-    };
-    Ok((
-        find(&shared_types::joints::LEG_JOINTS),
-        find(&shared_types::joints::ARM_JOINTS),
-    ))
-}
-
 /// How long both services may take to come up.
 const STARTUP_TIMEOUT: Duration = Duration::from_secs(30);
 /// Longest run `tita run` accepts, s. Memory stays flat; `run.csv` and `timing.csv` grow by
 /// about 190 B per cycle (0.7 GB per hour at 1 kHz): a day of recording is about 16 GB.
 const MAX_DURATION_S: f64 = 86_400.0;
-/// States waiting for their answer, and recent commands (4 s at 1 kHz). A state left
-/// unanswered this long is recorded as unanswered.
+/// States waiting for their answer, and recent commands and statuses (4 s at 1 kHz). A state
+/// left unanswered this long is recorded as unanswered.
 const PENDING_STATES: usize = 4096;
 /// Points kept for the plot (between half and all of them whatever the duration).
 pub(crate) const PLOT_POINTS: usize = 16_384;
@@ -253,7 +220,8 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     }
     let cfg = Config::load(config)?;
     let urdf = tita_model::urdf_text(cfg.model.urdf_path())?;
-    let (leg_ranges, arm_ranges) = joint_ranges(&urdf)?;
+    let tree = tita_model::JointTree::from_urdf_str(&urdf)?;
+    let (leg_ranges, arm_ranges) = (tree.ranges_of(&LEG_JOINTS), tree.ranges_of(&ARM_JOINTS));
     // The postures the planner and the robot side check against the URDF, before either starts.
     tita_model::RobotModel::from_urdf_str(&urdf)?.check_postures(&cfg.robot)?;
     let domain_name = args
@@ -410,13 +378,9 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         plot: Decimated::new(PLOT_POINTS),
     };
 
-    // Record: every robot state is a cycle. A state waits here until the planner's status for
-    // it arrives (then it is recorded with the command and status of that answer) or until a
-    // status for a later state arrives (then it is recorded as unanswered: statuses come in
-    // order). Memory is fixed: the pending states and the recent commands are bounded rings.
-    let mut pending: VecDeque<RobotState> = VecDeque::with_capacity(PENDING_STATES);
-    let mut planned_speed: VecDeque<(u64, f64)> = VecDeque::with_capacity(PENDING_STATES);
-    let mut new_statuses: Vec<PlannerStatus> = Vec::with_capacity(PENDING_STATES);
+    // Record: every robot state is a cycle, joined with the command and status answering it
+    // (recorder::join). Memory is fixed: the join's queues are bounded rings.
+    let mut join = CycleJoin::new(PENDING_STATES);
     let mut last_state: Option<RobotState> = None;
     let mut last_status: Option<PlannerStatus> = None;
     // The task's first cycle, then one per period for the duration.
@@ -426,7 +390,8 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     let mut first_state_seen = false;
     let mut interrupted = false;
     let run_wall = Instant::now();
-    let unanswered = |s: &RobotState| record(s, None, f64::NAN, &leg_ranges, &arm_ranges);
+    // The first error of writing a cycle out, from inside the join's callbacks.
+    let mut sink_error: Option<anyhow::Error> = None;
     while sink.stats.cycles() < cycles_wanted {
         if stop.load(Ordering::Relaxed) {
             interrupted = true;
@@ -449,54 +414,30 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         if interrupted {
             break;
         }
-        // Statuses first: the state and the command a status answers were published before it,
-        // so they are in the buffers drained next (nothing is joined against what has not
-        // arrived yet).
-        new_statuses.clear();
         statuses.drain(|s| {
             forward(Sample::Status(s));
-            new_statuses.push(s);
+            if s.task_id == task_id {
+                last_status = Some(s);
+                join.status(s);
+            }
         })?;
-        let mut got = 0;
-        let mut overflowed: Option<RobotState> = None;
-        got += states.drain(|s| {
+        let got = states.drain(|s| {
             forward(Sample::State(s));
             last_state = Some(s);
-            if pending.len() == pending.capacity() {
-                overflowed = pending.pop_front();
-            }
-            pending.push_back(s);
+            join.state(s, &mut |c| {
+                sink.add_cycle(&c, &leg_ranges, &arm_ranges, &mut sink_error)
+            });
         })?;
-        if let Some(s) = overflowed {
-            // Unanswered for a whole ring of periods; everything older went the same way.
-            sink.add(&unanswered(&s))?;
-        }
         commands.drain(|c| {
             forward(Sample::Command(c));
-            if planned_speed.len() == planned_speed.capacity() {
-                planned_speed.pop_front();
-            }
-            planned_speed.push_back((c.answers_state_seq, c.forward_speed_mps));
+            join.command(c);
         })?;
-        for st in new_statuses.iter().filter(|st| st.task_id == task_id) {
-            last_status = Some(*st);
-            while let Some(state) = pending.front().copied() {
-                if state.header.seq > st.answers_state_seq || sink.stats.cycles() >= cycles_wanted {
-                    break;
-                }
-                pending.pop_front();
-                let r = if state.header.seq == st.answers_state_seq {
-                    let v_plan = planned_speed
-                        .iter()
-                        .rev()
-                        .find(|(seq, _)| *seq == st.answers_state_seq)
-                        .map_or(f64::NAN, |(_, v)| *v);
-                    record(&state, Some(st), v_plan, &leg_ranges, &arm_ranges)
-                } else {
-                    unanswered(&state)
-                };
-                sink.add(&r)?;
-            }
+        let left = cycles_wanted.saturating_sub(sink.stats.cycles());
+        join.drain(left, &mut |c| {
+            sink.add_cycle(&c, &leg_ranges, &arm_ranges, &mut sink_error)
+        });
+        if let Some(e) = sink_error.take() {
+            return Err(e);
         }
         if got > 0 {
             last_state_wall = Instant::now();
@@ -661,6 +602,22 @@ impl Sink {
         self.stats.add(r);
         self.plot.push(r);
         Ok(())
+    }
+
+    /// Adds a joined cycle; the first error is kept in `error` (the join's callbacks cannot
+    /// return one).
+    fn add_cycle(
+        &mut self,
+        c: &Cycle,
+        leg_ranges: &[(usize, JointRange)],
+        arm_ranges: &[(usize, JointRange)],
+        error: &mut Option<anyhow::Error>,
+    ) {
+        let v_plan = c.command.map_or(f64::NAN, |c| c.forward_speed_mps);
+        let r = record(&c.state, c.status.as_ref(), v_plan, leg_ranges, arm_ranges);
+        if let Err(e) = self.add(&r) {
+            error.get_or_insert(e);
+        }
     }
 }
 

@@ -118,13 +118,13 @@ impl TraceWriter {
 /// full, every other one is dropped and the stride doubles. A plot of any duration keeps
 /// between `capacity / 2` and `capacity` points.
 #[derive(Debug, Clone)]
-pub struct Decimated {
-    points: Vec<CycleRecord>,
+pub struct Decimated<T = CycleRecord> {
+    points: Vec<T>,
     stride: u64,
     seen: u64,
 }
 
-impl Decimated {
+impl<T: Copy> Decimated<T> {
     /// At most `capacity` (at least 2) points.
     pub fn new(capacity: usize) -> Self {
         Self {
@@ -134,7 +134,7 @@ impl Decimated {
         }
     }
 
-    pub fn push(&mut self, r: &CycleRecord) {
+    pub fn push(&mut self, r: &T) {
         if self.seen.is_multiple_of(self.stride) {
             if self.points.len() == self.points.capacity() {
                 let mut k = 0;
@@ -151,7 +151,7 @@ impl Decimated {
         self.seen += 1;
     }
 
-    pub fn points(&self) -> &[CycleRecord] {
+    pub fn points(&self) -> &[T] {
         &self.points
     }
 
