@@ -276,12 +276,12 @@ pub enum Phase {
 
 /// Up to four frames to send now, in order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Outbox {
+pub struct ArmFrames {
     frames: [CanFrame; 4],
     len: usize,
 }
 
-impl Outbox {
+impl ArmFrames {
     fn new() -> Self {
         // Placeholder contents past `len` are never exposed.
         let blank = codec::encode(&Message::MotionControl1(MotionControl1::resume()));
@@ -472,8 +472,8 @@ impl Arm {
 
     /// Ends commanding. Without `disable` nothing more is sent and the arm holds its last
     /// target; with it, the returned frame disables every motor (the arm drops).
-    pub fn stop(&mut self, disable: bool) -> Outbox {
-        let mut out = Outbox::new();
+    pub fn stop(&mut self, disable: bool) -> ArmFrames {
+        let mut out = ArmFrames::new();
         if disable {
             out.push(&Message::MotorEnable(MotorEnable {
                 motors: MotorSelect::All,
@@ -573,8 +573,8 @@ impl Arm {
     }
 
     /// The frames to send at `now_s`. Call at least at the command rate.
-    pub fn poll(&mut self, now_s: f64) -> Outbox {
-        let mut out = Outbox::new();
+    pub fn poll(&mut self, now_s: f64) -> ArmFrames {
+        let mut out = ArmFrames::new();
         match self.phase {
             Phase::Idle | Phase::Faulted | Phase::Stopped => {}
             Phase::Enabling => self.poll_enabling(now_s, &mut out),
@@ -620,7 +620,7 @@ impl Arm {
                 .all(|t| matches!(t, Some(t) if *t >= self.enable_started_s))
     }
 
-    fn poll_enabling(&mut self, now_s: f64, out: &mut Outbox) {
+    fn poll_enabling(&mut self, now_s: f64, out: &mut ArmFrames) {
         if self.resume_pending {
             out.push(&Message::MotionControl1(MotionControl1::resume()));
             self.resume_pending = false;
@@ -664,7 +664,7 @@ impl Arm {
         }
     }
 
-    fn poll_running(&mut self, now_s: f64, out: &mut Outbox) {
+    fn poll_running(&mut self, now_s: f64, out: &mut ArmFrames) {
         match self.feedback.q_oldest_s() {
             Some(t) if now_s - t <= self.settings.feedback_timeout_s => {}
             _ => {

@@ -17,7 +17,7 @@ use shared_types::contract::CommandLimits;
 use shared_types::msg::{PlannerStatus, RobotState, Task, TaskKind, TaskMode, WholeBodyCommand};
 use shared_types::NQ;
 
-use crate::reference::{ArmCorrection, BaseFeedback, EeCorrection, ReferenceTracker};
+use crate::reference::{ArmCorrection, BasePoseFeedback, EeCorrection, ReferenceTracker};
 use shared_types::clock::MonotonicClock;
 
 use crate::{Planner, PlannerError, PlannerInput, TaskRequest};
@@ -134,7 +134,7 @@ pub struct PlannerNode {
     correction: EeCorrection,
     /// `Some`: the correction acts through the arm (`planner.reference.arm_correction`).
     arm_correction: Option<ArmCorrection>,
-    base_feedback: BaseFeedback,
+    base_feedback: BasePoseFeedback,
     yaw: YawUnwrap,
     dt_s: f64,
     /// The newest accepted task, waiting for its start state.
@@ -163,7 +163,7 @@ impl PlannerNode {
                 max_rad: r.arm_correction_max_rad,
                 damping_m: r.arm_correction_damping_m,
             }),
-            base_feedback: BaseFeedback {
+            base_feedback: BasePoseFeedback {
                 position_gain_per_s: r.base_position_gain,
                 yaw_gain_per_s: r.base_yaw_gain,
                 speed_correction_max_mps: r.base_speed_correction_max_mps,

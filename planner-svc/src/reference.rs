@@ -213,14 +213,14 @@ impl ArmCorrection {
 /// (clipped), where e is reference minus measured pose in the measured heading frame. The
 /// lateral error cannot be driven by a nonholonomic base; the EE correction absorbs it.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BaseFeedback {
+pub struct BasePoseFeedback {
     pub position_gain_per_s: f64,
     pub yaw_gain_per_s: f64,
     pub speed_correction_max_mps: f64,
     pub yaw_rate_correction_max_radps: f64,
 }
 
-impl BaseFeedback {
+impl BasePoseFeedback {
     /// Corrects `cmd` for the reference pose `q_ref` and the measured pose `q_measured`.
     pub fn correct(&self, cmd: &mut WholeBodyCommand, q_ref: &[f64; NQ], q_measured: &[f64; NQ]) {
         let (s, c) = q_measured[coord::YAW].sin_cos();
@@ -285,7 +285,7 @@ mod tests {
 
     #[test]
     fn base_feedback_pushes_toward_the_reference_pose() {
-        let fb = BaseFeedback {
+        let fb = BasePoseFeedback {
             position_gain_per_s: 2.0,
             yaw_gain_per_s: 2.0,
             speed_correction_max_mps: 0.1,

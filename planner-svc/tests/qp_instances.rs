@@ -290,7 +290,7 @@ fn reference_solvers() -> (ClarabelSolver, ClarabelSolver) {
 }
 
 #[derive(Default)]
-struct Stats {
+struct SolverStats {
     instances: BTreeMap<(&'static str, &'static str), usize>,
     solved: usize,
     infeasible_both: usize,
@@ -321,7 +321,7 @@ fn active_set_agrees_with_kkt_and_clarabel_on_planner_instances() {
     let (mut ref_hard, mut ref_soft) = reference_solvers();
     let mut as_hard = ActiveSetSolver::new(&hard_structure().0, &cfg.planner.solver).expect("as");
     let mut as_soft = ActiveSetSolver::new(&soft_structure().0, &cfg.planner.solver).expect("as");
-    let mut st = Stats::default();
+    let mut st = SolverStats::default();
     let mut failures = Vec::new();
     let total = natural.len() + constructed.len();
     for inst in natural.iter().chain(&constructed) {

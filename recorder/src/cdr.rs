@@ -182,18 +182,23 @@ impl MessageLayout {
             reason: e.to_string(),
         })?;
         let mut docs = BTreeMap::new();
-        descriptions(
-            &registry,
-            &rust_name,
-            &crate::topics::json_schema::<T>(),
-            &mut docs,
-        );
+        descriptions(&registry, &rust_name, &json_schema::<T>(), &mut docs);
         let shapes = Shapes {
             registry,
             descriptions: docs,
         };
         shapes.layout(&rust_name)
     }
+}
+
+/// The JSON schema of `T` with every nested type inlined (no `$ref`): its descriptions are the
+/// doc comments, the source of the `ros2msg` comments.
+pub fn json_schema<T: JsonSchema>() -> serde_json::Value {
+    schemars::generate::SchemaSettings::draft07()
+        .with(|s| s.inline_subschemas = true)
+        .into_generator()
+        .into_root_schema_for::<T>()
+        .to_value()
 }
 
 /// The serde shapes of `T` and the types it holds, tracing it again while one of `enums` has

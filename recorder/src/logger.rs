@@ -70,12 +70,12 @@ fn index(service: Service) -> usize {
 
 /// Robot-time pacing of a periodic message.
 #[derive(Debug, Clone, Copy)]
-struct Pace {
+struct Throttle {
     period_s: f64,
     last_s: Option<f64>,
 }
 
-impl Pace {
+impl Throttle {
     fn new(period_s: f64) -> Self {
         Self {
             period_s,
@@ -107,8 +107,8 @@ pub struct Logger {
     events: u64,
     frames: FrameModel,
     ee: EeMarkers,
-    frames_pace: Pace,
-    markers_pace: Pace,
+    frames_pace: Throttle,
+    markers_pace: Throttle,
     urdf: String,
     description_repeat_s: Option<f64>,
     description_logged_at: Option<std::time::Instant>,
@@ -211,8 +211,8 @@ impl Logger {
             events: 0,
             frames,
             ee: EeMarkers::default(),
-            frames_pace: Pace::new(opts.frames_period_s),
-            markers_pace: Pace::new(opts.markers_period_s),
+            frames_pace: Throttle::new(opts.frames_period_s),
+            markers_pace: Throttle::new(opts.markers_period_s),
             urdf: opts.urdf.clone(),
             description_repeat_s: opts.description_repeat_s,
             description_logged_at: None,

@@ -9,14 +9,13 @@
 
 use std::collections::BTreeMap;
 
-use schemars::generate::SchemaSettings;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use shared_types::msg::{PlannerStatus, RobotState, Task, WholeBodyCommand};
 use shared_types::service::Service;
 use shared_types::PROTOCOL_VERSION;
 
-use crate::cdr::{LayoutError, MessageLayout};
+use crate::cdr::{json_schema, LayoutError, MessageLayout};
 
 /// Topic of [`RobotState`].
 pub const ROBOT_STATE: &str = "/robot_state";
@@ -81,16 +80,6 @@ pub fn service_layout(service: Service) -> Result<MessageLayout, LayoutError> {
         Service::PlannerStatus => MessageLayout::of::<PlannerStatus>(),
         Service::Task => MessageLayout::of::<Task>(),
     }
-}
-
-/// The JSON schema of `T` with every nested type inlined (no `$ref`). Its descriptions are the
-/// doc comments: the source of the `ros2msg` comments.
-pub fn json_schema<T: JsonSchema>() -> serde_json::Value {
-    SchemaSettings::draft07()
-        .with(|s| s.inline_subschemas = true)
-        .into_generator()
-        .into_root_schema_for::<T>()
-        .to_value()
 }
 
 /// The JSON schema of a service's payload.

@@ -63,11 +63,8 @@ pub trait BridgeClock {
     fn stamp_ns(&self) -> u64;
 }
 
-/// `Instant::now()` and `CLOCK_MONOTONIC`.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct SystemTime;
-
-impl BridgeClock for SystemTime {
+/// The system clock: `Instant::now()`, and `CLOCK_MONOTONIC` for the stamps.
+impl BridgeClock for tita_ipc::SystemClock {
     fn now(&self) -> Instant {
         Instant::now()
     }

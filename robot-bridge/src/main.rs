@@ -15,7 +15,6 @@ use clap::{Parser, ValueEnum};
 use piper_can::arm::{ArmSettings, Phase};
 use piper_can::codec;
 use piper_can::transport::udp::UdpCan;
-use robot_bridge::bridge::SystemTime;
 use robot_bridge::bus::ArmBus;
 use robot_bridge::dry_run::DryRunBus;
 use robot_bridge::BridgeRobot;
@@ -169,10 +168,10 @@ fn open_bus(cli: &Cli, cfg: &Config) -> Result<ArmBus> {
     bail!("SocketCAN needs Linux: use --dry-run or --can-udp")
 }
 
-type Robot = BridgeRobot<ArmBus, BaseClient, SystemTime>;
+type RealRobot = BridgeRobot<ArmBus, BaseClient, SystemClock>;
 
 /// Enables the arm and waits for the base, or fails naming what did not come.
-fn start_up(robot: &mut Robot, cfg: &Config, stop: &AtomicBool) -> Result<bool> {
+fn start_up(robot: &mut RealRobot, cfg: &Config, stop: &AtomicBool) -> Result<bool> {
     let started = Instant::now();
     // Both sides time out on their own (latched faults); this only bounds a bug.
     let limit = Duration::from_secs_f64(
@@ -234,7 +233,7 @@ struct FaultLog {
 }
 
 impl FaultLog {
-    fn update(&mut self, robot: &Robot) {
+    fn update(&mut self, robot: &RealRobot) {
         let s = robot.state();
         let faults = s.flags & robot_flags::FAULTS;
         if faults == self.flags {
@@ -298,7 +297,7 @@ fn run(cli: Cli) -> Result<()> {
         "ROS 2 link to the base started"
     );
     let mut robot =
-        BridgeRobot::new(&cfg, &urdf, bus, base, SystemTime).context("building the bridge")?;
+        BridgeRobot::new(&cfg, &urdf, bus, base, SystemClock).context("building the bridge")?;
     if !start_up(&mut robot, &cfg, &stop)? {
         info!("stopped during start-up");
         return finish(robot, &cfg, None, false, 0.0);
@@ -428,7 +427,7 @@ struct Traffic {
 }
 
 impl Traffic {
-    fn of(robot: &mut Robot) -> Self {
+    fn of(robot: &mut RealRobot) -> Self {
         let c = robot.counters();
         Self {
             can_sent: c.can_sent,
@@ -441,7 +440,7 @@ impl Traffic {
 /// Stops commanding (zero twist, the arm holds or drops), lets the base link publish the stop,
 /// closes a dry run's log and prints the statistics of the run since `baseline`.
 fn finish(
-    mut robot: Robot,
+    mut robot: RealRobot,
     cfg: &Config,
     run: Option<(&hdrhistogram::Histogram<u64>, Traffic)>,
     print_stats: bool,

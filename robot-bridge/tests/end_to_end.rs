@@ -62,9 +62,9 @@ fn bridge_binary_end_to_end_in_a_private_network_namespace() {
 }
 
 /// Stops the bridge when the test ends, however it ends.
-struct Bridge(Child);
+struct BridgeProcess(Child);
 
-impl Bridge {
+impl BridgeProcess {
     fn terminate(&mut self) -> std::process::ExitStatus {
         // SAFETY: kill(2) on our own child's pid.
         unsafe {
@@ -84,7 +84,7 @@ impl Bridge {
     }
 }
 
-impl Drop for Bridge {
+impl Drop for BridgeProcess {
     fn drop(&mut self) {
         let _ = self.0.kill();
         let _ = self.0.wait();
@@ -150,7 +150,7 @@ fn bridge_binary_inside_the_namespace() {
 
     let log = dir.join("arm.log");
     let stderr = std::fs::File::create(dir.join("bridge.stderr")).expect("stderr file");
-    let mut bridge = Bridge(
+    let mut bridge = BridgeProcess(
         Command::new(env!("CARGO_BIN_EXE_robot-bridge"))
             .args(["--domain", &domain, "--config"])
             .arg(&overlay)

@@ -8,13 +8,13 @@ mod support;
 
 use std::time::{Duration, Instant};
 
-use robot_bridge::bridge::SystemTime;
 use robot_bridge::dry_run::DryRunBus;
 use robot_bridge::BridgeRobot;
 use robot_side::RobotSide;
 use shared_types::config::Config;
 use shared_types::msg::{robot_flags, RobotState};
 use support::{command, home_millideg, FakeBase, Rig};
+use tita_ipc::SystemClock;
 use tita_model::BUILTIN_URDF;
 use tita_ros::feedback::{ImuSample, JointSample, OdometrySample};
 use tita_ros::{BasePhase, Stamped};
@@ -61,7 +61,7 @@ fn dry_run_periods_do_not_allocate() {
     let bus = DryRunBus::new(log, home_millideg(), Duration::from_millis(5));
     let mut base = FakeBase::default();
     base.commands.reserve(100_000);
-    let mut bridge = BridgeRobot::new(&cfg, BUILTIN_URDF, bus, base, SystemTime).expect("bridge");
+    let mut bridge = BridgeRobot::new(&cfg, BUILTIN_URDF, bus, base, SystemClock).expect("bridge");
     let fresh_base = |b: &mut FakeBase, now: Instant| {
         let fb = &mut b.feedback;
         fb.joints = Some(Stamped {

@@ -97,7 +97,7 @@ impl FeedbackBatch {
 
 /// Counters of the firmware.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct ArmCounters {
+pub struct FirmwareCounters {
     pub frames_received: u64,
     /// Frames that were no PiPER command.
     pub frames_ignored: u64,
@@ -116,7 +116,7 @@ pub struct ArmFirmware {
     setpoint_rad: [f64; N_ARM],
     setpoint_radps: [f64; N_ARM],
     periods: u64,
-    counters: ArmCounters,
+    counters: FirmwareCounters,
 }
 
 impl ArmFirmware {
@@ -135,7 +135,7 @@ impl ArmFirmware {
             setpoint_rad: q_model_rad,
             setpoint_radps: [0.0; N_ARM],
             periods: 0,
-            counters: ArmCounters::default(),
+            counters: FirmwareCounters::default(),
         })
     }
 
@@ -144,7 +144,7 @@ impl ArmFirmware {
         &self.protocol
     }
 
-    pub fn counters(&self) -> ArmCounters {
+    pub fn counters(&self) -> FirmwareCounters {
         self.counters
     }
 

@@ -25,7 +25,9 @@ use tita_ros::attitude::quaternion_from_roll_pitch_yaw;
 use tita_ros::feedback::{ImuSample, JointSample, OdometrySample};
 use tita_ros::{FsmMode, ReceivedCommand, RobotFeedback, Stream};
 
-use crate::arm::{ArmCounters, ArmFirmware, ArmFirmwareError, ArmFirmwareSettings, FeedbackBatch};
+use crate::arm::{
+    ArmFirmware, ArmFirmwareError, ArmFirmwareSettings, FeedbackBatch, FirmwareCounters,
+};
 use crate::base::{BaseCounters, BaseFirmware};
 use crate::injection::{FaultKind, Injection, Schedule};
 
@@ -105,7 +107,7 @@ impl EmulatedRobot {
         &self.arm
     }
 
-    pub fn arm_counters(&self) -> ArmCounters {
+    pub fn arm_counters(&self) -> FirmwareCounters {
         self.arm.counters()
     }
 

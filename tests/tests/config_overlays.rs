@@ -20,7 +20,7 @@ mod one_process;
 use std::cell::Cell;
 use std::error::Error;
 
-use one_process::{OneProcess, Sample};
+use one_process::{OneProcess, Step};
 use planner_svc::reach::paper_reach_target;
 use proptest::prelude::*;
 use proptest::test_runner::{RngSeed, TestCaseError, TestRunner};
@@ -350,7 +350,7 @@ fn try_overlay(entries: &[(String, toml::Value)]) -> Result<Outcome, String> {
         Err(e) => return Ok(Outcome::Refused(chain(&*e))),
     };
     let run = one.run(REACH_S);
-    let bad = one.samples().iter().find_map(|s: &Sample| {
+    let bad = one.samples().iter().find_map(|s: &Step| {
         state_fields(&s.state)
             .or_else(|| command_fields(&s.command))
             .or_else(|| status_fields(&s.status))

@@ -4,7 +4,7 @@
 
 mod one_process;
 
-use one_process::{OneProcess, Sample};
+use one_process::{OneProcess, Step};
 use shared_types::config::{self, Config};
 use shared_types::msg::{robot_flags, Task, TaskKind, TaskMode};
 use tita_model::BUILTIN_URDF;
@@ -62,7 +62,7 @@ fn reach(cfg: &Config, target_m: [f64; 3], duration_s: f64) -> Result<Reach, Str
     };
     run.map_err(|e| format!("{e}: {:?}", e.source().map(|s| s.to_string())))?;
     let t_end = last.time_s;
-    for Sample {
+    for Step {
         state: s,
         status: st,
         command: cmd,

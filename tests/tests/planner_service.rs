@@ -23,7 +23,7 @@ use shared_types::msg::{
 };
 use shared_types::NQ;
 use tita_ipc::{monotonic_ns, sleep_until_ns, Domain, Inbox, Outbox, WaitOutcome};
-use tools::run::launch::Service as Launched;
+use tools::run::launch::ServiceProcess;
 
 /// The `planner-svc` executable of the profile these tests were built with.
 fn planner_binary() -> &'static Path {
@@ -37,17 +37,17 @@ fn unique_domain(test: &str) -> String {
 
 /// A running `planner-svc`, killed and reaped when dropped (a panicking test leaves no orphan
 /// and no zombie whose iceoryx2 node would look alive).
-struct Service {
-    inner: Launched,
+struct PlannerProcess {
+    inner: ServiceProcess,
     log: PathBuf,
 }
 
-impl Service {
+impl PlannerProcess {
     fn start(domain: &str, extra: &[&str]) -> Self {
         let log = std::env::temp_dir().join(format!("{domain}.planner-svc.log"));
         let mut args = vec!["--domain".to_owned(), domain.to_owned()];
         args.extend(extra.iter().map(|a| (*a).to_owned()));
-        let inner = Launched::start("planner-svc", planner_binary(), &args, &log)
+        let inner = ServiceProcess::start("planner-svc", planner_binary(), &args, &log)
             .expect("planner-svc starts");
         Self { inner, log }
     }
@@ -86,7 +86,7 @@ impl Service {
     }
 }
 
-impl Drop for Service {
+impl Drop for PlannerProcess {
     fn drop(&mut self) {
         let _ = self.inner.kill();
         let _ = std::fs::remove_file(&self.log);
@@ -139,7 +139,7 @@ impl Robot {
     }
 
     /// Sends `state` until the service answers one (it may still be starting), up to `timeout`.
-    fn handshake(&mut self, svc: &mut Service, state: &RobotState, timeout: Duration) {
+    fn handshake(&mut self, svc: &mut PlannerProcess, state: &RobotState, timeout: Duration) {
         let t0 = Instant::now();
         while t0.elapsed() < timeout {
             svc.assert_running();
@@ -199,7 +199,7 @@ fn lockstep_reach_converges_through_the_real_service() {
     let target = [ee0.x + 0.3, ee0.y + 0.05, ee0.z - 0.1];
 
     let mut robot = Robot::open(&domain);
-    let mut svc = Service::start(&domain, &["--state-timeout-ms", "200"]);
+    let mut svc = PlannerProcess::start(&domain, &["--state-timeout-ms", "200"]);
     robot.handshake(
         &mut svc,
         &robot_state(&plant, hold, &model),
@@ -327,7 +327,7 @@ fn non_finite_state_is_skipped_and_silence_is_survived() {
     let plant = KinematicPlant::at_rest(home(&cfg), cfg.timing.dt_s);
     let good = robot_state(&plant, cfg.robot.arm_hold_j456_rad, &model);
     let mut robot = Robot::open(&domain);
-    let mut svc = Service::start(&domain, &["--state-timeout-ms", "100"]);
+    let mut svc = PlannerProcess::start(&domain, &["--state-timeout-ms", "100"]);
     robot.handshake(&mut svc, &good, Duration::from_secs(20));
 
     // A non-finite state gets no command.
@@ -364,7 +364,7 @@ fn invalid_task_is_rejected_and_logged() {
     let plant = KinematicPlant::at_rest(home(&cfg), cfg.timing.dt_s);
     let state = robot_state(&plant, cfg.robot.arm_hold_j456_rad, &model);
     let mut robot = Robot::open(&domain);
-    let mut svc = Service::start(&domain, &[]);
+    let mut svc = PlannerProcess::start(&domain, &[]);
     robot.handshake(&mut svc, &state, Duration::from_secs(20));
     for task in [
         Task {
@@ -409,7 +409,7 @@ fn sigterm_and_sigint_exit_cleanly() {
         let model = Planner::new(&cfg, tita_model::BUILTIN_URDF).expect("planner");
         let plant = KinematicPlant::at_rest(home(&cfg), cfg.timing.dt_s);
         let mut robot = Robot::open(&domain);
-        let mut svc = Service::start(&domain, &["--state-timeout-ms", "100"]);
+        let mut svc = PlannerProcess::start(&domain, &["--state-timeout-ms", "100"]);
         robot.handshake(
             &mut svc,
             &robot_state(&plant, cfg.robot.arm_hold_j456_rad, &model),
@@ -456,7 +456,8 @@ fn every_wake_mode_answers_a_paced_stream() {
         let hold = cfg.robot.arm_hold_j456_rad;
         let mut plant = KinematicPlant::at_rest(home(&cfg), dt);
         let mut robot = Robot::open(&domain);
-        let mut svc = Service::start(&domain, &["--wake", mode, "--state-timeout-ms", "100"]);
+        let mut svc =
+            PlannerProcess::start(&domain, &["--wake", mode, "--state-timeout-ms", "100"]);
         robot.handshake(
             &mut svc,
             &robot_state(&plant, hold, &model),

@@ -10,7 +10,7 @@ use shared_types::msg::{robot_flags, RobotState, Task, TaskKind, TaskMode, Whole
 use tita_ipc::{Domain, Outbox};
 
 use tests::{num, run_columns, scratch, tita, tita_run, vec3};
-use tools::run::launch::Service;
+use tools::run::launch::ServiceProcess;
 
 /// The paper's experiment and its numbers: EE steady-state error within 1 mm in x and z,
 /// torso forward-speed error within 0.05 m/s, attitude below 0.0025 rad, no fall, no joint
@@ -227,9 +227,9 @@ fn a_bad_config_is_refused_by_name_before_anything_starts() {
 }
 
 /// A service started through the launch session of `tita` (its guard stops and reaps it).
-fn launch(name: &str, bin: &Path, args: &[&str], log: &Path) -> Service {
+fn launch(name: &str, bin: &Path, args: &[&str], log: &Path) -> ServiceProcess {
     let args: Vec<String> = args.iter().map(|a| (*a).to_owned()).collect();
-    Service::start(name, bin, &args, log).expect("service starts")
+    ServiceProcess::start(name, bin, &args, log).expect("service starts")
 }
 
 /// The planner is SIGKILLed in the middle of a reach: the simulator's watchdog holds the robot

@@ -14,9 +14,10 @@ use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use shared_types::service::{validate_domain, Service};
 
-use crate::error::{LockError, OpenError, PortError};
+use crate::error::{LockError, OpenError, PortOpenError};
 use crate::payload::{Payload, ServiceQos};
 use crate::port::{Inbox, Outbox};
+use crate::role::Role;
 
 /// Maximum publishers per service: one live publisher plus one being replaced (a restarted
 /// process whose predecessor is not cleaned up yet) plus a spare for tools.
@@ -30,35 +31,6 @@ type ServicePair<T> = (
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
     iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
 );
-
-/// What a process is in its domain. A domain holds at most one live process of each role, so
-/// two runs in one domain never corrupt each other: the second is refused at once.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Role {
-    /// The planner service.
-    Planner,
-    /// The robot side: the simulator or the bridge to the real robot.
-    Robot,
-    /// The launcher of a run (`tita run`).
-    Launcher,
-}
-
-impl Role {
-    /// The iceoryx2 node name of the role (what iceoryx2's tools show).
-    pub const fn node_name(self) -> &'static str {
-        match self {
-            Self::Planner => "planner",
-            Self::Robot => "robot-side",
-            Self::Launcher => "launcher",
-        }
-    }
-}
-
-impl core::fmt::Display for Role {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.write_str(self.node_name())
-    }
-}
 
 /// One iceoryx2 node in a domain.
 #[derive(Debug)]
@@ -242,13 +214,13 @@ impl Domain {
         }
     }
 
-    fn service_name(&self, service: Service) -> Result<(String, ServiceName), PortError> {
+    fn service_name(&self, service: Service) -> Result<(String, ServiceName), PortOpenError> {
         let full = service.name(&self.name);
-        let name = ServiceName::new(&full).map_err(|_| PortError::Name(full.clone()))?;
+        let name = ServiceName::new(&full).map_err(|_| PortOpenError::Name(full.clone()))?;
         Ok((full, name))
     }
 
-    fn pubsub<T: Payload>(&self) -> Result<ServicePair<T>, PortError> {
+    fn pubsub<T: Payload>(&self) -> Result<ServicePair<T>, PortOpenError> {
         let (full, name) = self.service_name(T::SERVICE)?;
         let qos = ServiceQos::of(T::SERVICE);
         let ps = self
@@ -263,7 +235,7 @@ impl Domain {
             .max_publishers(MAX_PUBLISHERS)
             .max_subscribers(MAX_SUBSCRIBERS)
             .open_or_create()
-            .map_err(|source| PortError::OpenPubSub {
+            .map_err(|source| PortOpenError::OpenPubSub {
                 service: full.clone(),
                 source,
             })?;
@@ -272,7 +244,7 @@ impl Domain {
             .service_builder(&name)
             .event()
             .open_or_create()
-            .map_err(|source| PortError::OpenEvent {
+            .map_err(|source| PortOpenError::OpenEvent {
                 service: full.clone(),
                 source,
             })?;
@@ -280,54 +252,54 @@ impl Domain {
     }
 
     /// The sending end of `T`'s service.
-    pub fn outbox<T: Payload>(&self) -> Result<Outbox<T>, PortError> {
+    pub fn outbox<T: Payload>(&self) -> Result<Outbox<T>, PortOpenError> {
         let (full, ps, ev) = self.pubsub::<T>()?;
         let publisher = ps
             .publisher_builder()
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
-            .map_err(|source| PortError::Publisher {
+            .map_err(|source| PortOpenError::Publisher {
                 service: full.clone(),
                 source,
             })?;
-        let notifier = ev
-            .notifier_builder()
-            .create()
-            .map_err(|source| PortError::Notifier {
-                service: full,
-                source,
-            })?;
+        let notifier =
+            ev.notifier_builder()
+                .create()
+                .map_err(|source| PortOpenError::Notifier {
+                    service: full,
+                    source,
+                })?;
         Ok(Outbox::new(publisher, notifier))
     }
 
     /// The receiving end of `T`'s service.
-    pub fn inbox<T: Payload>(&self) -> Result<Inbox<T>, PortError> {
+    pub fn inbox<T: Payload>(&self) -> Result<Inbox<T>, PortOpenError> {
         self.inbox_with_buffer(ServiceQos::of(T::SERVICE).subscriber_buffer)
     }
 
     /// A receiving end for a recorder: the service's largest buffer, so that draining it a few
     /// times per millisecond loses nothing (see [`ServiceQos::recorder_buffer`]).
-    pub fn recorder<T: Payload>(&self) -> Result<Inbox<T>, PortError> {
+    pub fn recorder<T: Payload>(&self) -> Result<Inbox<T>, PortOpenError> {
         self.inbox_with_buffer(ServiceQos::of(T::SERVICE).recorder_buffer)
     }
 
-    fn inbox_with_buffer<T: Payload>(&self, buffer: usize) -> Result<Inbox<T>, PortError> {
+    fn inbox_with_buffer<T: Payload>(&self, buffer: usize) -> Result<Inbox<T>, PortOpenError> {
         let (full, ps, ev) = self.pubsub::<T>()?;
         let subscriber = ps
             .subscriber_builder()
             .buffer_size(buffer)
             .create()
-            .map_err(|source| PortError::Subscriber {
+            .map_err(|source| PortOpenError::Subscriber {
                 service: full.clone(),
                 source,
             })?;
-        let listener = ev
-            .listener_builder()
-            .create()
-            .map_err(|source| PortError::Listener {
-                service: full,
-                source,
-            })?;
+        let listener =
+            ev.listener_builder()
+                .create()
+                .map_err(|source| PortOpenError::Listener {
+                    service: full,
+                    source,
+                })?;
         Ok(Inbox::new(subscriber, listener))
     }
 }

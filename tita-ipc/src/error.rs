@@ -16,7 +16,7 @@ use iceoryx2::service::builder::event::EventOpenOrCreateError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 use shared_types::service::{DomainError, Service};
 
-use crate::domain::Role;
+use crate::role::Role;
 
 /// Why [`crate::Domain::open`] failed.
 #[derive(Debug, thiserror::Error)]
@@ -60,7 +60,7 @@ pub enum LockError {
 
 /// Why a port ([`crate::Outbox`], [`crate::Inbox`]) could not be opened.
 #[derive(Debug, thiserror::Error)]
-pub enum PortError {
+pub enum PortOpenError {
     #[error("iceoryx2 rejects the service name {0:?}")]
     Name(String),
     #[error(

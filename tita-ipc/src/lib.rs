@@ -1,7 +1,8 @@
 //! The stack's iceoryx2 runtime: every process opens its services here.
 //!
 //! * [`Domain`] ([`domain`]): one iceoryx2 node whose resources carry a per-domain prefix;
-//!   [`Domain::open_as`] takes the domain's one [`Role`] (planner, robot side, launcher).
+//!   [`Domain::open_as`] takes the domain's one [`Role`] ([`role`]: planner, robot side,
+//!   launcher).
 //! * [`Outbox`] and [`Inbox`] ([`port`]): the typed ends of one service, whose payload and
 //!   settings come from [`payload`].
 //! * [`SystemClock`] ([`clock`]): `CLOCK_MONOTONIC`, the time base of the headers, and
@@ -16,9 +17,11 @@ pub mod domain;
 pub mod error;
 pub mod payload;
 pub mod port;
+pub mod role;
 
 pub use clock::{monotonic_ns, sleep_until_ns, SystemClock};
-pub use domain::{CleanupReport, Domain, Role};
-pub use error::{LockError, OpenError, PortError, ReceiveError, SendError};
+pub use domain::{CleanupReport, Domain};
+pub use error::{LockError, OpenError, PortOpenError, ReceiveError, SendError};
 pub use payload::{Payload, ServiceQos};
 pub use port::{Inbox, InboxStats, Outbox, OutboxStats, WaitOutcome};
+pub use role::Role;

@@ -12,7 +12,7 @@
 use nalgebra::{Isometry3, SMatrix, Translation3, UnitQuaternion, Vector3};
 use shared_types::{NQ, N_ARM};
 
-use crate::RobotModel;
+use crate::robot::RobotModel;
 
 /// The 3 x 7 EE Jacobian.
 pub type Jacobian = SMatrix<f64, 3, NQ>;

@@ -13,9 +13,10 @@ use nalgebra::{Isometry3, UnitQuaternion, UnitVector3, Vector3};
 use shared_types::joints::LEG_JOINTS;
 use shared_types::N_LEG;
 
+use crate::error::ModelError;
+use crate::links::TORSO_LINK;
 use crate::robot::unit_axis;
-use crate::urdf::{parse, urdf_pose, TORSO_LINK};
-use crate::ModelError;
+use crate::urdf::{parse, urdf_pose};
 
 /// One joint of a leg chain: its fixed origin, then a rotation about `axis` by the angle.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,8 +1,8 @@
 //! The TITA-PiPER robot model, read from its URDF: one source of the robot's geometry for the
 //! planner, the simulator, the bridge, the emulator, the recorder and the tools.
 //!
-//! * [`urdf`]: the built-in description (`models/tita_piper.urdf`) or a configured file, the
-//!   torso and tool link names, URDF origins as rigid transforms.
+//! * [`urdf`]: the built-in description (`models/tita_piper.urdf`) or a configured file, URDF
+//!   origins as rigid transforms; [`links`]: the torso and tool link names.
 //! * [`robot`]: [`RobotModel`], the arm chain from the torso to the tool centre point, the arm's
 //!   joint ranges, the wheel radius; the measured tool point of the message contract.
 //! * [`tree`]: [`JointTree`], every link and joint (frames of a viewer, joint ranges of a
@@ -18,44 +18,20 @@
 
 #![forbid(unsafe_code)]
 
+pub mod error;
 pub mod home;
 pub mod kinematics;
 pub mod legs;
+pub mod links;
 pub mod robot;
 pub mod tree;
 pub mod urdf;
 
+pub use error::ModelError;
 pub use home::home_configuration;
 pub use kinematics::WholeBodyKinematics;
 pub use legs::Legs;
+pub use links::{TCP_LINK, TORSO_LINK};
 pub use robot::{JointRange, RobotModel};
 pub use tree::JointTree;
-pub use urdf::{urdf_text, BUILTIN_URDF, TCP_LINK, TORSO_LINK};
-
-/// What stops a model from being built from URDF text.
-#[derive(Debug, thiserror::Error)]
-pub enum ModelError {
-    #[error("URDF does not parse: {0}")]
-    Parse(String),
-    #[error("URDF has no link named {0:?}")]
-    MissingLink(String),
-    #[error("URDF has no joint {0:?}")]
-    MissingJoint(String),
-    #[error("URDF chain from {TORSO_LINK:?} to {TCP_LINK:?} is broken at link {0:?}")]
-    BrokenChain(String),
-    #[error(
-        "URDF chain from {TORSO_LINK:?} to {TCP_LINK:?} must hold the revolute joints \
-         joint1..joint6 in order, found {0:?}"
-    )]
-    UnexpectedArmJoints(Vec<String>),
-    #[error("URDF leg joint {joint:?} is a child of link {parent:?}, expected {expected:?}")]
-    LegChain {
-        joint: String,
-        parent: String,
-        expected: String,
-    },
-    #[error("URDF joint {joint:?}: {reason}")]
-    BadJoint { joint: String, reason: &'static str },
-    #[error("URDF wheel link {0:?} needs a sphere or cylinder collision shape for its radius")]
-    NoWheelRadius(String),
-}
+pub use urdf::{urdf_text, BUILTIN_URDF};

@@ -8,8 +8,9 @@ use shared_types::contract::ArmJointLimits;
 use shared_types::joints::ARM_JOINTS;
 use shared_types::N_ARM;
 
-use crate::urdf::{parse, urdf_pose, BUILTIN_URDF, TCP_LINK, TORSO_LINK};
-use crate::ModelError;
+use crate::error::ModelError;
+use crate::links::{TCP_LINK, TORSO_LINK};
+use crate::urdf::{parse, urdf_pose, BUILTIN_URDF};
 
 /// The wheel link whose collision shape gives the wheel radius.
 const WHEEL_LINK: &str = "left_wheel";

@@ -3,9 +3,10 @@
 
 use nalgebra::{Isometry3, UnitQuaternion, UnitVector3};
 
+use crate::error::ModelError;
+use crate::links::TORSO_LINK;
 use crate::robot::{unit_axis, JointRange};
-use crate::urdf::{parse, urdf_pose, TORSO_LINK};
-use crate::ModelError;
+use crate::urdf::{parse, urdf_pose};
 
 /// One joint of the whole URDF tree (legs, wheels, arm, fixed mounts).
 #[derive(Debug, Clone, PartialEq)]
@@ -27,7 +28,7 @@ pub struct TreeJoint {
 impl TreeJoint {
     /// Pose of the child link's frame in the parent link's frame at joint angle `q_rad` (ignored
     /// for a fixed joint): the origin, then the rotation about the axis, as in
-    /// [`crate::RobotModel::link_pose_in_torso`].
+    /// [`crate::robot::RobotModel::link_pose_in_torso`].
     pub fn child_pose(&self, q_rad: f64) -> Isometry3<f64> {
         match &self.axis {
             Some(axis) => self.origin * UnitQuaternion::from_axis_angle(axis, q_rad),
@@ -118,7 +119,8 @@ impl JointTree {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::urdf::{BUILTIN_URDF, TCP_LINK};
+    use crate::links::TCP_LINK;
+    use crate::urdf::BUILTIN_URDF;
     use crate::RobotModel;
     use shared_types::joints::{ARM_JOINTS, LEG_JOINTS};
 

@@ -7,15 +7,10 @@ use std::path::Path;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 
-use crate::ModelError;
+use crate::error::ModelError;
 
 /// The repository's URDF, `models/tita_piper.urdf`, as compiled into this build.
 pub const BUILTIN_URDF: &str = include_str!("../../models/tita_piper.urdf");
-
-/// Name of the torso (root) link, whose frame is the torso frame.
-pub const TORSO_LINK: &str = "base_link";
-/// Name of the tool-centre-point link (gripper centre).
-pub const TCP_LINK: &str = "tcp";
 
 /// A URDF file that could not be read.
 #[derive(Debug, thiserror::Error)]
@@ -69,7 +64,10 @@ mod tests {
     #[test]
     fn the_builtin_urdf_parses() {
         let robot = parse(BUILTIN_URDF).expect("built-in URDF");
-        assert!(robot.links.iter().any(|l| l.name == TORSO_LINK));
-        assert!(robot.links.iter().any(|l| l.name == TCP_LINK));
+        assert!(robot
+            .links
+            .iter()
+            .any(|l| l.name == crate::links::TORSO_LINK));
+        assert!(robot.links.iter().any(|l| l.name == crate::links::TCP_LINK));
     }
 }

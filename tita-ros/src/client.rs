@@ -9,7 +9,7 @@
 //!   by the DDS thread at every publish tick.
 //!
 //! Neither side ever waits for the other: a reader always gets the newest complete snapshot, a
-//! writer never blocks. The DDS thread runs the [`Supervisor`] at every tick (start-up wait,
+//! writer never blocks. The DDS thread runs the [`LinkSupervisor`] at every tick (start-up wait,
 //! stale-feedback fault, hold) and publishes its decision.
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -21,6 +21,7 @@ use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
 use ros2_client::{Publisher, Subscription};
 
 use crate::command::locomotion_cmd;
+use crate::error::LinkError;
 use crate::feedback::{
     imu_sample, joint_sample, odometry_sample, ImuSample, JointSample, OdometrySample,
 };
@@ -29,9 +30,8 @@ use crate::msg::{type_names, Imu, JointState, LocomotionCmd, Odometry, StringMsg
 use crate::participant::{next_deadline, publisher_qos, subscription_qos, Participant};
 use crate::settings::{ClientSettings, LinkSettings};
 use crate::supervision::{
-    BaseCommand, BasePhase, CommandError, CommandLimits, Setpoint, Stream, StreamTimes, Supervisor,
+    BaseCommand, BaseLimits, BasePhase, CommandError, LinkSupervisor, Setpoint, Stream, StreamTimes,
 };
-use crate::LinkError;
 
 /// A value with the instant it was received (or published).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -121,7 +121,7 @@ pub struct BaseClient {
     feedback: triple_buffer::Output<BaseFeedback>,
     commands: triple_buffer::Input<CommandSlot>,
     slot: CommandSlot,
-    limits: CommandLimits,
+    limits: BaseLimits,
     rejected_commands: u64,
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
@@ -355,7 +355,7 @@ fn client_thread(
     let _ = ready.send(Ok(()));
     let mut events = Events::with_capacity(16);
     let mut fb = BaseFeedback::default();
-    let mut supervisor = Supervisor::new(plan.supervision, Instant::now());
+    let mut supervisor = LinkSupervisor::new(plan.supervision, Instant::now());
     let mut deadline = Instant::now() + plan.command_period;
     while !stop.load(Ordering::Relaxed) {
         let timeout = deadline.saturating_duration_since(Instant::now());

@@ -17,6 +17,7 @@ use ros2_client::{Publisher, Subscription};
 
 use crate::client::{ros_now, Stamped};
 use crate::command::{received_command, ReceivedCommand};
+use crate::error::LinkError;
 use crate::feedback::{
     imu_msg, joint_state_msg, odometry_msg, ImuSample, JointSample, OdometrySample,
 };
@@ -25,7 +26,6 @@ use crate::msg::{type_names, Imu, JointState, LocomotionCmd, Odometry, StringMsg
 use crate::participant::{next_deadline, publisher_qos, subscription_qos, Participant};
 use crate::settings::{LinkSettings, RobotSettings};
 use crate::supervision::Stream;
-use crate::LinkError;
 
 /// What the emulated robot reports, supplied by its caller.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -23,6 +23,7 @@ pub mod attitude;
 pub mod client;
 pub mod command;
 pub mod emulated;
+pub mod error;
 pub mod feedback;
 pub mod fsm_mode;
 pub mod msg;
@@ -33,21 +34,7 @@ pub mod supervision;
 pub use client::{BaseClient, BaseFeedback, LinkStats, Stamped};
 pub use command::ReceivedCommand;
 pub use emulated::{CommandInbox, EmulatedBase, RobotFeedback};
+pub use error::LinkError;
 pub use fsm_mode::FsmMode;
 pub use settings::{ClientSettings, LinkSettings, RobotSettings, Topics};
 pub use supervision::{BaseCommand, BaseFault, BasePhase, Setpoint, Stream};
-
-/// Errors of the DDS link.
-#[derive(Debug, thiserror::Error)]
-pub enum LinkError {
-    #[error("cannot {what}: {reason}")]
-    Dds { what: &'static str, reason: String },
-    #[error("invalid ROS name {name}: {reason}")]
-    Name { name: String, reason: String },
-    #[error("invalid base link configuration: {0}")]
-    Config(String),
-    #[error("DDS thread: {0}")]
-    Thread(String),
-    #[error("base not ready: {0}")]
-    NotReady(String),
-}

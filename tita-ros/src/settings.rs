@@ -8,7 +8,7 @@
 use std::time::Duration;
 
 use crate::fsm_mode::{FsmMode, FsmModeSet};
-use crate::supervision::{CommandLimits, SupervisorLimits};
+use crate::supervision::{BaseLimits, LinkLimits};
 
 /// Joints of the TITA's `joint_states` the link matches by name: 4 per leg.
 pub const JOINTS: usize = 8;
@@ -52,9 +52,9 @@ pub struct ClientSettings {
     /// `fsm_mode` sent with every command.
     pub command_fsm_mode: FsmMode,
     /// Start-up, staleness and command-timeout rules.
-    pub supervision: SupervisorLimits,
+    pub supervision: LinkLimits,
     /// What the base accepts.
-    pub limits: CommandLimits,
+    pub limits: BaseLimits,
 }
 
 /// The emulated robot's side of the link.
@@ -71,7 +71,7 @@ pub struct RobotSettings {
 #[cfg(feature = "config")]
 mod from_config {
     use super::*;
-    use crate::LinkError;
+    use crate::error::LinkError;
     use shared_types::config::BaseLinkConfig;
 
     // The state's leg arrays and the link's joint arrays are the same 8 joints.
@@ -115,13 +115,13 @@ mod from_config {
                 link: LinkSettings::from_config(b)?,
                 command_period: seconds(1.0 / b.command_rate_hz),
                 command_fsm_mode: FsmMode::new(&b.command_fsm_mode).map_err(config)?,
-                supervision: SupervisorLimits {
+                supervision: LinkLimits {
                     feedback_stale: seconds(b.feedback_stale_s),
                     command_timeout: seconds(b.command_timeout_s),
                     startup_timeout: seconds(b.startup_timeout_s),
                     ready_modes: FsmModeSet::new(&b.ready_fsm_modes).map_err(config)?,
                 },
-                limits: CommandLimits {
+                limits: BaseLimits {
                     max_forward_speed_mps: b.max_forward_speed_mps,
                     max_yaw_rate_radps: b.max_yaw_rate_radps,
                     body_height_range_m: b.body_height_range_m,

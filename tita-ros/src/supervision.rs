@@ -69,7 +69,7 @@ pub struct BaseCommand {
 
 /// The ranges the robot accepts (`[bridge.base]`).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CommandLimits {
+pub struct BaseLimits {
     pub max_forward_speed_mps: f64,
     pub max_yaw_rate_radps: f64,
     pub body_height_range_m: [f64; 2],
@@ -89,7 +89,7 @@ pub enum CommandError {
     },
 }
 
-impl CommandLimits {
+impl BaseLimits {
     /// `Ok` if the robot accepts `cmd`, else the first offending field.
     pub fn check(&self, cmd: &BaseCommand) -> Result<(), CommandError> {
         let v = self.max_forward_speed_mps;
@@ -162,7 +162,7 @@ pub struct Setpoint {
 
 /// Time limits and ready modes of the supervision.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SupervisorLimits {
+pub struct LinkLimits {
     pub feedback_stale: Duration,
     pub command_timeout: Duration,
     pub startup_timeout: Duration,
@@ -189,16 +189,16 @@ impl StreamTimes {
 
 /// The supervision's state.
 #[derive(Debug, Clone)]
-pub struct Supervisor {
-    limits: SupervisorLimits,
+pub struct LinkSupervisor {
+    limits: LinkLimits,
     phase: BasePhase,
     waiting_since: Instant,
     held_height_m: Option<f64>,
     resets_seen: u32,
 }
 
-impl Supervisor {
-    pub fn new(limits: SupervisorLimits, now: Instant) -> Self {
+impl LinkSupervisor {
+    pub fn new(limits: LinkLimits, now: Instant) -> Self {
         Self {
             limits,
             phase: BasePhase::WaitingForRobot,
@@ -288,8 +288,8 @@ mod tests {
         Duration::from_millis(v)
     }
 
-    fn limits() -> SupervisorLimits {
-        SupervisorLimits {
+    fn limits() -> LinkLimits {
+        LinkLimits {
             feedback_stale: ms(100),
             command_timeout: ms(50),
             startup_timeout: ms(10_000),
@@ -317,7 +317,7 @@ mod tests {
     #[test]
     fn no_motion_before_feedback_and_ready_mode() {
         let t0 = Instant::now();
-        let mut s = Supervisor::new(limits(), t0);
+        let mut s = LinkSupervisor::new(limits(), t0);
         // Nothing received: nothing published, even with a command.
         assert_eq!(
             s.tick(t0, &StreamTimes::default(), Some((t0, CMD)), 0),
@@ -351,7 +351,7 @@ mod tests {
     #[test]
     fn stale_feedback_faults_and_holds_until_reset() {
         let t0 = Instant::now();
-        let mut s = Supervisor::new(limits(), t0);
+        let mut s = LinkSupervisor::new(limits(), t0);
         let st = all_fresh(t0, "transform_up");
         assert!(s
             .tick(t0, &st, Some((t0, CMD)), 0)
@@ -384,7 +384,7 @@ mod tests {
     #[test]
     fn leaving_the_ready_mode_is_a_fault() {
         let t0 = Instant::now();
-        let mut s = Supervisor::new(limits(), t0);
+        let mut s = LinkSupervisor::new(limits(), t0);
         s.tick(t0, &all_fresh(t0, "transform_up"), Some((t0, CMD)), 0);
         let sp = s.tick(t0, &all_fresh(t0, "passive"), Some((t0, CMD)), 0);
         assert_eq!(
@@ -397,7 +397,7 @@ mod tests {
     #[test]
     fn an_old_command_becomes_a_hold_and_a_new_one_resumes() {
         let t0 = Instant::now();
-        let mut s = Supervisor::new(limits(), t0);
+        let mut s = LinkSupervisor::new(limits(), t0);
         s.tick(t0, &all_fresh(t0, "transform_up"), Some((t0, CMD)), 0);
         let t1 = t0 + ms(51);
         let hold = s
@@ -415,7 +415,7 @@ mod tests {
     #[test]
     fn start_up_timeout_names_what_is_missing() {
         let t0 = Instant::now();
-        let mut s = Supervisor::new(limits(), t0);
+        let mut s = LinkSupervisor::new(limits(), t0);
         let t1 = t0 + ms(10_001);
         let mut st = all_fresh(t1, "passive");
         st.received_at[Stream::Imu.index()] = None;
@@ -424,7 +424,7 @@ mod tests {
             s.phase(),
             BasePhase::Fault(BaseFault::StartupTimeout(Stream::Imu))
         );
-        let mut s = Supervisor::new(limits(), t0);
+        let mut s = LinkSupervisor::new(limits(), t0);
         s.tick(t1, &all_fresh(t1, "passive"), None, 0);
         assert_eq!(
             s.phase(),
@@ -437,7 +437,7 @@ mod tests {
 
     #[test]
     fn limits_reject_bad_commands() {
-        let l = CommandLimits {
+        let l = BaseLimits {
             max_forward_speed_mps: 3.0,
             max_yaw_rate_radps: 6.0,
             body_height_range_m: [0.1, 0.3],

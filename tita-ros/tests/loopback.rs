@@ -32,6 +32,19 @@ fn private_config(tag: &str) -> BaseLinkConfig {
     cfg
 }
 
+/// The emulated robot and the bridge's client on `cfg`, the robot publishing `state`.
+fn start_pair(cfg: &BaseLinkConfig, state: RobotFeedback) -> (EmulatedBase, BaseClient) {
+    let robot = EmulatedBase::start(
+        &tita_ros::RobotSettings::from_config(cfg).expect("robot settings"),
+        state,
+    )
+    .expect("emulated base starts");
+    let client =
+        BaseClient::start(&tita_ros::ClientSettings::from_config(cfg).expect("client settings"))
+            .expect("client starts");
+    (robot, client)
+}
+
 fn mode(name: &str) -> FsmMode {
     FsmMode::new(name).expect("valid fsm mode")
 }
@@ -96,14 +109,7 @@ const CMD: BaseCommand = BaseCommand {
 fn client_and_emulated_base_exchange_commands_and_feedback() {
     let cfg = private_config("exchange");
     let state = robot_state();
-    let mut robot = EmulatedBase::start(
-        &tita_ros::RobotSettings::from_config(&cfg).expect("robot settings"),
-        state,
-    )
-    .expect("emulated base starts");
-    let mut client =
-        BaseClient::start(&tita_ros::ClientSettings::from_config(&cfg).expect("client settings"))
-            .expect("client starts");
+    let (mut robot, mut client) = start_pair(&cfg, state);
 
     // Start-up: every stream arrives with the robot's values, then the phase is Ready.
     client
@@ -203,14 +209,7 @@ fn no_motion_before_a_ready_fsm_mode() {
 fn stale_odometry_faults_zeroes_the_twist_and_holds_until_reset() {
     let cfg = private_config("stale");
     let state = robot_state();
-    let mut robot = EmulatedBase::start(
-        &tita_ros::RobotSettings::from_config(&cfg).expect("robot settings"),
-        state,
-    )
-    .expect("emulated base starts");
-    let mut client =
-        BaseClient::start(&tita_ros::ClientSettings::from_config(&cfg).expect("client settings"))
-            .expect("client starts");
+    let (mut robot, mut client) = start_pair(&cfg, state);
     client
         .wait_until_ready(DISCOVERY_LIMIT)
         .expect("robot seen with a ready fsm mode");

@@ -136,7 +136,7 @@ struct FrameOut<'a> {
 }
 
 #[derive(Debug, Serialize)]
-struct Summary {
+struct DecodeSummary {
     frames: u64,
     decoded: u64,
     /// Frames with identifiers the codec does not know.
@@ -200,7 +200,7 @@ fn decode(path: &PathBuf, json: bool) -> Result<()> {
     let reader = std::io::BufReader::new(file);
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
-    let mut s = Summary {
+    let mut s = DecodeSummary {
         frames: 0,
         decoded: 0,
         unknown: 0,

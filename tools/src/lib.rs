@@ -3,6 +3,8 @@
 //!
 //! * [`run`]: launch the services, run a scenario, judge and report it ([`run::launch`] is the
 //!   one launch session: children, their pids, the start-up handshake).
+//! * [`cycles`]: one control cycle seen from outside the services, and a bounded subset of
+//!   them for a figure; [`figure`]: the run figure and other plots.
 //! * [`kin`]: query the planner's kinematics.
 //! * [`jitter`]: timing of the planner cycle against its deadline.
 //! * [`can`]: encode and decode the PiPER arm's CAN frames.
@@ -13,6 +15,8 @@
 //!   recorded command.
 
 pub mod can;
+pub mod cycles;
+pub mod figure;
 pub mod jitter;
 pub mod kin;
 pub mod record;

@@ -22,7 +22,7 @@ use sim_svc::Simulator;
 
 /// One cycle as the planner saw it: the state it answered, its status and its command.
 #[derive(Debug, Clone, Copy)]
-pub struct Sample {
+pub struct Step {
     pub state: RobotState,
     pub status: PlannerStatus,
     pub command: WholeBodyCommand,
@@ -35,7 +35,7 @@ struct PlannerPort {
     seq: u64,
     answer: Rc<Cell<Option<WholeBodyCommand>>>,
     status: PlannerStatus,
-    samples: Vec<Sample>,
+    samples: Vec<Step>,
 }
 
 impl StatePort for PlannerPort {
@@ -51,7 +51,7 @@ impl StatePort for PlannerPort {
             Answer::Answered => {
                 command.header.seq = self.seq;
                 self.answer.set(Some(command));
-                self.samples.push(Sample {
+                self.samples.push(Step {
                     state,
                     status: self.status,
                     command,
@@ -131,7 +131,7 @@ impl OneProcess {
     }
 
     /// Every cycle so far.
-    pub fn samples(&self) -> &[Sample] {
+    pub fn samples(&self) -> &[Step] {
         &self.planner.samples
     }
 

@@ -17,7 +17,6 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
@@ -25,15 +24,14 @@ use clap::{Args, ValueEnum};
 use hdrhistogram::Histogram;
 use serde::Serialize;
 use shared_types::config::Config;
-use shared_types::msg::{PlannerStatus, RobotState, Task, TaskKind, TaskMode, WholeBodyCommand};
-use tita_ipc::{Domain, Role};
+use shared_types::msg::{Task, TaskKind, TaskMode};
 
 use super::report::{finish, Summary};
 use super::rt::{self, ProcessRt, RtFlags};
 use super::stats::{histogram, record, Attribution, MissCause, Misses, Stats};
 use super::{Length, MeasureArgs, DEFAULT_FIFO_PRIORITY};
-use crate::run::launch::{service_args, sibling_binary, wait_until_up, Service};
-use crate::run::robot::{RobotKind, RobotSide};
+use crate::run::launch::{wait_until_up, Ports, ServiceProcess, Session};
+use crate::run::robot::RobotKind;
 use shared_types::msg::feedback_stream;
 
 /// planner-svc's wake-up modes.
@@ -93,7 +91,7 @@ const TAIL: Duration = Duration::from_millis(20);
 
 /// A state as recorded: its sequence number and stamp.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct Stamped {
+struct SeqStamp {
     seq: u64,
     stamp_ns: u64,
 }
@@ -101,9 +99,9 @@ struct Stamped {
 /// Everything recorded, in arrival order.
 #[derive(Debug, Default)]
 struct Trace {
-    states: Vec<Stamped>,
+    states: Vec<SeqStamp>,
     /// Commands: the state sequence number they answer, and their own stamp.
-    commands: Vec<Stamped>,
+    commands: Vec<SeqStamp>,
     /// Statuses: the state sequence number they answer, and the planner's compute time, ns.
     computes: Vec<(u64, u64)>,
 }
@@ -281,28 +279,27 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
         None => Attribution::half_of(period_ns),
     };
     let planner_cpu = args.planner_cpu.unwrap_or(rt::online_cpus() - 1);
-    let planner_bin = sibling_binary("planner-svc")?;
-    RobotSide::check(args.robot, &cfg)?;
     let pid = std::process::id();
+    let domain_name = format!("tita-jitter-{pid}");
+    let Session {
+        domain: _domain,
+        stop,
+        ports,
+        launcher,
+    } = Session::open(&domain_name, config, &cfg, args.robot)?;
+    let Ports {
+        mut tasks,
+        mut states,
+        mut commands,
+        mut statuses,
+    } = ports;
     let log_dir = args
         .log_dir
         .clone()
         .unwrap_or_else(|| std::env::temp_dir().join(format!("tita-jitter-e2e-{pid}")));
     std::fs::create_dir_all(&log_dir).with_context(|| format!("creating {}", log_dir.display()))?;
-    let domain_name = format!("tita-jitter-{pid}");
 
-    let domain = Domain::open_as(&domain_name, Role::Launcher)?;
-    // After the domain is open, so that these handlers replace iceoryx2's (see `tita_ipc::domain`).
-    let stop = Arc::new(AtomicBool::new(false));
-    signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&stop))?;
-    signal_hook::flag::register(signal_hook::consts::SIGTERM, Arc::clone(&stop))?;
-    let mut tasks = domain.outbox::<Task>()?;
-    let mut states = domain.recorder::<RobotState>()?;
-    let mut commands = domain.recorder::<WholeBodyCommand>()?;
-    let mut statuses = domain.recorder::<PlannerStatus>()?;
-
-    let common = service_args(&domain_name, config);
-    let mut planner_args = common.clone();
+    let mut planner_args: Vec<String> = Vec::new();
     planner_args.push("--wake".into());
     planner_args.push(format!("{:?}", args.wake).to_lowercase());
     for (flag, value) in [
@@ -314,7 +311,7 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
             planner_args.push(us.to_string());
         }
     }
-    let mut robot = RobotSide::start(args.robot, false, &common, &[], &log_dir)?;
+    let mut robot = launcher.start_robot(false, &[], &log_dir)?;
     let robot_pids: Vec<Option<i32>> = robot
         .pids()
         .into_iter()
@@ -323,12 +320,7 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
     // The state source (sim-svc, robot-bridge); the emulated robot shares its CPU one priority
     // below it.
     let sim_pid = robot_pids[0];
-    let mut planner = Service::start(
-        "planner-svc",
-        &planner_bin,
-        &planner_args,
-        &log_dir.join("planner-svc.log"),
-    )?;
+    let mut planner = launcher.start_planner(&planner_args, &log_dir)?;
     let planner_pid = planner.pid().and_then(|p| i32::try_from(p).ok());
     let fifo_priority = (args.fifo_priority > 0).then_some(args.fifo_priority);
     // A busy-polling planner never sleeps: under SCHED_FIFO the kernel's real-time bandwidth
@@ -406,7 +398,7 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
     let mut tail_from: Option<Instant> = None;
     loop {
         {
-            let mut all: Vec<&mut Service> = std::iter::once(&mut planner)
+            let mut all: Vec<&mut ServiceProcess> = std::iter::once(&mut planner)
                 .chain(robot.services_mut())
                 .collect();
             check_running(&mut all, &stop)?;
@@ -414,7 +406,7 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
         // Once the measured part is over, only answers are still taken.
         if tail_from.is_none() {
             states.drain(|s| {
-                trace.states.push(Stamped {
+                trace.states.push(SeqStamp {
                     seq: s.header.seq,
                     stamp_ns: s.header.stamp_ns,
                 });
@@ -424,7 +416,7 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
             })?;
         }
         commands.drain(|c| {
-            trace.commands.push(Stamped {
+            trace.commands.push(SeqStamp {
                 seq: c.answers_state_seq,
                 stamp_ns: c.header.stamp_ns,
             })
@@ -554,7 +546,7 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
 
 /// Fails when a service exited or the user interrupted (the services are then stopped and
 /// reaped by their guards).
-fn check_running(services: &mut [&mut Service], stop: &AtomicBool) -> Result<()> {
+fn check_running(services: &mut [&mut ServiceProcess], stop: &AtomicBool) -> Result<()> {
     for svc in services.iter_mut() {
         if let Some(status) = svc.exited()? {
             bail!("{} exited ({status}):\n{}", svc.name(), svc.log_tail(20));
@@ -572,8 +564,8 @@ mod tests {
 
     const P: u64 = 1_000_000;
 
-    fn st(seq: u64, stamp_ns: u64) -> Stamped {
-        Stamped { seq, stamp_ns }
+    fn st(seq: u64, stamp_ns: u64) -> SeqStamp {
+        SeqStamp { seq, stamp_ns }
     }
 
     /// States every 1 ms from seq 1; `answers`: (state seq, command stamp, compute).

@@ -7,21 +7,11 @@ use std::path::Path;
 use anyhow::Result;
 use planner_svc::plant::RepeatedReach;
 use planner_svc::{CycleOutput, Planner};
-use shared_types::clock::MonotonicClock;
 use shared_types::config::Config;
-use tita_ipc::monotonic_ns;
+use tita_ipc::{monotonic_ns, SystemClock};
 
 /// Plant time of one reach before the plant and the task restart, s.
 const REACH_S: f64 = 10.0;
-
-/// `CLOCK_MONOTONIC` as the planner's clock: the clock of the deadlines and the IPC stamps.
-pub struct Monotonic;
-
-impl MonotonicClock for Monotonic {
-    fn now_ns(&self) -> u64 {
-        monotonic_ns()
-    }
-}
 
 /// A planner and the kinematic plant it drives through repeated paper reaches.
 pub struct ReachWorkload {
@@ -49,7 +39,7 @@ impl ReachWorkload {
     /// Returns the output and the time of the cycle, ns.
     pub fn cycle(&mut self) -> Result<(CycleOutput, u64)> {
         let t0 = monotonic_ns();
-        let out = self.reach.step(&Monotonic)?;
+        let out = self.reach.step(&SystemClock)?;
         let step_ns = monotonic_ns().saturating_sub(t0);
         Ok((out, step_ns))
     }

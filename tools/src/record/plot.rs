@@ -11,9 +11,8 @@ use recorder::{Entry, RecordingReader, Sample};
 use shared_types::joints::{ARM_JOINTS, LEG_JOINTS};
 use shared_types::msg::{TaskKind, WholeBodyCommand};
 
-use crate::run::plot::{write_plot, write_series_plot, Series, SeriesPanel};
-use crate::run::scenario::{record, PLOT_POINTS};
-use crate::run::trace::Decimated;
+use crate::cycles::{record, Decimated, PLOT_POINTS};
+use crate::figure::{write_plot, write_series_plot, Series, SeriesPanel};
 
 #[derive(Debug, Args)]
 pub struct PlotArgs {

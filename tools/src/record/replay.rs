@@ -20,8 +20,8 @@ use shared_types::config::Config;
 use tita_ipc::SystemClock;
 
 use super::plot::{write_command_plot, CommandPoint};
+use crate::cycles::Decimated;
 use crate::replay::{Replay, ReplayOptions, ReplayReport, ReplayedCycle};
-use crate::run::trace::Decimated;
 
 #[derive(Debug, Args)]
 pub struct ReplayArgs {

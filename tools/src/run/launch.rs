@@ -1,4 +1,7 @@
-//! Child processes: find the sibling binaries, start them, stop and reap them on every path.
+//! The launch of a run: the launcher's end of the domain ([`Session`]: the domain, the stop
+//! flag, the task outbox and the recorder inboxes, the services' arguments) and the child
+//! processes (find the sibling binaries, start them, stop and reap them on every path). `tita
+//! run` and `tita jitter e2e` launch through it.
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -7,10 +10,108 @@ use std::time::{Duration, Instant};
 
 use std::os::unix::process::CommandExt;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
-use shared_types::msg::{PlannerStatus, RobotState, Task};
-use tita_ipc::{Inbox, Outbox};
+use robot_emulator::Injection;
+use shared_types::config::Config;
+use shared_types::msg::{PlannerStatus, RobotState, Task, WholeBodyCommand};
+use tita_ipc::{Domain, Inbox, Outbox, Role};
+
+use super::robot::{RobotKind, RobotProcesses};
+
+/// The launcher's end of a run's domain.
+pub struct Session {
+    /// The domain, held as its launcher (keep it alive for the run).
+    pub domain: Domain,
+    /// Raised by SIGINT and SIGTERM (installed after the domain opened: iceoryx2 installs its
+    /// own handlers on first use, these replace them; see `tita_ipc::domain`).
+    pub stop: Arc<AtomicBool>,
+    pub ports: Ports,
+    pub launcher: Launcher,
+}
+
+/// The launcher's ports: the task outbox and recorder inboxes of the other services (the
+/// services' largest buffers; the publishers never wait for them).
+pub struct Ports {
+    pub tasks: Outbox<Task>,
+    pub states: Inbox<RobotState>,
+    pub commands: Inbox<WholeBodyCommand>,
+    pub statuses: Inbox<PlannerStatus>,
+}
+
+/// What starts the run's services.
+pub struct Launcher {
+    service_args: Vec<String>,
+    planner_bin: PathBuf,
+    robot: RobotKind,
+}
+
+impl Session {
+    /// Checks what the run needs before anything starts (the planner's and the robot side's
+    /// binaries next to `tita`, what the robot side would refuse of `cfg`), then opens
+    /// `domain` as its launcher. `config` is the file the services are given.
+    pub fn open(
+        domain: &str,
+        config: Option<&Path>,
+        cfg: &Config,
+        robot: RobotKind,
+    ) -> Result<Self> {
+        shared_types::service::validate_domain(domain)
+            .with_context(|| format!("--domain {domain:?}"))?;
+        let planner_bin = sibling_binary("planner-svc")?;
+        RobotProcesses::check(robot, cfg)?;
+        let d = Domain::open_as(domain, Role::Launcher)?;
+        let stop = Arc::new(AtomicBool::new(false));
+        signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&stop))?;
+        signal_hook::flag::register(signal_hook::consts::SIGTERM, Arc::clone(&stop))?;
+        Ok(Self {
+            ports: Ports {
+                tasks: d.outbox()?,
+                states: d.recorder()?,
+                commands: d.recorder()?,
+                statuses: d.recorder()?,
+            },
+            domain: d,
+            stop,
+            launcher: Launcher {
+                service_args: service_args(domain, config),
+                planner_bin,
+                robot,
+            },
+        })
+    }
+}
+
+impl Launcher {
+    /// The arguments every service of the run takes (the domain, the configuration file).
+    pub fn service_args(&self) -> &[String] {
+        &self.service_args
+    }
+
+    /// Starts `planner-svc` with the run's arguments and `extra`, logging to
+    /// `log_dir/planner-svc.log`.
+    pub fn start_planner(&self, extra: &[String], log_dir: &Path) -> Result<ServiceProcess> {
+        let mut args = self.service_args.clone();
+        args.extend_from_slice(extra);
+        ServiceProcess::start(
+            "planner-svc",
+            &self.planner_bin,
+            &args,
+            &log_dir.join("planner-svc.log"),
+        )
+    }
+
+    /// Starts the robot side the session was opened for, logging into `log_dir`.
+    pub fn start_robot(
+        &self,
+        lockstep: bool,
+        inject: &[Injection],
+        log_dir: &Path,
+    ) -> Result<RobotProcesses> {
+        RobotProcesses::start(self.robot, lockstep, &self.service_args, inject, log_dir)
+    }
+}
 
 /// The binary `name` next to the running `tita`.
 pub fn sibling_binary(name: &str) -> Result<PathBuf> {
@@ -46,7 +147,7 @@ pub fn service_args(domain: &str, config: Option<&Path>) -> Vec<String> {
 pub fn deliver_task(
     tasks: &mut Outbox<Task>,
     task: &Task,
-    planner: &mut Service,
+    planner: &mut ServiceProcess,
     stop: &AtomicBool,
     timeout: Duration,
     mut sent: impl FnMut(Task),
@@ -82,8 +183,8 @@ pub fn deliver_task(
 /// planner, and returns the newest state. Fails when a service exits, `stop` is raised or
 /// `timeout` passes.
 pub fn wait_until_up(
-    sim: &mut Service,
-    planner: &mut Service,
+    sim: &mut ServiceProcess,
+    planner: &mut ServiceProcess,
     states: &mut Inbox<RobotState>,
     statuses: &mut Inbox<PlannerStatus>,
     stop: &AtomicBool,
@@ -125,13 +226,13 @@ pub fn wait_until_up(
 /// A running child whose output goes to a log file; stopped (SIGTERM, then SIGKILL) and reaped
 /// when dropped, so no path leaves a zombie or an orphan holding shared memory.
 #[derive(Debug)]
-pub struct Service {
+pub struct ServiceProcess {
     name: String,
     child: Option<Child>,
     log: PathBuf,
 }
 
-impl Service {
+impl ServiceProcess {
     /// Starts `binary args…` with stdout and stderr appended to `log`.
     pub fn start(name: &str, binary: &Path, args: &[String], log: &Path) -> Result<Self> {
         let out = File::create(log).with_context(|| format!("creating {}", log.display()))?;
@@ -224,7 +325,7 @@ impl Service {
     }
 }
 
-impl Drop for Service {
+impl Drop for ServiceProcess {
     fn drop(&mut self) {
         let _ = self.stop(Duration::from_secs(2));
     }

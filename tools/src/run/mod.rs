@@ -10,7 +10,6 @@
 //! `robot-bridge` driving `robot-emulator` through the robot's own interfaces.
 
 pub mod launch;
-pub mod plot;
 pub mod report;
 pub mod robot;
 pub mod scenario;

@@ -11,7 +11,7 @@ use serde::Serialize;
 use shared_types::config::VerdictConfig;
 use shared_types::msg::{robot_flags, CycleMode};
 
-use super::trace::CycleRecord;
+use crate::cycles::CycleRecord;
 
 /// Percentiles of the planner's compute time, µs.
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -559,7 +559,7 @@ impl RunStats {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::run::trace::tests::record;
+    use crate::cycles::tests::record;
     use shared_types::config::Config;
 
     /// A run's context at 1 kHz; what the tests vary is given.

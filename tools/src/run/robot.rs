@@ -11,7 +11,7 @@ use clap::ValueEnum;
 use robot_emulator::Injection;
 use shared_types::config::Config;
 
-use super::launch::{sibling_binary, Service};
+use super::launch::{sibling_binary, ServiceProcess};
 use super::report::RobotSideSummary;
 
 /// The robot side of a run.
@@ -25,9 +25,9 @@ pub enum RobotKind {
 }
 
 /// The running robot side.
-pub struct RobotSide {
+pub struct RobotProcesses {
     kind: RobotKind,
-    services: Vec<Service>,
+    services: Vec<ServiceProcess>,
     emulator_report: Option<PathBuf>,
     bridge_stats: Option<PathBuf>,
 }
@@ -39,7 +39,7 @@ fn free_udp_ports() -> Result<(u16, u16)> {
     Ok((a.local_addr()?.port(), b.local_addr()?.port()))
 }
 
-impl RobotSide {
+impl RobotProcesses {
     /// Checks the binaries, and what the robot side would refuse of `cfg`, before anything
     /// starts.
     pub fn check(kind: RobotKind, cfg: &Config) -> Result<()> {
@@ -69,7 +69,7 @@ impl RobotSide {
                 let mut args = common.to_vec();
                 args.push("--pace".into());
                 args.push(if lockstep { "lockstep" } else { "realtime" }.into());
-                let sim = Service::start(
+                let sim = ServiceProcess::start(
                     "sim-svc",
                     &sibling_binary("sim-svc")?,
                     &args,
@@ -113,7 +113,7 @@ impl RobotSide {
                     emulator_args.push("--inject".into());
                     emulator_args.push(format!("{}@{}", i.kind, i.at_s));
                 }
-                let emulator = Service::start(
+                let emulator = ServiceProcess::start(
                     "robot-emulator",
                     &sibling_binary("robot-emulator")?,
                     &emulator_args,
@@ -131,7 +131,7 @@ impl RobotSide {
                     "--loopback-only".into(),
                     "--stats".into(),
                 ]);
-                let bridge = Service::start(
+                let bridge = ServiceProcess::start(
                     "robot-bridge",
                     &sibling_binary("robot-bridge")?,
                     &bridge_args,
@@ -150,11 +150,11 @@ impl RobotSide {
     }
 
     /// The service that publishes the robot's states.
-    pub fn state_source(&mut self) -> &mut Service {
+    pub fn state_source(&mut self) -> &mut ServiceProcess {
         &mut self.services[0]
     }
 
-    pub fn services_mut(&mut self) -> impl Iterator<Item = &mut Service> {
+    pub fn services_mut(&mut self) -> impl Iterator<Item = &mut ServiceProcess> {
         self.services.iter_mut()
     }
 

@@ -3,8 +3,7 @@
 use std::fs::File;
 use std::io::{BufRead, BufReader, IsTerminal};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
@@ -13,21 +12,18 @@ use planner_svc::qp::record::QpRecord;
 use planner_svc::reach::paper_reach_target;
 use shared_types::config::Config;
 use shared_types::joints::{ARM_JOINTS, LEG_JOINTS};
-use shared_types::msg::{
-    robot_flags, task_flags, CycleMode, PlannerStatus, RobotState, Task, TaskKind, TaskMode,
-    WholeBodyCommand,
-};
-use tita_ipc::{Domain, Role};
+use shared_types::msg::{task_flags, PlannerStatus, RobotState, Task, TaskKind, TaskMode};
 use tita_model::JointRange;
 
-use super::launch::{deliver_task, service_args, sibling_binary, Service};
-use super::plot::write_plot;
+use super::launch::{deliver_task, Ports, Session};
 use super::report::{
     PlannerCounters, QpDumpSummary, RecordingArtifact, RobotSummary, RunContext, RunEnd, RunStats,
     RunSummary,
 };
-use super::robot::{RobotKind, RobotSide};
-use super::trace::{CycleRecord, Decimated, TraceWriter};
+use super::robot::RobotKind;
+use super::trace::TraceWriter;
+use crate::cycles::{record, CycleRecord, Decimated, PLOT_POINTS};
+use crate::figure::write_plot;
 use crate::record::{view_options, ViewThread, WriterThread};
 use recorder::join::{Cycle, CycleJoin};
 use recorder::{RecordOptions, Sample};
@@ -43,7 +39,7 @@ pub enum Scenario {
 
 /// Pacing of the robot side.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Pace {
+pub enum PaceArg {
     /// State k, then wait for the command answering k, then step: deterministic, fast.
     Lockstep,
     /// Steps on absolute 1 ms deadlines, holds the last command.
@@ -72,7 +68,7 @@ pub struct RunArgs {
     /// Pacing of the robot side (default: lockstep with `--robot sim`, real time with
     /// `--robot bridge`, which has no lockstep).
     #[arg(long, value_enum)]
-    pace: Option<Pace>,
+    pace: Option<PaceArg>,
     /// What stands in for the robot: the simulator on the stack's services, or the bridge to
     /// the real robot driving the emulated robot through the robot's own interfaces (ROS 2 on
     /// 127.0.0.1, CAN frames over UDP).
@@ -147,12 +143,6 @@ const MAX_DURATION_S: f64 = 86_400.0;
 /// States waiting for their answer, and recent commands and statuses (4 s at 1 kHz). A state
 /// left unanswered this long is recorded as unanswered.
 const PENDING_STATES: usize = 4096;
-/// Points kept for the plot (between half and all of them whatever the duration).
-pub(crate) const PLOT_POINTS: usize = 16_384;
-
-/// How far past a joint range the simulated joint may go before it counts as a violation, rad
-/// (joint-limit contacts in the simulator are stiff but not rigid).
-const JOINT_RANGE_TOL_RAD: f64 = 0.01;
 
 fn out_dir(args: &RunArgs) -> Result<PathBuf> {
     let dir = match &args.out {
@@ -202,10 +192,10 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         None => None,
     };
     let pace = args.pace.unwrap_or(match args.robot {
-        RobotKind::Sim => Pace::Lockstep,
-        RobotKind::Bridge => Pace::Realtime,
+        RobotKind::Sim => PaceArg::Lockstep,
+        RobotKind::Bridge => PaceArg::Realtime,
     });
-    if args.robot == RobotKind::Bridge && pace == Pace::Lockstep {
+    if args.robot == RobotKind::Bridge && pace == PaceArg::Lockstep {
         bail!(
             "--pace lockstep is not possible with --robot bridge: the robot's interfaces do not \
              wait for the planner (use --pace realtime, the default there)"
@@ -228,22 +218,19 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         .domain
         .clone()
         .unwrap_or_else(|| format!("tita-run-{}", std::process::id()));
-    shared_types::service::validate_domain(&domain_name)
-        .with_context(|| format!("--domain {domain_name:?}"))?;
-    let planner_bin = sibling_binary("planner-svc")?;
-    RobotSide::check(args.robot, &cfg)?;
+    let Session {
+        domain: _domain,
+        stop,
+        ports,
+        launcher,
+    } = Session::open(&domain_name, config, &cfg, args.robot)?;
+    let Ports {
+        mut tasks,
+        mut states,
+        mut commands,
+        mut statuses,
+    } = ports;
     let dir = out_dir(args)?;
-
-    let domain = Domain::open_as(&domain_name, Role::Launcher)?;
-    // After the domain is open: iceoryx2 installs its own handlers on first use, ours replace
-    // them (see `tita_ipc::domain`).
-    let stop = Arc::new(AtomicBool::new(false));
-    signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&stop))?;
-    signal_hook::flag::register(signal_hook::consts::SIGTERM, Arc::clone(&stop))?;
-    let mut tasks = domain.outbox::<Task>()?;
-    let mut states = domain.recorder::<RobotState>()?;
-    let mut commands = domain.recorder::<WholeBodyCommand>()?;
-    let mut statuses = domain.recorder::<PlannerStatus>()?;
 
     let home_tcp = home_tcp_m(&cfg, &urdf)?;
     let target_m = match args.scenario {
@@ -307,20 +294,14 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     };
 
     // The planner first, the task handed over, then the robot side.
-    let common = service_args(&domain_name, config);
-    let mut planner_args = common.clone();
+    let mut planner_args = Vec::new();
     if let Some(p) = &dump_path {
         planner_args.push("--dump-qp".into());
         planner_args.push(p.display().to_string());
         planner_args.push("--dump-qp-every".into());
         planner_args.push(args.dump_qp_every.to_string());
     }
-    let mut planner = Service::start(
-        "planner-svc",
-        &planner_bin,
-        &planner_args,
-        &dir.join("planner-svc.log"),
-    )?;
+    let mut planner = launcher.start_planner(&planner_args, &dir)?;
     // Every copy sent (until the planner took one) is recorded, as sent.
     deliver_task(
         &mut tasks,
@@ -330,13 +311,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         STARTUP_TIMEOUT,
         |t| forward(Sample::Task(t)),
     )?;
-    let mut robot_side = RobotSide::start(
-        args.robot,
-        pace == Pace::Lockstep,
-        &common,
-        &args.inject,
-        &dir,
-    )?;
+    let mut robot_side = launcher.start_robot(pace == PaceArg::Lockstep, &args.inject, &dir)?;
     println!(
         "tita run: domain {domain_name}: planner-svc (pid {}), {}",
         planner.pid().unwrap_or(0),
@@ -618,47 +593,6 @@ impl Sink {
         if let Err(e) = self.add(&r) {
             error.get_or_insert(e);
         }
-    }
-}
-
-/// The record of one state and, when the planner answered it, of that answer.
-pub(crate) fn record(
-    state: &RobotState,
-    status: Option<&PlannerStatus>,
-    forward_speed_planned_mps: f64,
-    leg_ranges: &[(usize, JointRange)],
-    arm_ranges: &[(usize, JointRange)],
-) -> CycleRecord {
-    let yaw = state.torso_rpy_rad[2];
-    let (s, c) = yaw.sin_cos();
-    let [vx, vy, _] = state.torso_velocity_mps;
-    let outside = |q: f64, r: &JointRange| {
-        q < r.lower_rad - JOINT_RANGE_TOL_RAD || q > r.upper_rad + JOINT_RANGE_TOL_RAD
-    };
-    let violation = leg_ranges
-        .iter()
-        .any(|(i, r)| outside(state.leg_q_rad[*i], r))
-        || arm_ranges
-            .iter()
-            .any(|(i, r)| outside(state.arm_q_rad[*i], r));
-    CycleRecord {
-        time_s: state.time_s,
-        answered: status.is_some(),
-        ee_desired_m: status.map_or([f64::NAN; 3], |s| s.ee_desired_m),
-        ee_actual_m: state.tcp_position_m,
-        torso_position_m: state.torso_position_m,
-        forward_speed_planned_mps,
-        forward_speed_measured_mps: c * vx + s * vy,
-        lateral_speed_mps: -s * vx + c * vy,
-        pitch_rad: state.torso_rpy_rad[1],
-        roll_rad: state.torso_rpy_rad[0],
-        compute_us: status.map_or(f64::NAN, |s| s.compute_ns as f64 / 1000.0),
-        mode: status
-            .and_then(|s| CycleMode::from_u32(s.mode_used))
-            .unwrap_or(CycleMode::Idle),
-        joint_limit_violation: violation,
-        fallen: state.flags & robot_flags::FALLEN != 0,
-        faults: state.flags & robot_flags::FAULTS & !robot_flags::FALLEN,
     }
 }
 

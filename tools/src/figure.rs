@@ -9,13 +9,13 @@ use std::sync::OnceLock;
 use anyhow::Result;
 use plotters::prelude::*;
 
-use super::trace::CycleRecord;
+use crate::cycles::CycleRecord;
 
 /// One line of a panel: name, colour, (x, y) points.
 pub type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
 
 /// The plots' font: DejaVu Sans (Bitstream Vera licence, `tools/fonts/LICENSE`).
-const FONT: &[u8] = include_bytes!("../../fonts/DejaVuSans.ttf");
+const FONT: &[u8] = include_bytes!("../fonts/DejaVuSans.ttf");
 
 /// Registers [`FONT`] as plotters' `sans-serif` (once per process).
 fn register_font() -> Result<()> {
@@ -262,7 +262,7 @@ pub fn write_series_plot(panels: &[SeriesPanel<'_>], path: &Path) -> Result<()> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::run::trace::tests::record;
+    use crate::cycles::tests::record;
 
     #[test]
     fn plot_is_written_even_without_answered_cycles() {

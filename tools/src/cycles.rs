@@ -1,0 +1,183 @@
+//! One control cycle as seen from outside both services, how it is built from a robot state and
+//! the planner's answer, and a bounded subset of the cycles for a figure: what `tita run` writes
+//! as it goes and `tita plot` rebuilds from a recording.
+
+use shared_types::msg::{robot_flags, CycleMode, PlannerStatus, RobotState};
+use tita_model::JointRange;
+
+/// Points kept for the plot (between half and all of them whatever the duration).
+pub const PLOT_POINTS: usize = 16_384;
+
+/// How far past a joint range the simulated joint may go before it counts as a violation, rad
+/// (joint-limit contacts in the simulator are stiff but not rigid).
+const JOINT_RANGE_TOL_RAD: f64 = 0.01;
+
+/// One control cycle as seen from outside both services: a robot state and, when the planner
+/// answered it, the command and status of that answer.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CycleRecord {
+    /// Robot clock, s.
+    pub time_s: f64,
+    /// The planner answered this state (a command and a status for it were seen). When it did
+    /// not (a stall, a late answer overtaken by a newer one), the planner's fields are NaN.
+    pub answered: bool,
+    /// Desired EE position of the planner's trajectory, m.
+    pub ee_desired_m: [f64; 3],
+    /// Measured tool centre point, m.
+    pub ee_actual_m: [f64; 3],
+    /// Torso position in the world, m.
+    pub torso_position_m: [f64; 3],
+    /// Forward speed the planner commanded, m/s.
+    pub forward_speed_planned_mps: f64,
+    /// Measured forward speed along the torso heading, m/s.
+    pub forward_speed_measured_mps: f64,
+    /// Measured lateral speed (across the heading), m/s.
+    pub lateral_speed_mps: f64,
+    pub pitch_rad: f64,
+    pub roll_rad: f64,
+    /// Planner cycle compute time, µs.
+    pub compute_us: f64,
+    pub mode: CycleMode,
+    /// Any joint outside its range in this cycle's state.
+    pub joint_limit_violation: bool,
+    /// The robot side reported a fall.
+    pub fallen: bool,
+    /// The fault bits of the state (`robot_flags::ARM_FAULT`, `BASE_FAULT`,
+    /// `FEEDBACK_STALE`): the robot side is not following commands.
+    pub faults: u32,
+}
+
+/// The record of one state and, when the planner answered it, of that answer.
+pub fn record(
+    state: &RobotState,
+    status: Option<&PlannerStatus>,
+    forward_speed_planned_mps: f64,
+    leg_ranges: &[(usize, JointRange)],
+    arm_ranges: &[(usize, JointRange)],
+) -> CycleRecord {
+    let yaw = state.torso_rpy_rad[2];
+    let (s, c) = yaw.sin_cos();
+    let [vx, vy, _] = state.torso_velocity_mps;
+    let outside = |q: f64, r: &JointRange| {
+        q < r.lower_rad - JOINT_RANGE_TOL_RAD || q > r.upper_rad + JOINT_RANGE_TOL_RAD
+    };
+    let violation = leg_ranges
+        .iter()
+        .any(|(i, r)| outside(state.leg_q_rad[*i], r))
+        || arm_ranges
+            .iter()
+            .any(|(i, r)| outside(state.arm_q_rad[*i], r));
+    CycleRecord {
+        time_s: state.time_s,
+        answered: status.is_some(),
+        ee_desired_m: status.map_or([f64::NAN; 3], |s| s.ee_desired_m),
+        ee_actual_m: state.tcp_position_m,
+        torso_position_m: state.torso_position_m,
+        forward_speed_planned_mps,
+        forward_speed_measured_mps: c * vx + s * vy,
+        lateral_speed_mps: -s * vx + c * vy,
+        pitch_rad: state.torso_rpy_rad[1],
+        roll_rad: state.torso_rpy_rad[0],
+        compute_us: status.map_or(f64::NAN, |s| s.compute_ns as f64 / 1000.0),
+        mode: status
+            .and_then(|s| CycleMode::from_u32(s.mode_used))
+            .unwrap_or(CycleMode::Idle),
+        joint_limit_violation: violation,
+        fallen: state.flags & robot_flags::FALLEN != 0,
+        faults: state.flags & robot_flags::FAULTS & !robot_flags::FALLEN,
+    }
+}
+
+/// A bounded, evenly spaced subset of the records for the plot: every `stride`-th record; when
+/// full, every other one is dropped and the stride doubles. A plot of any duration keeps
+/// between `capacity / 2` and `capacity` points.
+#[derive(Debug, Clone)]
+pub struct Decimated<T = CycleRecord> {
+    points: Vec<T>,
+    stride: u64,
+    seen: u64,
+}
+
+impl<T: Copy> Decimated<T> {
+    /// At most `capacity` (at least 2) points.
+    pub fn new(capacity: usize) -> Self {
+        Self {
+            points: Vec::with_capacity(capacity.max(2)),
+            stride: 1,
+            seen: 0,
+        }
+    }
+
+    pub fn push(&mut self, r: &T) {
+        if self.seen.is_multiple_of(self.stride) {
+            if self.points.len() == self.points.capacity() {
+                let mut k = 0;
+                self.points.retain(|_| {
+                    k += 1;
+                    k % 2 == 1
+                });
+                self.stride *= 2;
+            }
+            if self.seen.is_multiple_of(self.stride) {
+                self.points.push(*r);
+            }
+        }
+        self.seen += 1;
+    }
+
+    pub fn points(&self) -> &[T] {
+        &self.points
+    }
+
+    /// Records offered so far.
+    pub fn seen(&self) -> u64 {
+        self.seen
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    pub(crate) fn record(t: f64, ee: [f64; 3], des: [f64; 3]) -> CycleRecord {
+        CycleRecord {
+            time_s: t,
+            answered: true,
+            ee_desired_m: des,
+            ee_actual_m: ee,
+            torso_position_m: [t * 0.1, 0.0, 0.37],
+            forward_speed_planned_mps: 0.1,
+            forward_speed_measured_mps: 0.1 + 0.01 * t,
+            lateral_speed_mps: 0.0,
+            pitch_rad: if t < 0.2 { 0.5 } else { 0.001 },
+            roll_rad: -0.002,
+            compute_us: 40.0 + t,
+            mode: if t < 1.0 {
+                CycleMode::Hard
+            } else {
+                CycleMode::Relaxed
+            },
+            joint_limit_violation: false,
+            fallen: false,
+            faults: 0,
+        }
+    }
+
+    #[test]
+    fn decimation_keeps_evenly_spaced_points_within_capacity() {
+        let mut d = Decimated::new(100);
+        for k in 0..100_000 {
+            d.push(&record(k as f64, [0.0; 3], [0.0; 3]));
+            assert!(d.points().len() <= 100);
+        }
+        let p = d.points();
+        assert!(p.len() >= 50, "{}", p.len());
+        assert_eq!(p[0].time_s, 0.0);
+        let step = p[1].time_s - p[0].time_s;
+        assert!(step.is_sign_positive() && step.fract() == 0.0);
+        assert!(p.windows(2).all(|w| w[1].time_s - w[0].time_s == step));
+        // The last point is within one stride of the end.
+        assert!(99_999.0 - p[p.len() - 1].time_s < step);
+        assert_eq!(d.seen(), 100_000);
+    }
+}
