@@ -342,6 +342,9 @@ pub struct ArmCounters {
     pub unknown_frames: u64,
     /// Frames with a known identifier that did not decode (short, invalid field), ignored.
     pub invalid_frames: u64,
+    /// Decodable frames that do not belong on the arm's way back: commands to the arm (another
+    /// controller on the bus, or an echo of our own), ignored.
+    pub out_of_place_frames: u64,
     /// Commanded targets with no bus representation (non-finite, out of range), rejected.
     pub rejected_targets: u64,
     /// Command periods skipped because `poll` was called too late.
@@ -567,7 +570,10 @@ impl Arm {
                 }
             }
             // Commands on the bus (another controller, or our own echoed): not feedback.
-            _ => return,
+            _ => {
+                self.counters.out_of_place_frames += 1;
+                return;
+            }
         }
         self.counters.feedback_frames += 1;
     }

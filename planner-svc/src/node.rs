@@ -83,6 +83,15 @@ pub enum TaskRejection {
     Kind(u32),
     #[error("unknown mode {0}")]
     Mode(u32),
+    #[error(
+        "target {target_m:?} is {distance_m:.3} m from the end effector, beyond \
+         task.max_target_distance_m = {max_m} m"
+    )]
+    TooFar {
+        target_m: [f64; 3],
+        distance_m: f64,
+        max_m: f64,
+    },
     #[error(transparent)]
     Planner(#[from] PlannerError),
 }
@@ -143,6 +152,10 @@ pub struct PlannerNode {
     last_desired: Option<([f64; 3], f64, u64)>,
     /// The last command sent (continuity bound of the next one).
     last_command: Option<WholeBodyCommand>,
+    /// The measured EE of the newest state (a task's target is checked against it), m.
+    last_ee_m: Option<[f64; 3]>,
+    /// `task.max_target_distance_m`.
+    max_target_distance_m: f64,
     counters: NodeCounters,
 }
 
@@ -174,6 +187,8 @@ impl PlannerNode {
             pending: None,
             last_desired: None,
             last_command: None,
+            last_ee_m: None,
+            max_target_distance_m: cfg.task.max_target_distance_m,
             counters: NodeCounters::default(),
         })
     }
@@ -201,6 +216,9 @@ impl PlannerNode {
     pub fn on_task(&mut self, task: &Task) -> Result<(), TaskRejection> {
         let checked = task_request(task).and_then(|r| {
             self.planner.check_task(&r)?;
+            if let Some(ee) = self.last_ee_m {
+                self.check_distance(&r, ee)?;
+            }
             Ok(r)
         });
         match checked {
@@ -214,6 +232,25 @@ impl PlannerNode {
                 Err(e)
             }
         }
+    }
+
+    /// A reach's target within `task.max_target_distance_m` of the EE at `ee_m`.
+    fn check_distance(&self, r: &TaskRequest, ee_m: [f64; 3]) -> Result<(), TaskRejection> {
+        if r.kind != TaskKind::Reach {
+            return Ok(());
+        }
+        let d = (0..3)
+            .map(|k| (r.target_m[k] - ee_m[k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        if d > self.max_target_distance_m {
+            return Err(TaskRejection::TooFar {
+                target_m: r.target_m,
+                distance_m: d,
+                max_m: self.max_target_distance_m,
+            });
+        }
+        Ok(())
     }
 
     /// The robot side was silent: its watchdog held the robot meanwhile, so the next state is
@@ -242,7 +279,22 @@ impl PlannerNode {
         if let Some((req, start_seq)) = self.pending {
             if state.header.seq >= start_seq {
                 self.pending = None;
-                self.planner.set_task(req)?;
+                // A task that arrived before any state is checked against the first one.
+                let ee: [f64; 3] = self
+                    .planner
+                    .kinematics()
+                    .model()
+                    .tcp_in_world(
+                        &state.torso_position_m,
+                        &state.torso_rpy_rad,
+                        &state.arm_q_rad,
+                    )
+                    .into();
+                if self.check_distance(&req, ee).is_ok() {
+                    self.planner.set_task(req)?;
+                } else {
+                    self.counters.tasks_rejected += 1;
+                }
             }
         }
         let measured = planner_input(state, &mut self.yaw);
@@ -292,6 +344,7 @@ impl PlannerNode {
             .enforce(command, self.last_command.as_ref(), self.dt_s);
         self.last_command = Some(*command);
         self.counters.cycles += 1;
+        self.last_ee_m = Some(out.ee_position_m);
 
         let c = self.planner.counters();
         *status = PlannerStatus {

@@ -165,6 +165,33 @@ pub struct BridgeCounters {
     pub resets: u64,
 }
 
+/// What came in that was not the robot's traffic: counted apart from it, never acted on.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct BadTraffic {
+    /// Datagrams or frames of the arm's link that were no classic CAN data frame (a torn or
+    /// garbled cannelloni packet, a DLC beyond 8, remote, error and FD frames).
+    pub can_malformed: u64,
+    /// Frames with an identifier the PiPER's protocol does not have (another node on the bus).
+    pub can_unknown_id: u64,
+    /// Frames with a known identifier whose content did not decode.
+    pub can_invalid: u64,
+    /// Decodable frames that do not belong on the arm's way back (commands to the arm).
+    pub can_out_of_place: u64,
+    /// ROS 2 samples of the base's feedback that did not decode or held invalid values.
+    pub dds_rejected: u64,
+}
+
+impl BadTraffic {
+    /// Every bad frame and sample.
+    pub fn total(&self) -> u64 {
+        self.can_malformed
+            + self.can_unknown_id
+            + self.can_invalid
+            + self.can_out_of_place
+            + self.dds_rejected
+    }
+}
+
 /// The plan's base references led by the base's response time (`bridge.base.reference_lead_s`):
 /// a base that follows its command like `ẋ = (u - x) / τ` follows the plan `x_p` exactly when
 /// sent `u = x_p + τ ẋ_p`. The paper's planner (eq. 7-10) commands accelerations the
@@ -318,6 +345,18 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
 
     pub fn can_stats(&self) -> TransportStats {
         self.can.stats()
+    }
+
+    /// What came in that was not the robot's traffic, since start.
+    pub fn bad_traffic(&mut self) -> BadTraffic {
+        let a = self.arm.counters();
+        BadTraffic {
+            can_malformed: self.can.stats().malformed,
+            can_unknown_id: a.unknown_frames,
+            can_invalid: a.invalid_frames,
+            can_out_of_place: a.out_of_place_frames,
+            dds_rejected: self.base.feedback().stats.rejected.iter().sum(),
+        }
     }
 
     /// The base link (tests write a fake one's feedback through it).

@@ -14,4 +14,6 @@ pub mod bridge;
 pub mod bus;
 pub mod dry_run;
 
-pub use bridge::{BaseLink, BridgeClock, BridgeCounters, BridgeError, BridgeRobot, Readiness};
+pub use bridge::{
+    BadTraffic, BaseLink, BridgeClock, BridgeCounters, BridgeError, BridgeRobot, Readiness,
+};

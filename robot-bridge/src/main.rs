@@ -347,7 +347,7 @@ fn run(cli: Cli) -> Result<()> {
     });
     let elapsed_s = began.elapsed().as_secs_f64();
     let stats = driver.stats();
-    let robot = driver.into_robot();
+    let mut robot = driver.into_robot();
     let c = robot.supervisor().counters();
     info!(
         periods = stats.periods,
@@ -373,6 +373,9 @@ fn run(cli: Cli) -> Result<()> {
             "compute_us": LatencyStats::of(&compute),
             "command_to_frame_us": LatencyStats::of(&to_frame),
             "command_to_dds_publish_us": LatencyStats::of(&to_dds),
+            "can_feedback_frames": robot.arm().counters().feedback_frames,
+            "bad_traffic": robot.bad_traffic(),
+            "elapsed_s": elapsed_s,
         });
         std::fs::write(p, serde_json::to_string_pretty(&j)?)
             .with_context(|| format!("--stats-json {}", p.display()))?;
@@ -462,6 +465,8 @@ fn finish(
     let base = robot.base_feedback();
     let counters = robot.counters();
     let can = robot.can_stats();
+    let bad = robot.bad_traffic();
+    let feedback_frames = robot.arm().counters().feedback_frames;
     let (bus, _base) = robot.into_parts();
     let can = match bus {
         ArmBus::DryRun(d) => d.finish().context("--dry-run: writing the candump log")?,
@@ -500,6 +505,16 @@ fn finish(
             can.sent,
             can.send_overflow,
             counters.can_send_failures
+        );
+        println!(
+            "  CAN feedback frames from the arm {feedback_frames}; not the robot's traffic: {} \
+             malformed, {} unknown identifiers, {} invalid, {} out of place (commands to the \
+             arm); DDS feedback samples rejected {}",
+            bad.can_malformed,
+            bad.can_unknown_id,
+            bad.can_invalid,
+            bad.can_out_of_place,
+            bad.dds_rejected
         );
         println!(
             "  DDS: LocomotionCmd published {published} ({:.0}/s), {} failed; base commands \

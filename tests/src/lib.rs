@@ -90,10 +90,28 @@ pub fn tita_run(test: &str, args: &[&str]) -> Value {
     run.result
 }
 
+/// Runs `tita run` with `args`, a run shorter than its plan plus the steady window on purpose
+/// (a test of something other than the verdict), and returns its result JSON: the verdict must
+/// be `pass` or `incomplete` (exit code 3), nothing else.
+pub fn tita_run_short(test: &str, args: &[&str]) -> Value {
+    let run = tita_run_in(None, test, args);
+    let verdict = run.result["verdict"].as_str().unwrap_or_default();
+    assert!(
+        (run.success && verdict == "pass") || (run.code == Some(3) && verdict == "incomplete"),
+        "tita run failed (exit {:?}, verdict {verdict:?}):\n{}\n{}",
+        run.code,
+        run.stdout,
+        run.stderr
+    );
+    run.result
+}
+
 /// What a `tita run` gave.
 #[derive(Debug)]
 pub struct TitaRun {
     pub success: bool,
+    /// The exit code (`None`: killed by a signal).
+    pub code: Option<i32>,
     pub stdout: String,
     pub stderr: String,
     /// The result JSON (written for a failed verdict too).
@@ -138,6 +156,7 @@ pub fn tita_run_in(netns: Option<&NetNs>, test: &str, args: &[&str]) -> TitaRun 
     }
     TitaRun {
         success: out.status.success(),
+        code: out.status.code(),
         stdout,
         stderr,
         result: v,
@@ -323,5 +342,90 @@ impl Drop for NetNs {
         let _ = Command::new("ip")
             .args(["netns", "delete", &self.0])
             .status();
+    }
+}
+
+/// A `tita run` started in the background, for tests that act on it while it runs (signals to
+/// it or to its services).
+pub struct LiveRun {
+    child: std::process::Child,
+    stdout: std::process::ChildStdout,
+    /// The first line `tita run` printed: the domain and its services' pids.
+    pub first_line: String,
+}
+
+impl LiveRun {
+    /// Starts `tita run ARGS --domain DOMAIN --out DIR` and waits for its first line.
+    pub fn start(dir: &Path, domain: &str, args: &[&str]) -> Self {
+        Self::start_in(None, dir, domain, args)
+    }
+
+    /// [`Self::start`] inside the network namespace `netns` if given (`ip netns exec` execs
+    /// `tita`: the pid stays `tita`'s).
+    pub fn start_in(netns: Option<&NetNs>, dir: &Path, domain: &str, args: &[&str]) -> Self {
+        let mut cmd = match netns {
+            Some(ns) => {
+                let mut c = Command::new("ip");
+                c.args(["netns", "exec", ns.name()]).arg(tita());
+                c
+            }
+            None => Command::new(tita()),
+        };
+        let mut child = cmd
+            .arg("run")
+            .args(args)
+            .args(["--domain", domain, "--out"])
+            .arg(dir)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("tita run");
+        let mut stdout = child.stdout.take().expect("stdout");
+        let mut line = Vec::new();
+        let mut byte = [0u8; 1];
+        while std::io::Read::read(&mut stdout, &mut byte).expect("read") == 1 && byte[0] != b'\n' {
+            line.push(byte[0]);
+        }
+        Self {
+            child,
+            stdout,
+            first_line: String::from_utf8_lossy(&line).into_owned(),
+        }
+    }
+
+    /// The pid of `service` (`planner-svc`, `sim-svc`, …) as the first line names it.
+    pub fn pid_of(&self, service: &str) -> i32 {
+        self.first_line
+            .split(&format!("{service} (pid "))
+            .nth(1)
+            .and_then(|r| r.split(')').next())
+            .and_then(|p| p.parse().ok())
+            .unwrap_or_else(|| panic!("no {service} pid in {:?}", self.first_line))
+    }
+
+    /// The pid of `tita` itself.
+    pub fn pid(&self) -> i32 {
+        self.child.id() as i32
+    }
+
+    /// Sends `signal` to `pid`.
+    pub fn signal(pid: i32, signal: i32) {
+        // SAFETY: a plain kill(2) to a process this test's run started.
+        let rc = unsafe { libc::kill(pid, signal) };
+        assert_eq!(rc, 0, "kill({pid}, {signal})");
+    }
+
+    /// Waits for `tita` to end: its exit, then everything it printed (stdout after the first
+    /// line, and stderr).
+    pub fn finish(mut self) -> (std::process::ExitStatus, String, String) {
+        let mut rest = String::new();
+        std::io::Read::read_to_string(&mut self.stdout, &mut rest).expect("stdout");
+        let mut err = String::new();
+        if let Some(mut e) = self.child.stderr.take() {
+            std::io::Read::read_to_string(&mut e, &mut err).expect("stderr");
+        }
+        let status = self.child.wait().expect("tita ends");
+        println!("{}\n{rest}\n{err}", self.first_line);
+        (status, rest, err)
     }
 }

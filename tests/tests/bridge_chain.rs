@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 use shared_types::msg::{robot_flags, RobotState, Task, TaskKind};
-use tests::{num, run_columns, scratch, tita_run_in, workspace_binary, NetNs};
+use tests::{num, run_columns, scratch, tita_run_in, workspace_binary, LiveRun, NetNs};
 use tita_ipc::{Domain, Role};
 
 /// One real-time chain at a time.
@@ -170,6 +170,80 @@ fn stale_odometry_stops_the_base_with_zero_twist() {
         "stale feedback",
         "stale_feedback_cycles",
     );
+}
+
+/// An injection set beyond the run's end never fires: the run fails naming it (it passed with
+/// `injected: []` before).
+#[test]
+fn an_injection_that_never_fired_fails_the_run() {
+    let _one = serial();
+    let Some(ns) = NetNs::create("chain-unfired") else {
+        return;
+    };
+    let run = tita_run_in(
+        Some(&ns),
+        "chain-unfired",
+        &[
+            "stand",
+            "--robot",
+            "bridge",
+            "--duration",
+            "2",
+            "--inject",
+            "arm-over-limit@1e9",
+        ],
+    );
+    assert!(!run.success, "{}", run.stdout);
+    assert_eq!(run.result["verdict"], "fail");
+    let problems = run.result["problems"].to_string();
+    assert!(
+        problems.contains("injection arm-over-limit") && problems.contains("never fired"),
+        "{problems}"
+    );
+}
+
+/// `robot-bridge` killed (SIGKILL) 3 s into a `tita run` through it: the report is written and
+/// names the death; the emulated robot outlives its bridge and its base stops by its own
+/// silence rule (before, `tita` stopped the emulator 4 ms after the bridge died, wrote no
+/// report, and the base was still rolling at 0.31 m/s).
+#[test]
+fn a_bridge_killed_mid_run_leaves_a_report_and_the_base_stops_on_its_own() {
+    let _one = serial();
+    let Some(ns) = NetNs::create("chain-bridge-killed") else {
+        return;
+    };
+    let dir = scratch("chain-bridge-killed");
+    let run = LiveRun::start_in(
+        Some(&ns),
+        &dir,
+        &format!("e2e{}-chain-bridge-killed", std::process::id()),
+        &["reach", "--robot", "bridge", "--duration", "8"],
+    );
+    std::thread::sleep(Duration::from_secs(3));
+    LiveRun::signal(run.pid_of("robot-bridge"), libc::SIGKILL);
+    let (status, _, _) = run.finish();
+    assert_eq!(status.code(), Some(1));
+    let text = std::fs::read_to_string(dir.join("result.json")).expect("result.json");
+    let v: Value = serde_json::from_str(&text).expect("JSON");
+    assert_eq!(v["verdict"], "fail");
+    let problems: Vec<String> = serde_json::from_value(v["problems"].clone()).expect("problems");
+    assert!(
+        problems
+            .iter()
+            .any(|p| p.starts_with("robot-bridge died at") && p.contains("signal: 9")),
+        "{problems:?}"
+    );
+    assert!(
+        problems
+            .iter()
+            .any(|p| p.starts_with("after robot-bridge died the base stopped")),
+        "{problems:?}"
+    );
+    let e = emulator_report(&v);
+    assert!(num(e, &["base_silence_stops"]) >= 1.0, "{e}");
+    let speed = num(e, &["final_forward_speed_mps"]);
+    assert!(speed.abs() < 0.05, "the base still rolls at {speed} m/s");
+    assert!(e["fell_at_s"].is_null(), "{e}");
 }
 
 const INNER_ENV: &str = "TITA_CHAIN_RESTART_INNER";

@@ -6,7 +6,7 @@ use std::path::Path;
 use std::process::Command;
 
 use serde_json::Value;
-use tests::{num, oracle_python, scratch, tita, tita_run, workspace_binary};
+use tests::{num, oracle_python, scratch, tita, tita_run_short, workspace_binary};
 
 const EVERY: u64 = 7;
 
@@ -46,7 +46,7 @@ fn dump_and_resolve(python: &Path, test: &str, args: &[&str]) -> Vec<String> {
     let every = EVERY.to_string();
     let mut all = args.to_vec();
     all.extend(["--dump-qp", &dump_arg, "--dump-qp-every", &every]);
-    let v = tita_run(test, &all);
+    let v = tita_run_short(test, &all);
 
     // Every EVERY-th cycle, none missing: lockstep answers every state (and the planner may
     // answer a few more before it is stopped than the run recorded).

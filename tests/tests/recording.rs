@@ -20,7 +20,7 @@ use tita_ipc::{Domain, Inbox, Outbox};
 use tungstenite::stream::MaybeTlsStream;
 use tungstenite::{ClientRequestBuilder, Message, WebSocket};
 
-use tests::{scratch, tita, tita_run};
+use tests::{scratch, tita, tita_run_short};
 
 /// A child process, killed and reaped on drop.
 struct Proc(Child);
@@ -526,7 +526,7 @@ fn tita_view_serves_the_channels_live() {
 /// command and status the planner published, none missing, the same cycles as `run.csv`.
 #[test]
 fn lockstep_run_is_recorded_cycle_for_cycle() {
-    let v = tita_run("rec-lockstep", &["reach", "--duration", "2"]);
+    let v = tita_run_short("rec-lockstep", &["reach", "--duration", "2"]);
     let cycles = v["cycles"].as_u64().expect("cycles");
     let file = v["artifacts"]["recording"]["file"]
         .as_str()
@@ -734,7 +734,7 @@ fn tita_replay(file: &str, extra: &[&str], json: &Path) -> (bool, Value) {
 /// Records a lockstep run toward `target` and replays it with the recorded configuration:
 /// every command bit-identical.
 fn replay_is_bit_identical(test: &str, target: &str) -> (String, Value) {
-    let v = tita_run(test, &["reach", "--target", target, "--duration", "3"]);
+    let v = tita_run_short(test, &["reach", "--target", target, "--duration", "3"]);
     let file = v["artifacts"]["recording"]["file"]
         .as_str()
         .expect("a recording")

@@ -5,7 +5,7 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use tests::{scratch, tita};
+use tests::{scratch, tita, LiveRun};
 
 fn run_tita(dir: &std::path::Path, domain: &str, args: &[&str]) -> Output {
     Command::new(tita())
@@ -30,11 +30,16 @@ fn without_timing(mut v: Value) -> Value {
     let planner = v["planner"].as_object_mut().expect("planner");
     planner.remove("compute_us");
     planner.remove("deadline_misses");
+    // Deadline misses are reported (not failing) problems: timing, not the run.
+    if let Some(p) = v["problems"].as_array_mut() {
+        p.retain(|p| !p.as_str().is_some_and(|t| t.contains("deadline misses")));
+    }
     v
 }
 
 /// Two lockstep reaches of the same configuration give byte-identical `run.csv` and the same
-/// `result.json` apart from its timing keys.
+/// `result.json` apart from its timing keys. The plan arrives at 4.8 s; 7 s leave the 2 s steady
+/// window after it.
 #[test]
 fn lockstep_runs_are_reproducible() {
     let pid = std::process::id();
@@ -45,7 +50,7 @@ fn lockstep_runs_are_reproducible() {
         let out = run_tita(
             &dir,
             &format!("e2e{pid}-repro{k}"),
-            &["reach", "--duration", "4"],
+            &["reach", "--duration", "7"],
         );
         assert!(
             out.status.success(),
@@ -55,10 +60,10 @@ fn lockstep_runs_are_reproducible() {
         csvs.push(std::fs::read(dir.join("run.csv")).expect("run.csv"));
         results.push(without_timing(result(&dir)));
     }
-    // One row per cycle: the task's first and one per period of the 4 s, and the header.
+    // One row per cycle: the task's first and one per period of the 7 s, and the header.
     let rows = csvs[0].iter().filter(|b| **b == b'\n').count();
-    assert_eq!(rows, 4002, "{rows} rows");
-    assert_eq!(results[0]["cycles"], 4001);
+    assert_eq!(rows, 7002, "{rows} rows");
+    assert_eq!(results[0]["cycles"], 7001);
     assert_eq!(results[0]["cycles_unanswered"], 0);
     assert!(
         csvs[0] == csvs[1],
@@ -127,41 +132,17 @@ fn a_domain_is_used_by_one_run_at_a_time() {
 fn a_planner_stall_fails_the_run_and_is_named() {
     let domain = format!("e2e{}-stall", std::process::id());
     let dir = scratch("stall");
-    let mut run = Command::new(tita())
-        .args(["run", "reach", "--pace", "realtime", "--duration", "5"])
-        .args(["--domain", &domain, "--out"])
-        .arg(&dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("tita run");
-    // The planner's pid, from the first line tita prints.
-    let mut stdout = run.stdout.take().expect("stdout");
-    let mut line = Vec::new();
-    let mut byte = [0u8; 1];
-    while std::io::Read::read(&mut stdout, &mut byte).expect("read") == 1 && byte[0] != b'\n' {
-        line.push(byte[0]);
-    }
-    let line = String::from_utf8_lossy(&line).into_owned();
-    let pid: i32 = line
-        .split("planner-svc (pid ")
-        .nth(1)
-        .and_then(|r| r.split(')').next())
-        .and_then(|p| p.parse().ok())
-        .unwrap_or_else(|| panic!("no planner pid in {line:?}"));
+    let run = LiveRun::start(
+        &dir,
+        &domain,
+        &["reach", "--pace", "realtime", "--duration", "5"],
+    );
+    let pid = run.pid_of("planner-svc");
     std::thread::sleep(Duration::from_secs(2));
-    // SAFETY: signals to the planner process this test's run started.
-    unsafe {
-        libc::kill(pid, libc::SIGSTOP);
-    }
+    LiveRun::signal(pid, libc::SIGSTOP);
     std::thread::sleep(Duration::from_millis(300));
-    unsafe {
-        libc::kill(pid, libc::SIGCONT);
-    }
-    let mut rest = String::new();
-    std::io::Read::read_to_string(&mut stdout, &mut rest).expect("stdout");
-    let status = run.wait().expect("tita ends");
-    println!("{line}\n{rest}");
+    LiveRun::signal(pid, libc::SIGCONT);
+    let (status, _, _) = run.finish();
     assert!(!status.success(), "a stalled run exited 0");
     let v = result(&dir);
     assert_eq!(v["verdict"], "fail");

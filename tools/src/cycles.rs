@@ -38,6 +38,9 @@ pub struct CycleRecord {
     /// Planner cycle compute time, µs.
     pub compute_us: f64,
     pub mode: CycleMode,
+    /// Progress along the planner's EE trajectory, 0 to 1 (NaN when unanswered): 1 once the
+    /// planned EE is at the end of its trajectory, the task's goal.
+    pub progress: f64,
     /// Any joint outside its range in this cycle's state.
     pub joint_limit_violation: bool,
     /// The robot side reported a fall.
@@ -45,6 +48,30 @@ pub struct CycleRecord {
     /// The fault bits of the state (`robot_flags::ARM_FAULT`, `BASE_FAULT`,
     /// `FEEDBACK_STALE`): the robot side is not following commands.
     pub faults: u32,
+}
+
+impl CycleRecord {
+    /// A cycle that holds nothing (NaN signals, not answered): where a run has no cycle.
+    pub fn none() -> Self {
+        Self {
+            time_s: 0.0,
+            answered: false,
+            ee_desired_m: [f64::NAN; 3],
+            ee_actual_m: [f64::NAN; 3],
+            torso_position_m: [f64::NAN; 3],
+            forward_speed_planned_mps: f64::NAN,
+            forward_speed_measured_mps: f64::NAN,
+            lateral_speed_mps: f64::NAN,
+            pitch_rad: f64::NAN,
+            roll_rad: f64::NAN,
+            compute_us: f64::NAN,
+            mode: CycleMode::Idle,
+            progress: f64::NAN,
+            joint_limit_violation: false,
+            fallen: false,
+            faults: 0,
+        }
+    }
 }
 
 /// The record of one state and, when the planner answered it, of that answer.
@@ -82,6 +109,7 @@ pub fn record(
         mode: status
             .and_then(|s| CycleMode::from_u32(s.mode_used))
             .unwrap_or(CycleMode::Idle),
+        progress: status.map_or(f64::NAN, |s| s.progress),
         joint_limit_violation: violation,
         fallen: state.flags & robot_flags::FALLEN != 0,
         faults: state.flags & robot_flags::FAULTS & !robot_flags::FALLEN,
@@ -157,6 +185,7 @@ pub(crate) mod tests {
             } else {
                 CycleMode::Relaxed
             },
+            progress: 1.0,
             joint_limit_violation: false,
             fallen: false,
             faults: 0,

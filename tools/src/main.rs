@@ -59,9 +59,16 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("tita: error: {e:#}");
-            ExitCode::FAILURE
-        }
+        // A run that did not pass has said why in its summary and its result.
+        Err(e) => match e.downcast_ref::<run::scenario::VerdictError>() {
+            Some(v) => {
+                eprintln!("tita: {v}");
+                ExitCode::from(v.exit_code())
+            }
+            None => {
+                eprintln!("tita: error: {e:#}");
+                ExitCode::FAILURE
+            }
+        },
     }
 }

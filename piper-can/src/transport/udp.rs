@@ -126,6 +126,22 @@ impl UdpCan {
     }
 }
 
+impl UdpCan {
+    /// Sends `bytes` as one datagram as they are, not a cannelloni packet of frames: what a
+    /// faulty gateway or a stray sender puts on the link (the emulated robot's bus garbage).
+    pub fn send_raw(&mut self, bytes: &[u8]) -> Result<(), SendError> {
+        match self.socket.send(bytes) {
+            Ok(_) => Ok(()),
+            Err(e) if e.kind() == ErrorKind::WouldBlock => Err(SendError::Full),
+            Err(e) if e.kind() == ErrorKind::ConnectionRefused => {
+                self.peer_unreachable += 1;
+                Ok(())
+            }
+            Err(e) => Err(SendError::Io(e)),
+        }
+    }
+}
+
 impl CanTransport for UdpCan {
     fn send(&mut self, frame: &CanFrame) -> Result<(), SendError> {
         let mut packet = [0u8; cannelloni::HEADER_LEN + cannelloni::FRAME_LEN_MAX];

@@ -50,7 +50,16 @@ pub struct Config {
     pub contract: ContractConfig,
     pub sim: SimConfig,
     pub bridge: BridgeConfig,
+    pub task: TaskConfig,
     pub verdict: VerdictConfig,
+}
+
+/// `[task]`: what a task may ask.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskConfig {
+    /// Farthest a reach's target may be from the end effector when the task arrives, m.
+    pub max_target_distance_m: f64,
 }
 
 /// `[contract]`: the validation tolerance and continuity margins of commands (see
@@ -292,6 +301,10 @@ impl Config {
         self.contract.validate()?;
         self.sim.validate(dt_s)?;
         self.bridge.validate()?;
+        positive(
+            "task.max_target_distance_m",
+            self.task.max_target_distance_m,
+        )?;
         let tol = self.verdict.steady_error_max_m;
         if !(tol.is_finite() && tol > 0.0) {
             return invalid(

@@ -113,6 +113,32 @@ impl Launcher {
     }
 }
 
+/// Longest line of a child's log quoted in a message, characters.
+const QUOTED_LINE_MAX: usize = 300;
+
+/// `line` without terminal colour codes (`ESC [ … m`), cut to [`QUOTED_LINE_MAX`] characters.
+fn readable(line: &str) -> String {
+    let mut out = String::with_capacity(line.len().min(QUOTED_LINE_MAX));
+    let mut chars = line.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            // Skip to the end of the escape sequence (a letter).
+            for e in chars.by_ref() {
+                if e.is_ascii_alphabetic() {
+                    break;
+                }
+            }
+            continue;
+        }
+        if out.chars().count() == QUOTED_LINE_MAX {
+            out.push('…');
+            break;
+        }
+        out.push(c);
+    }
+    out
+}
+
 /// The binary `name` next to the running `tita`.
 pub fn sibling_binary(name: &str) -> Result<PathBuf> {
     let exe = std::env::current_exe().context("locating the tita binary")?;
@@ -284,11 +310,16 @@ impl ServiceProcess {
         }
     }
 
-    /// The last lines of the child's log, for error messages.
+    /// The last lines of the child's log, for error messages (terminal colour codes taken
+    /// out, each line cut to a readable length).
     pub fn log_tail(&self, lines: usize) -> String {
         let text = std::fs::read_to_string(&self.log).unwrap_or_default();
-        let all: Vec<&str> = text.lines().collect();
-        all[all.len().saturating_sub(lines)..].join("\n")
+        let all: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+        all[all.len().saturating_sub(lines)..]
+            .iter()
+            .map(|l| readable(l))
+            .collect::<Vec<_>>()
+            .join("\n")
     }
 
     /// Kills the child at once (SIGKILL, as a crash would) and reaps it.
@@ -328,5 +359,20 @@ impl ServiceProcess {
 impl Drop for ServiceProcess {
     fn drop(&mut self) {
         let _ = self.stop(Duration::from_secs(2));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::readable;
+
+    #[test]
+    fn quoted_log_lines_lose_their_colours_and_their_excess() {
+        assert_eq!(
+            readable("\u{1b}[2m2026\u{1b}[0m \u{1b}[32m INFO\u{1b}[0m x=1"),
+            "2026  INFO x=1"
+        );
+        let long = "a".repeat(1000);
+        assert_eq!(readable(&long).chars().count(), 301);
     }
 }

@@ -24,11 +24,20 @@ pub struct ComputeStats {
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct EeSummary {
+    /// Target minus the measured EE at the end, m.
     pub final_error_m: [f64; 3],
+    /// Largest |target − EE| per axis over the run's last steady-state window, m.
     pub steady_error_max_m: [f64; 3],
     /// When the planned EE arrived at the target (within [`ARRIVED_M`]) to stay, s from the
     /// run's start; `None` if it never did (a run that ended under way, an unreachable target).
     pub arrived_s: Option<f64>,
+    /// Where the planned EE ended: the end of the planner's trajectory (the target, or the
+    /// closest reachable point to an unreachable one); `None` if it never got there, m.
+    pub goal_m: Option<[f64; 3]>,
+    /// When the planned EE reached `goal_m` to stay, s from the run's start.
+    pub goal_reached_s: Option<f64>,
+    /// Largest |goal − EE| per axis over the last steady-state window, m (NaN without a goal).
+    pub steady_error_to_goal_max_m: [f64; 3],
     pub tracking_error_rms_m: f64,
     pub tracking_error_max_m: f64,
 }
@@ -69,6 +78,45 @@ pub struct PlannerCounters {
     pub target_unreachable: bool,
 }
 
+/// Something a run did not do as asked, and whether it fails the run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Problem {
+    pub text: String,
+    /// `false`: reported, not a failure (what `[verdict]` leaves to the user).
+    pub fails: bool,
+}
+
+impl Problem {
+    /// A problem that fails the run.
+    pub fn failing(text: impl Into<String>) -> Self {
+        Self {
+            text: text.into(),
+            fails: true,
+        }
+    }
+
+    /// A problem `[verdict]` says fails the run (`fails`) or is only reported.
+    pub fn reported(text: impl Into<String>, fails: bool) -> Self {
+        Self {
+            text: text.into(),
+            fails,
+        }
+    }
+}
+
+/// How the run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Ending {
+    /// It ran for the duration asked.
+    #[default]
+    Completed,
+    /// The user interrupted it (SIGINT, SIGTERM).
+    Interrupted,
+    /// A service died, or the robot side fell silent: the run was cut short (the problems
+    /// say which and how).
+    Cut,
+}
+
 /// What is known only when the run has ended.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct RunEnd {
@@ -76,8 +124,10 @@ pub struct RunEnd {
     /// The robot side's counters (from its last state).
     pub robot: RobotSummary,
     pub planner: PlannerCounters,
-    /// Services that did not end cleanly when stopped, each as "name: how it ended".
-    pub service_failures: Vec<String>,
+    /// What the launcher found besides the records: services that died or did not stop
+    /// cleanly, injections that never fired, ...
+    pub problems: Vec<Problem>,
+    pub ending: Ending,
     /// The QP dump, when one was asked for.
     pub qp_dump: Option<QpDumpSummary>,
     /// What stood in for the robot, and its own report (the emulated robot's).
@@ -184,9 +234,14 @@ pub struct RunSummary {
     pub faults: FaultSummary,
     /// Longest stretch of robot time without an answered cycle, ms.
     pub planner_silence_max_ms: f64,
-    /// `"pass"` or `"fail"`; a failed run names its problems and `tita run` exits non-zero.
+    /// `pass`; `fail` (a failing problem: `failures`); `interrupted` (by the user);
+    /// `incomplete` (ended before its plan could be judged). Anything but `pass` makes `tita
+    /// run` exit non-zero.
     pub verdict: String,
+    /// Everything the run did not do as asked, failing or only reported.
     pub problems: Vec<String>,
+    /// The problems that fail the run.
+    pub failures: Vec<String>,
     pub artifacts: Artifacts,
 }
 
@@ -221,28 +276,84 @@ pub struct RunContext {
 
 /// What fails a run: a fall, any rejected command, a watchdog trip, a planner silence beyond
 /// the watchdog timeout, no solved cycle, a cycle that fell back to braking, a joint outside
-/// its range, an EE off its target after the plan arrived there; and, where `[verdict]` says
-/// so, relaxed cycles, deadline misses, unanswered cycles and an unreachable target (reported,
-/// not failures, by default).
-fn problems(s: &RunSummary, ctx: &RunContext) -> Vec<String> {
+/// its range, an EE off its goal after the plan arrived there; and, where `[verdict]` says
+/// so, relaxed cycles, deadline misses, unanswered cycles and an unreachable target (always
+/// reported). A run whose plan did not arrive early enough to judge its steady state is
+/// incomplete (named, not a failure by itself).
+fn problems(s: &RunSummary, ctx: &RunContext) -> (Vec<Problem>, bool) {
     let (silence_limit_ms, also) = (ctx.silence_limit_ms, &ctx.verdict);
     let mut p = Vec::new();
     if s.fell {
-        p.push("robot fell".to_owned());
+        p.push(Problem::failing("robot fell"));
     }
-    let steady_max =
-        s.ee.steady_error_max_m
-            .iter()
-            .fold(0.0f64, |a, b| a.max(*b));
-    let judged =
-        s.ee.arrived_s
-            .is_some_and(|t| t <= s.sim_time_s - ctx.steady_window_s);
+    let window = ctx.steady_window_s;
+    let settled_by = |t: Option<f64>| t.is_some_and(|t| t <= s.sim_time_s - window);
+    let max3 = |v: &[f64; 3]| v.iter().fold(0.0f64, |a, b| a.max(*b));
+    let (judged, steady_max, against) = if s.planner.counters.target_unreachable {
+        // Toward an unreachable target the plan ends at the closest reachable point: the EE
+        // must settle there.
+        (
+            settled_by(s.ee.goal_reached_s),
+            max3(&s.ee.steady_error_to_goal_max_m),
+            "its closest reachable point",
+        )
+    } else {
+        (
+            settled_by(s.ee.arrived_s),
+            max3(&s.ee.steady_error_max_m),
+            "its target",
+        )
+    };
+    let mut incomplete = false;
     if judged && (steady_max > also.steady_error_max_m || steady_max.is_nan()) {
-        p.push(format!(
-            "EE off its target: steady error {:.3} mm over the last {} s (verdict.steady_error_max_m: {} mm)",
+        p.push(Problem::failing(format!(
+            "EE off {against}: steady error {:.3} mm over the last {} s (verdict.steady_error_max_m: {} mm)",
             steady_max * 1e3,
-            ctx.steady_window_s,
+            window,
             also.steady_error_max_m * 1e3
+        )));
+    } else if !judged {
+        incomplete = true;
+        let arrival = if s.planner.counters.target_unreachable {
+            s.ee.goal_reached_s
+        } else {
+            s.ee.arrived_s
+        };
+        p.push(Problem::reported(
+            match arrival {
+                Some(t) => format!(
+                    "incomplete: the plan arrived at {t:.3} s and the run ended at {:.3} s, \
+                     short of the {window} s steady-state window the EE is judged over \
+                     (--duration at least {:.1} s)",
+                    s.sim_time_s,
+                    (t + window).ceil()
+                ),
+                None => format!(
+                    "incomplete: the run ended at {:.3} s, before its plan arrived; the EE was \
+                     not judged",
+                    s.sim_time_s
+                ),
+            },
+            false,
+        ));
+    }
+    if s.planner.counters.target_unreachable {
+        let goal = s.ee.goal_m.map_or(String::new(), |g| {
+            format!(
+                ": the planner drove to the closest reachable point ({:.3}, {:.3}, {:.3}) m, \
+                 {:.1} mm from it",
+                g[0],
+                g[1],
+                g[2],
+                norm3(sub3(s.target_m, g)) * 1e3
+            )
+        });
+        p.push(Problem::reported(
+            format!(
+                "target ({:.3}, {:.3}, {:.3}) m out of reach{goal}",
+                s.target_m[0], s.target_m[1], s.target_m[2]
+            ),
+            also.unreachable_target_fails,
         ));
     }
     let f = &s.faults;
@@ -255,53 +366,65 @@ fn problems(s: &RunSummary, ctx: &RunContext) -> Vec<String> {
         (f.stale_feedback_cycles, "stale feedback"),
     ] {
         if n > 0 {
-            p.push(format!(
+            p.push(Problem::failing(format!(
                 "{what} reported by the robot side ({n} cycles{from})"
-            ));
+            )));
         }
     }
     let r = &s.robot;
     if r.commands_rejected > 0 {
-        p.push(format!("{} commands rejected", r.commands_rejected));
+        p.push(Problem::failing(format!(
+            "{} commands rejected",
+            r.commands_rejected
+        )));
     }
     if r.watchdog_trips > 0 {
-        p.push(format!(
+        p.push(Problem::failing(format!(
             "watchdog held the robot {} times ({} cycles)",
             r.watchdog_trips, r.hold_cycles
-        ));
+        )));
     }
     if s.planner_silence_max_ms > silence_limit_ms {
-        p.push(format!(
+        p.push(Problem::failing(format!(
             "planner silent for {:.0} ms",
             s.planner_silence_max_ms
-        ));
+        )));
     }
     let c = &s.planner.status_counts;
     if c.solved + c.relaxed == 0 {
-        p.push("no cycle solved".to_owned());
+        p.push(Problem::failing("no cycle solved"));
     }
     if c.failed > 0 {
-        p.push(format!("{} cycles fell back to braking", c.failed));
+        p.push(Problem::failing(format!(
+            "{} cycles fell back to braking",
+            c.failed
+        )));
     }
     if s.limits.joint_limit_violations > 0 {
-        p.push(format!(
+        p.push(Problem::failing(format!(
             "{} cycles with a joint outside its range",
             s.limits.joint_limit_violations
+        )));
+    }
+    if c.relaxed > 0 {
+        p.push(Problem::reported(
+            format!("{} relaxed cycles", c.relaxed),
+            also.relaxed_cycles_fail,
         ));
     }
-    if also.relaxed_cycles_fail && c.relaxed > 0 {
-        p.push(format!("{} relaxed cycles", c.relaxed));
+    if s.planner.deadline_misses > 0 {
+        p.push(Problem::reported(
+            format!("{} deadline misses", s.planner.deadline_misses),
+            also.deadline_misses_fail,
+        ));
     }
-    if also.deadline_misses_fail && s.planner.deadline_misses > 0 {
-        p.push(format!("{} deadline misses", s.planner.deadline_misses));
+    if s.cycles_unanswered > 0 {
+        p.push(Problem::reported(
+            format!("{} cycles unanswered", s.cycles_unanswered),
+            also.unanswered_cycles_fail,
+        ));
     }
-    if also.unanswered_cycles_fail && s.cycles_unanswered > 0 {
-        p.push(format!("{} cycles unanswered", s.cycles_unanswered));
-    }
-    if also.unreachable_target_fails && s.planner.counters.target_unreachable {
-        p.push("target out of reach".to_owned());
-    }
-    p
+    (p, incomplete)
 }
 
 fn norm3(v: [f64; 3]) -> f64 {
@@ -345,10 +468,13 @@ pub struct RunStats {
     last: Option<CycleRecord>,
     /// The target the errors are taken against (see [`RunContext::target_m`]).
     target_m: [f64; 3],
-    /// Time and per-axis |target - EE| of the cycles in the last `steady_window_s`.
-    steady: VecDeque<(f64, [f64; 3])>,
+    /// Time and per-axis |target − EE| and |planned − EE| of the cycles in the last
+    /// `steady_window_s`.
+    steady: VecDeque<(f64, [f64; 3], [f64; 3])>,
     /// Since when the planned EE has been at the target (see [`ARRIVED_M`]), s of robot time.
     arrived_at_s: Option<f64>,
+    /// Since when the planned EE has been at the end of its trajectory, and where, s and m.
+    goal: Option<(f64, [f64; 3])>,
     silence_s: f64,
     last_answered_s: Option<f64>,
 }
@@ -384,6 +510,7 @@ impl RunStats {
             last: None,
             steady: VecDeque::with_capacity(window as usize + 2),
             arrived_at_s: None,
+            goal: None,
             silence_s: 0.0,
             last_answered_s: None,
         })
@@ -408,13 +535,17 @@ impl RunStats {
         while self
             .steady
             .front()
-            .is_some_and(|(t, _)| r.time_s - t > ctx.steady_window_s)
+            .is_some_and(|(t, _, _)| r.time_s - t > ctx.steady_window_s)
             || self.steady.len() == self.steady.capacity()
         {
             self.steady.pop_front();
         }
-        self.steady
-            .push_back((r.time_s, [d[0].abs(), d[1].abs(), d[2].abs()]));
+        let g = sub3(r.ee_desired_m, r.ee_actual_m);
+        self.steady.push_back((
+            r.time_s,
+            [d[0].abs(), d[1].abs(), d[2].abs()],
+            [g[0].abs(), g[1].abs(), g[2].abs()],
+        ));
         self.violations += u64::from(r.joint_limit_violation);
         self.fell |= r.fallen;
         if r.faults != 0 {
@@ -450,6 +581,11 @@ impl RunStats {
         } else {
             self.arrived_at_s = None;
         }
+        if r.progress >= 1.0 {
+            self.goal.get_or_insert((r.time_s, r.ee_desired_m));
+        } else {
+            self.goal = None;
+        }
         let e = norm3(sub3(r.ee_actual_m, r.ee_desired_m));
         self.sq_sum += e * e;
         self.track_max = self.track_max.max(e);
@@ -467,14 +603,19 @@ impl RunStats {
     pub fn finish(self, end: &RunEnd) -> Result<RunSummary> {
         let ctx = &self.ctx;
         let wall_time_s = end.wall_time_s;
-        let (Some(first), Some(last)) = (self.first, self.last) else {
-            anyhow::bail!("the run recorded no cycle");
-        };
+        // A run cut short before its first cycle is still reported.
+        let nothing = CycleRecord::none();
+        let (first, last) = (self.first.unwrap_or(nothing), self.last.unwrap_or(nothing));
         let mut steady = [0.0f64; 3];
-        for (_, d) in &self.steady {
+        let mut to_goal = [0.0f64; 3];
+        for (_, d, g) in &self.steady {
             for k in 0..3 {
                 steady[k] = steady[k].max(d[k]);
+                to_goal[k] = to_goal[k].max(g[k]);
             }
+        }
+        if self.goal.is_none() {
+            to_goal = [f64::NAN; 3];
         }
         let hist = &self.hist;
         let us = |q: f64| hist.value_at_quantile(q) as f64 / 1000.0;
@@ -506,6 +647,9 @@ impl RunStats {
                 final_error_m: sub3(self.target_m, last.ee_actual_m),
                 steady_error_max_m: steady,
                 arrived_s: self.arrived_at_s.map(|t| t - first.time_s),
+                goal_m: self.goal.map(|g| g.1),
+                goal_reached_s: self.goal.map(|g| g.0 - first.time_s),
+                steady_error_to_goal_max_m: to_goal,
                 tracking_error_rms_m: (self.sq_sum / self.answered.max(1) as f64).sqrt(),
                 tracking_error_max_m: self.track_max,
             },
@@ -535,6 +679,7 @@ impl RunStats {
             planner_silence_max_ms: ((silence_s - ctx.dt_s).max(0.0) * 1e6).round() / 1e3,
             verdict: String::new(),
             problems: Vec::new(),
+            failures: Vec::new(),
             artifacts: Artifacts {
                 plot: ctx.plot_path.clone(),
                 csv: ctx.csv_path.clone(),
@@ -542,14 +687,25 @@ impl RunStats {
                 recording: end.recording.clone(),
             },
         };
-        summary.problems = problems(&summary, ctx);
-        summary
-            .problems
-            .extend(end.service_failures.iter().cloned());
-        summary.verdict = if summary.problems.is_empty() {
-            "pass"
-        } else {
+        let (mut found, incomplete) = problems(&summary, ctx);
+        if self.cycles == 0 {
+            found.insert(0, Problem::failing("the run recorded no cycle"));
+        }
+        found.extend(end.problems.iter().cloned());
+        summary.failures = found
+            .iter()
+            .filter(|p| p.fails)
+            .map(|p| p.text.clone())
+            .collect();
+        summary.problems = found.into_iter().map(|p| p.text).collect();
+        summary.verdict = if !summary.failures.is_empty() {
             "fail"
+        } else if end.ending == Ending::Interrupted {
+            "interrupted"
+        } else if incomplete || end.ending == Ending::Cut {
+            "incomplete"
+        } else {
+            "pass"
         }
         .to_owned();
         Ok(summary)
@@ -623,6 +779,8 @@ mod tests {
         assert!(!s.fell);
         // Deadline misses and relaxed cycles are reported, not failures.
         assert_eq!(s.verdict, "pass", "{:?}", s.problems);
+        assert_eq!(s.problems, ["2000 relaxed cycles", "1999 deadline misses"]);
+        assert!(s.failures.is_empty());
         assert_eq!(s.planner_silence_max_ms, 0.0);
     }
 
@@ -680,53 +838,99 @@ mod tests {
         let s = summarize(&records, &ctx, &end(4.0, RobotSummary::default())).expect("summary");
         assert_eq!(s.ee.arrived_s, Some(1.0));
         assert_eq!(
-            s.problems,
+            s.failures,
             ["EE off its target: steady error 2.000 mm over the last 2 s (verdict.steady_error_max_m: 1 mm)"]
         );
-        // Ended 1.5 s after the arrival: the EE may still be settling, nothing is judged.
+        // Ended 1.5 s after the arrival: the EE may still be settling; the run is incomplete,
+        // not passed.
         let s =
             summarize(&records[..2500], &ctx, &end(2.5, RobotSummary::default())).expect("summary");
         assert_eq!(s.ee.arrived_s, Some(1.0));
-        assert_eq!(s.verdict, "pass", "{:?}", s.problems);
-        // A plan that never arrives (an unreachable target's closest point) is not judged here.
+        assert_eq!(s.verdict, "incomplete", "{:?}", s.problems);
+        assert!(s.problems[0].starts_with("incomplete: the plan arrived at 1.000 s"));
+        // A plan that never arrives at the target is not judged either: incomplete.
         let far = context("reach", "realtime", Some([3.0, 0.0, 0.8]), 1000.0, 2.0);
         let s = summarize(&records, &far, &end(4.0, RobotSummary::default())).expect("summary");
-        assert_eq!((s.ee.arrived_s, s.verdict.as_str()), (None, "pass"));
+        assert_eq!((s.ee.arrived_s, s.verdict.as_str()), (None, "incomplete"));
     }
 
     #[test]
-    fn empty_run_is_an_error() {
+    fn an_empty_run_fails_by_name() {
         let ctx = context("stand", "lockstep", None, 1000.0, 2.0);
-        assert!(summarize(&[], &ctx, &RunEnd::default()).is_err());
+        let s = summarize(&[], &ctx, &RunEnd::default()).expect("a summary");
+        assert_eq!(s.verdict, "fail");
+        assert_eq!(s.failures[0], "the run recorded no cycle");
     }
 
     #[test]
     fn degraded_outcomes_fail_only_where_configured() {
+        // Toward (3, 0, 0.8), out of reach: the plan ends at (2, 0, 0.8), where the EE settles.
         let records: Vec<CycleRecord> = (0..3000)
             .map(|k| record(k as f64 * 1e-3, [2.0, 0.0, 0.8], [2.0, 0.0, 0.8]))
             .collect();
-        let mut ctx = context("reach", "lockstep", Some([2.0, 0.0, 0.8]), 41.0, 2.0);
+        let mut ctx = context("reach", "lockstep", Some([3.0, 0.0, 0.8]), 41.0, 2.0);
         let mut end = end(1.0, RobotSummary::default());
         end.planner.target_unreachable = true;
-        // The records hold 2000 relaxed cycles and 1999 deadline misses: reported, not failures.
+        // 2000 relaxed cycles, 1999 deadline misses and the target out of reach: reported, not
+        // failures; the EE settled at the closest point, so the run passes.
         let s = summarize(&records, &ctx, &end).expect("summary");
         assert_eq!(s.verdict, "pass", "{:?}", s.problems);
+        assert_eq!(s.ee.goal_m, Some([2.0, 0.0, 0.8]));
+        let unreachable = "target (3.000, 0.000, 0.800) m out of reach: the planner drove to \
+                           the closest reachable point (2.000, 0.000, 0.800) m, 1000.0 mm from it";
+        assert_eq!(
+            s.problems,
+            [unreachable, "2000 relaxed cycles", "1999 deadline misses"].map(String::from)
+        );
         ctx.verdict = VerdictConfig {
-            steady_error_max_m: 0.001,
             relaxed_cycles_fail: true,
             deadline_misses_fail: true,
             unanswered_cycles_fail: true,
             unreachable_target_fails: true,
+            ..ctx.verdict
         };
         let s = summarize(&records, &ctx, &end).expect("summary");
-        assert_eq!(
-            s.problems,
-            [
-                "2000 relaxed cycles",
-                "1999 deadline misses",
-                "target out of reach"
-            ]
+        assert_eq!(s.verdict, "fail");
+        assert_eq!(s.failures, s.problems);
+    }
+
+    /// Toward an unreachable target, a run passes only where the EE settled at the closest
+    /// reachable point; one still off it fails, by name.
+    #[test]
+    fn an_unreachable_target_is_judged_at_its_closest_point() {
+        let records: Vec<CycleRecord> = (0..3000)
+            .map(|k| record(k as f64 * 1e-3, [2.0, 0.0, 0.79], [2.0, 0.0, 0.8]))
+            .collect();
+        let ctx = context("reach", "lockstep", Some([3.0, 0.0, 0.8]), 41.0, 2.0);
+        let mut end = end(1.0, RobotSummary::default());
+        end.planner.target_unreachable = true;
+        let s = summarize(&records, &ctx, &end).expect("summary");
+        assert_eq!(s.verdict, "fail");
+        assert!(
+            s.failures[0].starts_with("EE off its closest reachable point: steady error 10.000 mm"),
+            "{:?}",
+            s.failures
         );
+        assert!(s.problems.iter().any(|p| p.contains("out of reach")));
+    }
+
+    /// A run stopped by the user, or cut short by a dead service, says so in its verdict.
+    #[test]
+    fn interrupted_and_cut_runs_are_not_passes() {
+        let records: Vec<CycleRecord> = (0..3000)
+            .map(|k| record(k as f64 * 1e-3, [2.0, 0.0, 0.8], [2.0, 0.0, 0.8]))
+            .collect();
+        let ctx = context("reach", "lockstep", Some([2.0, 0.0, 0.8]), 41.0, 2.0);
+        let mut e = end(1.0, RobotSummary::default());
+        e.ending = Ending::Interrupted;
+        assert_eq!(
+            summarize(&records, &ctx, &e).expect("summary").verdict,
+            "interrupted"
+        );
+        e.ending = Ending::Cut;
+        e.problems.push(Problem::failing("robot-bridge died"));
+        let s = summarize(&records, &ctx, &e).expect("summary");
+        assert_eq!((s.verdict.as_str(), s.failures.len()), ("fail", 1));
     }
 
     #[test]
@@ -737,10 +941,10 @@ mod tests {
         let ctx = context("reach", "lockstep", Some([2.0, 0.0, 0.8]), 41.0, 2.0);
         let mut end = end(1.0, RobotSummary::default());
         let failure = "planner-svc did not stop cleanly (exit status: 1): QP dump incomplete";
-        end.service_failures.push(failure.to_owned());
+        end.problems.push(Problem::failing(failure));
         let s = summarize(&records, &ctx, &end).expect("summary");
         assert_eq!(s.verdict, "fail");
-        assert_eq!(s.problems, [failure]);
+        assert_eq!(s.failures, [failure]);
     }
 
     #[test]

@@ -17,8 +17,8 @@ use tita_model::JointRange;
 
 use super::launch::{deliver_task, Ports, Session};
 use super::report::{
-    PlannerCounters, QpDumpSummary, RecordingArtifact, RobotSummary, RunContext, RunEnd, RunStats,
-    RunSummary,
+    Ending, PlannerCounters, Problem, QpDumpSummary, RecordingArtifact, RobotSideSummary,
+    RobotSummary, RunContext, RunEnd, RunStats, RunSummary,
 };
 use super::robot::RobotKind;
 use super::trace::TraceWriter;
@@ -63,7 +63,7 @@ pub struct RunArgs {
     #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
     target: Option<String>,
     /// Simulated duration after the task starts, s.
-    #[arg(long, default_value_t = 12.0)]
+    #[arg(long, default_value_t = 12.0, allow_negative_numbers = true)]
     duration: f64,
     /// Pacing of the robot side (default: lockstep with `--robot sim`, real time with
     /// `--robot bridge`, which has no lockstep).
@@ -86,7 +86,11 @@ pub struct RunArgs {
     /// iceoryx2 domain of this run (default: a new one per run).
     #[arg(long)]
     domain: Option<String>,
-    /// Output folder (default: a new folder under `runs/`).
+    /// Overwrite the run already in `--out`.
+    #[arg(long)]
+    force: bool,
+    /// Output folder (default: a new folder under `runs/`; one that holds a run already is
+    /// refused without `--force`).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Also write the result JSON here.
@@ -137,6 +141,12 @@ fn parse_target(text: &str) -> Result<[f64; 3]> {
 
 /// How long both services may take to come up.
 const STARTUP_TIMEOUT: Duration = Duration::from_secs(30);
+/// A robot side that has published and then publishes nothing for this long has stopped.
+const STATE_SILENCE_LIMIT: Duration = Duration::from_secs(5);
+/// How much longer than the base's silence rule (`bridge.base.robot_command_silence_s`) the
+/// emulated robot lives on after its bridge died, s: long enough to brake from the reach's
+/// 0.5 m/s (a 0.5 s linger left it at 0.06 m/s).
+const BRIDGE_DEATH_LINGER_S: f64 = 1.5;
 /// Longest run `tita run` accepts, s. Memory stays flat; `run.csv` and `timing.csv` grow by
 /// about 190 B per cycle (0.7 GB per hour at 1 kHz): a day of recording is about 16 GB.
 const MAX_DURATION_S: f64 = 86_400.0;
@@ -144,6 +154,8 @@ const MAX_DURATION_S: f64 = 86_400.0;
 /// left unanswered this long is recorded as unanswered.
 const PENDING_STATES: usize = 4096;
 
+/// The run's folder, refused if it holds a run already (unless `--force`); created later, once
+/// every check has passed.
 fn out_dir(args: &RunArgs) -> Result<PathBuf> {
     let dir = match &args.out {
         Some(d) => d.clone(),
@@ -159,7 +171,18 @@ fn out_dir(args: &RunArgs) -> Result<PathBuf> {
             ))
         }
     };
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    if !args.force {
+        if let Some(f) = ["result.json", "run.csv", "run.mcap"]
+            .iter()
+            .find(|f| dir.join(f).exists())
+        {
+            bail!(
+                "--out {} holds a run already ({f}): choose another folder, or pass --force to \
+                 overwrite it",
+                dir.display()
+            );
+        }
+    }
     Ok(dir)
 }
 
@@ -179,6 +202,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
             args.duration
         );
     }
+    let dir = out_dir(args)?;
     // Refuse an unwritable --json before anything starts.
     if let Some(p) = &args.json {
         std::fs::File::create(p).with_context(|| format!("--json {}", p.display()))?;
@@ -214,29 +238,26 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     let (leg_ranges, arm_ranges) = (tree.ranges_of(&LEG_JOINTS), tree.ranges_of(&ARM_JOINTS));
     // The postures the planner and the robot side check against the URDF, before either starts.
     tita_model::RobotModel::from_urdf_str(&urdf)?.check_postures(&cfg.robot)?;
-    let domain_name = args
-        .domain
-        .clone()
-        .unwrap_or_else(|| format!("tita-run-{}", std::process::id()));
-    let Session {
-        domain: _domain,
-        stop,
-        ports,
-        launcher,
-    } = Session::open(&domain_name, config, &cfg, args.robot)?;
-    let Ports {
-        mut tasks,
-        mut states,
-        mut commands,
-        mut statuses,
-    } = ports;
-    let dir = out_dir(args)?;
-
     let home_tcp = home_tcp_m(&cfg, &urdf)?;
     let target_m = match args.scenario {
         Scenario::Reach => target_arg.unwrap_or_else(|| paper_reach_target(home_tcp)),
         Scenario::Stand => home_tcp,
     };
+    // The workspace a task may ask for: refused before anything starts (the planner would
+    // refuse it too).
+    let distance_m = (0..3)
+        .map(|k| (target_m[k] - home_tcp[k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    if distance_m > cfg.task.max_target_distance_m {
+        bail!(
+            "--target {:?} is {distance_m:.3} m from the end effector's start {:?}, beyond \
+             task.max_target_distance_m = {} m",
+            target_m,
+            home_tcp.map(|x| (x * 1e3).round() / 1e3),
+            cfg.task.max_target_distance_m
+        );
+    }
     let mode = match args.mode {
         Some(ModeArg::Auto) => TaskMode::Auto,
         Some(ModeArg::Hard) => TaskMode::Hard,
@@ -257,6 +278,24 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         start_state_seq: 1,
         ..Task::default()
     };
+
+    let domain_name = args
+        .domain
+        .clone()
+        .unwrap_or_else(|| format!("tita-run-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let Session {
+        domain: _domain,
+        stop,
+        ports,
+        launcher,
+    } = Session::open(&domain_name, config, &cfg, args.robot)?;
+    let Ports {
+        mut tasks,
+        mut states,
+        mut commands,
+        mut statuses,
+    } = ports;
 
     // The recording and the live view get every sample on their own threads: the run's
     // draining never waits for them.
@@ -356,37 +395,53 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     // Record: every robot state is a cycle, joined with the command and status answering it
     // (recorder::join). Memory is fixed: the join's queues are bounded rings.
     let mut join = CycleJoin::new(PENDING_STATES);
+    let mut first_state: Option<RobotState> = None;
     let mut last_state: Option<RobotState> = None;
     let mut last_status: Option<PlannerStatus> = None;
     // The task's first cycle, then one per period for the duration.
     let cycles_wanted = (args.duration / cfg.timing.dt_s).round() as u64 + 1;
     let mut last_progress = Instant::now();
     let mut last_state_wall = Instant::now();
-    let mut first_state_seen = false;
-    let mut interrupted = false;
     let run_wall = Instant::now();
+    // How the loop ended, and what the launcher saw go wrong.
+    let mut ending = Ending::Completed;
+    let mut found: Vec<Problem> = Vec::new();
+    // The service that died, if one did.
+    let mut died: Option<String> = None;
     // The first error of writing a cycle out, from inside the join's callbacks.
     let mut sink_error: Option<anyhow::Error> = None;
+    // Robot time since the first state, s (what the report's times count from).
+    let robot_time = |first: &Option<RobotState>, last: &Option<RobotState>| match (first, last) {
+        (Some(f), Some(l)) => l.time_s - f.time_s,
+        _ => 0.0,
+    };
     while sink.stats.cycles() < cycles_wanted {
         if stop.load(Ordering::Relaxed) {
-            interrupted = true;
+            ending = Ending::Interrupted;
+            found.push(Problem::reported(
+                format!(
+                    "interrupted (SIGINT or SIGTERM) at {:.3} s of robot time",
+                    robot_time(&first_state, &last_state)
+                ),
+                false,
+            ));
             break;
         }
+        let mut exited = None;
         for svc in std::iter::once(&mut planner).chain(robot_side.services_mut()) {
             if let Some(status) = svc.exited()? {
-                if stop.load(Ordering::Relaxed) {
-                    // The signal reached the service too (sent to the whole group).
-                    interrupted = true;
-                    break;
-                }
-                bail!(
-                    "{} exited during the run ({status}):\n{}",
-                    svc.name(),
-                    svc.log_tail(20)
-                );
+                exited = Some((svc.name().to_owned(), status, svc.log_tail(1)));
+                break;
             }
         }
-        if interrupted {
+        if let Some((name, status, tail)) = exited {
+            ending = Ending::Cut;
+            found.push(Problem::failing(format!(
+                "{name} died at {:.3} s of robot time ({status}); the last line of its log: {}",
+                robot_time(&first_state, &last_state),
+                if tail.is_empty() { "(empty)" } else { &tail }
+            )));
+            died = Some(name);
             break;
         }
         statuses.drain(|s| {
@@ -398,6 +453,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         })?;
         let got = states.drain(|s| {
             forward(Sample::State(s));
+            first_state.get_or_insert(s);
             last_state = Some(s);
             join.state(s, &mut |c| {
                 sink.add_cycle(&c, &leg_ranges, &arm_ranges, &mut sink_error)
@@ -416,17 +472,23 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         }
         if got > 0 {
             last_state_wall = Instant::now();
-            first_state_seen = true;
-        } else if !first_state_seen && last_state_wall.elapsed() > STARTUP_TIMEOUT {
-            let source = robot_side.state_source();
-            bail!(
-                "no state from {} within {} s of the start:\n{}",
-                source.name(),
-                STARTUP_TIMEOUT.as_secs(),
-                source.log_tail(20)
-            );
-        } else if first_state_seen && last_state_wall.elapsed() > Duration::from_secs(5) {
-            bail!("no state from {} for 5 s", robot_side.state_source().name());
+        } else {
+            let (limit, when) = if first_state.is_none() {
+                (STARTUP_TIMEOUT, "of the start")
+            } else {
+                (STATE_SILENCE_LIMIT, "of its last state")
+            };
+            if last_state_wall.elapsed() > limit {
+                let source = robot_side.state_source();
+                ending = Ending::Cut;
+                found.push(Problem::failing(format!(
+                    "no state from {} within {} s {when}; the last line of its log: {}",
+                    source.name(),
+                    limit.as_secs(),
+                    source.log_tail(1)
+                )));
+                break;
+            }
         }
         if let Some(bar) = &progress {
             if last_progress.elapsed() > Duration::from_millis(100) {
@@ -442,6 +504,20 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     let wall_time_s = run_wall.elapsed().as_secs_f64();
     if let Some(bar) = &progress {
         bar.finish_and_clear();
+    }
+    // The cycles already joined are the run; what is still pending answers nothing more.
+    let left = cycles_wanted.saturating_sub(sink.stats.cycles());
+    if ending != Ending::Completed {
+        join.flush(left, &mut |c| {
+            sink.add_cycle(&c, &leg_ranges, &arm_ranges, &mut sink_error)
+        });
+    }
+    if died.as_deref() == Some("robot-bridge") {
+        // The robot outlives its bridge: let the base's own silence rule act (and the report
+        // say what the robot did) before the emulated robot is stopped.
+        std::thread::sleep(Duration::from_secs_f64(
+            cfg.bridge.base.robot_command_silence_s + BRIDGE_DEATH_LINGER_S,
+        ));
     }
     let planner_exit = planner.stop(Duration::from_secs(3))?;
     let mut exits = vec![(planner.name().to_owned(), planner_exit)];
@@ -474,18 +550,6 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
             })
         })
         .transpose()?;
-    if interrupted {
-        let show = |(name, e): &(String, Option<std::process::ExitStatus>)| {
-            format!(
-                "{name}: {}",
-                e.map_or("already gone".to_owned(), |s| s.to_string())
-            )
-        };
-        bail!(
-            "interrupted; services stopped ({})",
-            exits.iter().map(show).collect::<Vec<_>>().join(", ")
-        );
-    }
 
     let robot = last_state.map_or(RobotSummary::default(), |s| RobotSummary {
         commands_rejected: s.commands_rejected,
@@ -499,8 +563,10 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         solver_fallbacks: s.solver_fallbacks,
         target_unreachable: s.task_flags & task_flags::TARGET_UNREACHABLE != 0,
     });
-    let mut service_failures = Vec::new();
     for (name, exit) in &exits {
+        if died.as_deref() == Some(name.as_str()) {
+            continue;
+        }
         let tail = if name == planner.name() {
             planner.log_tail(1)
         } else {
@@ -508,11 +574,16 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         };
         match exit {
             Some(status) if status.success() => {}
-            Some(status) => {
-                service_failures.push(format!("{name} did not stop cleanly ({status}): {tail}"))
-            }
-            None => service_failures.push(format!("{name} was gone at the end")),
+            Some(status) => found.push(Problem::failing(format!(
+                "{name} did not stop cleanly ({status}): {tail}"
+            ))),
+            None => found.push(Problem::failing(format!("{name} was gone at the end"))),
         }
+    }
+    let robot_side_summary = robot_side.summary();
+    found.extend(injections_not_fired(&args.inject, &robot_side_summary));
+    if died.as_deref() == Some("robot-bridge") {
+        found.extend(robot_after_bridge_death(&robot_side_summary));
     }
     let qp_dump = dump_path
         .map(|p| qp_dump_summary(&p, args.dump_qp_every))
@@ -524,9 +595,10 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         wall_time_s,
         robot,
         planner: planner_counters,
-        service_failures,
+        problems: found,
+        ending,
         qp_dump,
-        robot_side: robot_side.summary(),
+        robot_side: robot_side_summary,
         recording,
     })?;
     let text = serde_json::to_string_pretty(&summary)?;
@@ -536,9 +608,94 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     }
     print_summary(&summary, &dir);
     if summary.verdict != "pass" {
-        bail!("verdict fail: {}", summary.problems.join(", "));
+        return Err(VerdictError {
+            verdict: summary.verdict.clone(),
+            failures: summary.failures.clone(),
+        }
+        .into());
     }
     Ok(())
+}
+
+/// Injections asked for (`--inject`) that the emulated robot never fired: a fault the run did
+/// not exercise fails it, by name.
+fn injections_not_fired(
+    asked: &[robot_emulator::Injection],
+    side: &RobotSideSummary,
+) -> Vec<Problem> {
+    let fired: Vec<String> = side
+        .emulator
+        .as_ref()
+        .and_then(|e| e["injected"].as_array())
+        .map(|a| {
+            a.iter()
+                .filter_map(|v| v.as_str().map(str::to_owned))
+                .collect()
+        })
+        .unwrap_or_default();
+    let robot_time_s = side
+        .emulator
+        .as_ref()
+        .and_then(|e| e["time_s"].as_f64())
+        .unwrap_or(0.0);
+    asked
+        .iter()
+        .map(|i| format!("{}@{}", i.kind, i.at_s))
+        .filter(|i| !fired.contains(i))
+        .map(|i| {
+            Problem::failing(format!(
+                "injection {i} never fired (the robot's clock ended at {robot_time_s:.3} s)"
+            ))
+        })
+        .collect()
+}
+
+/// A base slower than this has stopped, m/s.
+const STOPPED_SPEED_MPS: f64 = 0.05;
+
+/// What the emulated robot did after its bridge died (its own report): the base's silence
+/// stop, its final speed. A base that did not stop by its own rule fails the run besides the
+/// death.
+fn robot_after_bridge_death(side: &RobotSideSummary) -> Vec<Problem> {
+    let Some(e) = &side.emulator else {
+        return vec![Problem::failing(
+            "robot-bridge died and the emulated robot left no report",
+        )];
+    };
+    let stops = e["base_silence_stops"].as_u64().unwrap_or(0);
+    let speed = e["final_forward_speed_mps"].as_f64().unwrap_or(f64::NAN);
+    vec![Problem::reported(
+        format!(
+            "after robot-bridge died the base {} by its own silence rule ({stops} silence stops), \
+             final forward speed {speed:.3} m/s",
+            match (stops > 0, speed.abs() <= STOPPED_SPEED_MPS) {
+                (true, true) => "stopped",
+                (true, false) => "braked but was still rolling",
+                (false, _) => "did not stop",
+            }
+        ),
+        stops == 0 || speed.abs() > STOPPED_SPEED_MPS,
+    )]
+}
+
+/// A run that did not pass: its verdict and what failed it; `tita` exits with
+/// [`VerdictError::exit_code`].
+#[derive(Debug, thiserror::Error)]
+#[error("verdict {verdict}{}", if failures.is_empty() { String::new() } else { format!(": {}", failures.join(", ")) })]
+pub struct VerdictError {
+    pub verdict: String,
+    pub failures: Vec<String>,
+}
+
+impl VerdictError {
+    /// `fail` 1, `incomplete` 3, `interrupted` 130 (as a shell reports SIGINT).
+    pub fn exit_code(&self) -> u8 {
+        match self.verdict.as_str() {
+            "incomplete" => 3,
+            "interrupted" => 130,
+            _ => 1,
+        }
+    }
 }
 
 /// Counts the cycles and problems of a QP dump, checking that every line is a record.
@@ -676,10 +833,25 @@ fn print_summary(s: &RunSummary, dir: &Path) {
             d.cycles, d.records, d.every, d.file
         );
     }
-    if s.problems.is_empty() {
-        println!("  verdict: pass");
+    let reported: Vec<&String> = s
+        .problems
+        .iter()
+        .filter(|p| !s.failures.contains(p))
+        .collect();
+    if !reported.is_empty() {
+        println!(
+            "  reported: {}",
+            reported
+                .iter()
+                .map(|p| p.as_str())
+                .collect::<Vec<_>>()
+                .join("; ")
+        );
+    }
+    if s.failures.is_empty() {
+        println!("  verdict: {}", s.verdict);
     } else {
-        println!("  verdict: FAIL: {}", s.problems.join(", "));
+        println!("  verdict: FAIL: {}", s.failures.join("; "));
     }
     println!("  artifacts in {}", dir.display());
 }
