@@ -322,6 +322,12 @@ pub struct ArmFeedback {
     pub enabled_mask: u8,
     /// The last arm status and when it arrived.
     pub status: Option<(ArmStatus, f64)>,
+    /// The arm's own end pose (0x2A2..0x2A4, its firmware's forward kinematics in its base
+    /// frame): X, Y, Z in m, RX, RY, RZ in rad; `None` until all three frames arrived.
+    pub end_pose: Option<[f64; 6]>,
+    /// The end-pose values as they came (0.001 mm, 0.001 degree), and which frames arrived.
+    end_pose_raw: [i32; 6],
+    end_pose_parts: u8,
 }
 
 impl ArmFeedback {
@@ -413,6 +419,9 @@ impl Arm {
                 motor_current_a: [0.0; 6],
                 enabled_mask: 0,
                 status: None,
+                end_pose: None,
+                end_pose_raw: [0; 6],
+                end_pose_parts: 0,
             },
             counters: ArmCounters::default(),
         })
@@ -567,6 +576,23 @@ impl Arm {
                         f |= ArmFaults::MOTOR_DISABLED;
                     }
                     self.latch(f);
+                }
+            }
+            Message::EndPose(e) => {
+                let i = e.part.first_index();
+                self.feedback.end_pose_raw[i..i + 2].copy_from_slice(&e.values);
+                self.feedback.end_pose_parts |= 1 << (i / 2);
+                if self.feedback.end_pose_parts == 0b111 {
+                    let r = self.feedback.end_pose_raw;
+                    let mm = |v: i32| f64::from(v) * 1e-6;
+                    self.feedback.end_pose = Some([
+                        mm(r[0]),
+                        mm(r[1]),
+                        mm(r[2]),
+                        codec::millideg_to_rad(r[3]),
+                        codec::millideg_to_rad(r[4]),
+                        codec::millideg_to_rad(r[5]),
+                    ]);
                 }
             }
             // Commands on the bus (another controller, or our own echoed): not feedback.

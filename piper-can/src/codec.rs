@@ -35,6 +35,10 @@ pub mod id {
     pub const GRIPPER: u16 = 0x159;
     /// Arm status (from the arm).
     pub const ARM_STATUS: u16 = 0x2A1;
+    /// End-pose feedback X/Y, Z/RX, RY/RZ (from the arm).
+    pub const END_POSE_XY: u16 = 0x2A2;
+    pub const END_POSE_ZRX: u16 = 0x2A3;
+    pub const END_POSE_RYRZ: u16 = 0x2A4;
     /// Joint angle feedback J1/J2, J3/J4, J5/J6 (from the arm).
     pub const JOINT_FEEDBACK_12: u16 = 0x2A5;
     pub const JOINT_FEEDBACK_34: u16 = 0x2A6;
@@ -278,6 +282,58 @@ pub struct JointAngles {
     pub millideg: [i32; 2],
 }
 
+/// Which two of the end pose's six values a 0x2A2..0x2A4 frame carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum EndPosePart {
+    /// 0x2A2: X, Y (0.001 mm).
+    XY,
+    /// 0x2A3: Z (0.001 mm), RX (0.001 degree).
+    ZRx,
+    /// 0x2A4: RY, RZ (0.001 degree).
+    RyRz,
+}
+
+impl EndPosePart {
+    pub const ALL: [Self; 3] = [Self::XY, Self::ZRx, Self::RyRz];
+
+    /// Index of the first of the pair in X, Y, Z, RX, RY, RZ.
+    pub fn first_index(self) -> usize {
+        match self {
+            Self::XY => 0,
+            Self::ZRx => 2,
+            Self::RyRz => 4,
+        }
+    }
+}
+
+/// 0x2A2..0x2A4: the arm's own end pose (its firmware's forward kinematics, in the arm's base
+/// frame): X, Y, Z in 0.001 mm, RX, RY, RZ in 0.001 degree, two per frame, big-endian int32.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct EndPose {
+    pub part: EndPosePart,
+    pub values: [i32; 2],
+}
+
+/// The three end-pose frames for a pose `[X, Y, Z]` in 0.001 mm and `[RX, RY, RZ]` in 0.001
+/// degree.
+pub fn end_pose_frames(xyz_um: [i32; 3], rxyz_millideg: [i32; 3]) -> [Message; 3] {
+    let all = [
+        xyz_um[0],
+        xyz_um[1],
+        xyz_um[2],
+        rxyz_millideg[0],
+        rxyz_millideg[1],
+        rxyz_millideg[2],
+    ];
+    EndPosePart::ALL.map(|part| {
+        let i = part.first_index();
+        Message::EndPose(EndPose {
+            part,
+            values: [all[i], all[i + 1]],
+        })
+    })
+}
+
 /// 0x159: gripper command.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct GripperCommand {
@@ -476,6 +532,8 @@ pub enum Message {
     Gripper(GripperCommand),
     /// 0x2A1, from the arm.
     ArmStatus(ArmStatus),
+    /// 0x2A2..0x2A4, from the arm.
+    EndPose(EndPose),
     /// 0x2A5..0x2A7, from the arm.
     JointFeedback(JointAngles),
     /// 0x251..0x256, from the arm.
@@ -494,6 +552,7 @@ impl Message {
             Message::JointTarget(j) => id::JOINT_TARGET_12 + j.pair.offset(),
             Message::Gripper(_) => id::GRIPPER,
             Message::ArmStatus(_) => id::ARM_STATUS,
+            Message::EndPose(e) => id::END_POSE_XY + e.part.first_index() as u16 / 2,
             Message::JointFeedback(j) => id::JOINT_FEEDBACK_12 + j.pair.offset(),
             Message::MotorHighSpeed(m) => id::MOTOR_HIGH_SPEED_1 + u16::from(m.motor.0 - 1),
             Message::MotorLowSpeed(m) => id::MOTOR_LOW_SPEED_1 + u16::from(m.motor.0 - 1),
@@ -505,6 +564,7 @@ impl Message {
         matches!(
             self,
             Message::ArmStatus(_)
+                | Message::EndPose(_)
                 | Message::JointFeedback(_)
                 | Message::MotorHighSpeed(_)
                 | Message::MotorLowSpeed(_)
@@ -556,6 +616,10 @@ pub fn encode(msg: &Message) -> CanFrame {
         Message::JointTarget(j) | Message::JointFeedback(j) => {
             d[..4].copy_from_slice(&j.millideg[0].to_be_bytes());
             d[4..].copy_from_slice(&j.millideg[1].to_be_bytes());
+        }
+        Message::EndPose(e) => {
+            d[..4].copy_from_slice(&e.values[0].to_be_bytes());
+            d[4..].copy_from_slice(&e.values[1].to_be_bytes());
         }
         Message::Gripper(g) => {
             d[..4].copy_from_slice(&g.stroke_um.to_be_bytes());
@@ -701,6 +765,10 @@ pub fn decode_parts(id: u32, data: &[u8]) -> Result<Message, DecodeError> {
             trajectory_number: d[5],
             errors: ArmErrorBits(u16_at(6)),
         }),
+        id::END_POSE_XY..=id::END_POSE_RYRZ => Message::EndPose(EndPose {
+            part: EndPosePart::ALL[usize::from(id16 - id::END_POSE_XY)],
+            values: [i32_at(0), i32_at(4)],
+        }),
         id::JOINT_FEEDBACK_12..=id::JOINT_FEEDBACK_56 => Message::JointFeedback(JointAngles {
             pair: JointPair::ALL[usize::from(id16 - id::JOINT_FEEDBACK_12)],
             millideg: [i32_at(0), i32_at(4)],
@@ -734,6 +802,7 @@ pub fn known(id: u16) -> bool {
             | id::JOINT_TARGET_12..=id::JOINT_TARGET_56
             | id::GRIPPER
             | id::ARM_STATUS
+            | id::END_POSE_XY..=id::END_POSE_RYRZ
             | id::JOINT_FEEDBACK_12..=id::JOINT_FEEDBACK_56
             | 0x251..=0x256
             | 0x261..=0x266

@@ -347,7 +347,7 @@ fn foreign_and_broken_frames_are_counted_not_fatal() {
     let mut sim = running_sim();
     let now = sim.now_s();
     sim.arm
-        .on_frame(now, &CanFrame::standard(0x2A2, [0; 8]).unwrap());
+        .on_frame(now, &CanFrame::standard(0x7E0, [0; 8]).unwrap());
     sim.arm
         .on_frame(now, &CanFrame::new(0x2A5, false, &[1, 2]).unwrap());
     sim.arm

@@ -2,9 +2,9 @@
 //! and no input makes the decoder panic.
 
 use piper_can::codec::{
-    self, ArmErrorBits, ArmStatus, ArmStatusCode, CtrlMode, DecodeError, DriverStatus,
-    GripperCommand, JointAngles, JointPair, Message, MotionControl1, MotionMode, Motor,
-    MotorEnable, MotorHighSpeed, MotorLowSpeed, MotorSelect, MoveMode, StopAction,
+    self, ArmErrorBits, ArmStatus, ArmStatusCode, CtrlMode, DecodeError, DriverStatus, EndPose,
+    EndPosePart, GripperCommand, JointAngles, JointPair, Message, MotionControl1, MotionMode,
+    Motor, MotorEnable, MotorHighSpeed, MotorLowSpeed, MotorSelect, MoveMode, StopAction,
 };
 use piper_can::frame::CanFrame;
 use proptest::prelude::*;
@@ -60,6 +60,15 @@ fn message() -> impl Strategy<Value = Message> {
         }),
         angles().prop_map(Message::JointTarget),
         angles().prop_map(Message::JointFeedback),
+        (
+            prop_oneof![
+                Just(EndPosePart::XY),
+                Just(EndPosePart::ZRx),
+                Just(EndPosePart::RyRz)
+            ],
+            any::<[i32; 2]>()
+        )
+            .prop_map(|(part, values)| Message::EndPose(EndPose { part, values })),
         (any::<i32>(), 0u16..=5000, any::<u8>(), any::<bool>()).prop_map(
             |(stroke_um, effort_mnm, code, set_zero)| {
                 Message::Gripper(GripperCommand {
@@ -120,7 +129,7 @@ fn known_ids() -> Vec<u16> {
 #[test]
 fn the_codec_knows_exactly_the_protocol_ids() {
     let mut expected = vec![
-        0x150, 0x151, 0x155, 0x156, 0x157, 0x159, 0x2A1, 0x2A5, 0x2A6, 0x2A7,
+        0x150, 0x151, 0x155, 0x156, 0x157, 0x159, 0x2A1, 0x2A2, 0x2A3, 0x2A4, 0x2A5, 0x2A6, 0x2A7,
     ];
     expected.extend(0x251..=0x256);
     expected.extend(0x261..=0x266);

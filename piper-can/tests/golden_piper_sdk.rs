@@ -14,9 +14,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 use piper_can::codec::{
-    self, ArmErrorBits, ArmStatus, ArmStatusCode, CtrlMode, DriverStatus, GripperCommand,
-    JointAngles, JointPair, Message, MotionControl1, MotionMode, Motor, MotorEnable,
-    MotorHighSpeed, MotorLowSpeed, MotorSelect, MoveMode, StopAction,
+    self, ArmErrorBits, ArmStatus, ArmStatusCode, CtrlMode, DriverStatus, EndPose, EndPosePart,
+    GripperCommand, JointAngles, JointPair, Message, MotionControl1, MotionMode, Motor,
+    MotorEnable, MotorHighSpeed, MotorLowSpeed, MotorSelect, MoveMode, StopAction,
 };
 use serde_json::{json, Value};
 
@@ -214,6 +214,23 @@ fn decode_cases(rng: &mut Rng, commands: &[(Message, Value)]) -> Vec<(Message, V
                 Message::JointFeedback(JointAngles { pair, millideg }),
                 fields,
             ));
+        }
+    }
+    let names = [
+        "X_axis", "Y_axis", "Z_axis", "RX_axis", "RY_axis", "RZ_axis",
+    ];
+    for k in 0..30 {
+        for part in EndPosePart::ALL {
+            let values = match k {
+                0 => [213_270, -56_130],
+                1 => [i32::MIN, i32::MAX],
+                _ => [rng.i32(), rng.i32()],
+            };
+            let i = part.first_index();
+            let mut fields = json!({});
+            fields[names[i]] = json!(values[0]);
+            fields[names[i + 1]] = json!(values[1]);
+            v.push((Message::EndPose(EndPose { part, values }), fields));
         }
     }
     for k in 0..10 {

@@ -26,6 +26,7 @@ pub mod join;
 pub mod live;
 pub mod logger;
 pub mod reader;
+pub mod recover;
 pub mod scene;
 pub mod sequence;
 pub mod topics;

@@ -15,7 +15,7 @@
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::fs::File;
-use std::io::Read;
+use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
 use foxglove::messages::FrameTransforms;
@@ -97,6 +97,39 @@ fn kind_of(topic: &str) -> Kind {
     }
 }
 
+/// The first bytes of every MCAP file.
+const MCAP_MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+
+/// Refuses a file that is not an MCAP file at all (empty, or some other format renamed), however
+/// lenient the reading: nothing in it could be recovered. Leaves `file` at its start.
+pub(crate) fn check_magic(path: &str, file: &mut File) -> Result<(), RecorderError> {
+    let read_err = |source| RecorderError::Read {
+        path: path.to_owned(),
+        source,
+    };
+    let mut head = [0u8; 8];
+    let mut n = 0;
+    while n < head.len() {
+        match file.read(&mut head[n..]).map_err(read_err)? {
+            0 => break,
+            k => n += k,
+        }
+    }
+    file.seek(SeekFrom::Start(0)).map_err(read_err)?;
+    let reason = match n {
+        0 => "the file is empty: no recording".to_owned(),
+        _ if head[..n] != MCAP_MAGIC[..n] || n < head.len() => format!(
+            "not an MCAP file (it starts with {:?}, an MCAP file with \"\\x89MCAP0\\r\\n\")",
+            String::from_utf8_lossy(&head[..n])
+        ),
+        _ => return Ok(()),
+    };
+    Err(RecorderError::Invalid {
+        path: path.to_owned(),
+        reason,
+    })
+}
+
 /// Bytes asked of the file at a time at most (the linear reader asks for what it needs).
 const READ_SIZE_MAX: usize = 1 << 20;
 
@@ -141,10 +174,11 @@ impl RecordingReader {
     }
 
     fn new(path: &Path, lenient: bool) -> Result<Self, RecorderError> {
-        let file = File::open(path).map_err(|source| RecorderError::Read {
+        let mut file = File::open(path).map_err(|source| RecorderError::Read {
             path: path.display().to_string(),
             source,
         })?;
+        check_magic(&path.display().to_string(), &mut file)?;
         let options = LinearReaderOptions::default().with_skip_end_magic(lenient);
         Ok(Self {
             path: path.display().to_string(),
@@ -230,8 +264,8 @@ impl RecordingReader {
                 }
                 Err(e) => {
                     return Err(self.invalid(format!(
-                        "{e}: the recording is damaged or was not finished (`tita recover` \
-                         reads what it holds)"
+                        "{e}: the recording is damaged or was not finished (`tita recover FILE` \
+                         makes a complete copy of what it holds)"
                     )))
                 }
             };

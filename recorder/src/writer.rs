@@ -48,12 +48,16 @@ pub struct RecordOptions {
 }
 
 impl RecordOptions {
-    /// 1 MiB chunks, flushed every second.
+    /// 4 MiB chunks, flushed every 2 s: a killed recorder loses at most the last 2 s. Each
+    /// closed chunk leaves an index in memory for the file's summary (about 550 bytes with the
+    /// allocator's share, measured): at a stand's 1.2 MB/s of payloads that is one chunk per
+    /// flush, 0.25 kB/s, about 0.9 MB per hour (1 MiB chunks flushed every second made two per
+    /// second: 4 MB per hour).
     pub fn new(domain: &str, urdf: &str) -> Self {
         Self {
             logger: LoggerOptions::new(domain, urdf),
-            chunk_size_bytes: 1 << 20,
-            flush_period: Duration::from_secs(1),
+            chunk_size_bytes: 4 << 20,
+            flush_period: Duration::from_secs(2),
             config: ConfigOverlay::default(),
         }
     }

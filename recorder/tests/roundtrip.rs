@@ -292,8 +292,40 @@ fn an_unfinished_recording_is_recovered() {
             .filter(|m| m.as_ref().is_ok_and(|m| m.channel.topic == "/robot_state"))
             .count();
     assert_eq!(n, rec.states.len());
-    std::fs::remove_file(&path).ok();
-    std::fs::remove_file(&copy).ok();
+
+    // Recovered into a complete file: a strict reader opens it, with the same states, and the
+    // URDF and metadata of the original.
+    let fixed = scratch("killed-fixed.mcap");
+    let got = recorder::recover::recover(&copy, &fixed).expect("recover into a file");
+    assert!(got.truncated);
+    assert!(got.messages as usize > rec.states.len(), "{got:?}");
+    let whole = Recording::read(&fixed).expect("the recovered file is complete");
+    assert!(!whole.truncated);
+    assert_eq!(whole.states, rec.states);
+    // A complete file is copied whole.
+    let again = scratch("killed-fixed-again.mcap");
+    let got2 = recorder::recover::recover(&fixed, &again).expect("copy");
+    assert!(!got2.truncated);
+    assert_eq!(got2.messages, got.messages);
+    for p in [&path, &copy, &fixed, &again] {
+        std::fs::remove_file(p).ok();
+    }
+}
+
+/// Files that are no recording at all are refused by what they are, leniently read or not.
+#[test]
+fn an_empty_or_foreign_file_is_refused_by_what_it_is() {
+    let empty = scratch("empty.mcap");
+    std::fs::write(&empty, b"").expect("write");
+    let text = scratch("text.mcap");
+    std::fs::write(&text, b"hello, this is a text file\n").expect("write");
+    for (p, says) in [(&empty, "empty"), (&text, "not an MCAP file")] {
+        let e = Recording::recover(p).expect_err("refused");
+        assert!(e.to_string().contains(says), "{e}");
+        let e = recorder::recover::recover(p, &scratch("out.mcap")).expect_err("refused");
+        assert!(e.to_string().contains(says), "{e}");
+        std::fs::remove_file(p).ok();
+    }
 }
 
 /// A recording from before CDR (JSON payloads, as this stack wrote them before) is refused

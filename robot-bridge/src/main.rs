@@ -375,6 +375,7 @@ fn run(cli: Cli) -> Result<()> {
             "command_to_dds_publish_us": LatencyStats::of(&to_dds),
             "can_feedback_frames": robot.arm().counters().feedback_frames,
             "bad_traffic": robot.bad_traffic(),
+            "fault_periods": robot.counters().fault_periods,
             "elapsed_s": elapsed_s,
         });
         std::fs::write(p, serde_json::to_string_pretty(&j)?)

@@ -14,6 +14,7 @@
 //!
 //! Pure: frames and times in, references and frames out; allocation-free.
 
+use nalgebra::Isometry3;
 use piper_can::arm::Calibration;
 use piper_can::codec::{self, ArmErrorBits, ArmStatusCode, Message};
 use piper_can::emulated::EmulatedArm;
@@ -21,8 +22,9 @@ use piper_can::frame::CanFrame;
 use shared_types::N_ARM;
 use sim_svc::arm::JointRef;
 
-/// Frames of the largest feedback burst: status, 3 joint frames, 6 high- and 6 low-speed.
-pub const MAX_FEEDBACK_FRAMES: usize = 16;
+/// Frames of the largest feedback burst: status, 3 end-pose and 3 joint frames, 6 high- and 6
+/// low-speed.
+pub const MAX_FEEDBACK_FRAMES: usize = 19;
 
 /// What the emulated firmware needs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -66,6 +68,21 @@ pub enum ArmFirmwareError {
     Angle { joint: usize, rad: f64 },
 }
 
+/// The end-pose frames (0x2A2..0x2A4) of a flange pose: X, Y, Z in 0.001 mm; RX, RY, RZ the
+/// rotation's roll, pitch and yaw (fixed axes X, Y, Z) in 0.001 degree.
+fn end_pose_messages(flange: &Isometry3<f64>) -> [Message; 3] {
+    let um = |m: f64| {
+        (m * 1e6)
+            .round()
+            .clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32
+    };
+    let t = flange.translation.vector;
+    let (roll, pitch, yaw) = flange.rotation.euler_angles();
+    // Angles within ±π always fit the bus range.
+    let md = |a: f64| codec::rad_to_millideg(a).unwrap_or(0);
+    codec::end_pose_frames([um(t.x), um(t.y), um(t.z)], [md(roll), md(pitch), md(yaw)])
+}
+
 /// Frames due in one period (a fixed-capacity batch: no allocation).
 #[derive(Debug, Clone, Copy)]
 pub struct FeedbackBatch {
@@ -92,6 +109,15 @@ impl FeedbackBatch {
 
     pub fn as_slice(&self) -> &[CanFrame] {
         &self.frames[..self.len]
+    }
+
+    /// The batch that comes out of `pass`, which is handed this batch's frames and writes the
+    /// frames that go out instead (a lossy, delaying bus) into a batch's room, returning how
+    /// many.
+    pub fn passed_through(&self, pass: impl FnOnce(&[CanFrame], &mut [CanFrame]) -> usize) -> Self {
+        let mut out = *self;
+        out.len = pass(self.as_slice(), &mut out.frames).min(MAX_FEEDBACK_FRAMES);
+        out
     }
 }
 
@@ -215,12 +241,16 @@ impl ArmFirmware {
     }
 
     /// The feedback frames due this period, reporting the measured joints (model angles and
-    /// speeds), quantised as the bus carries them (0.001 degree, 0.001 rad/s).
+    /// speeds) and the flange's pose in the arm's base frame (`flange`, from the model's
+    /// forward kinematics, as the firmware computes its own), quantised as the bus carries
+    /// them (0.001 degree, 0.001 rad/s, 0.001 mm).
     pub fn feedback(
         &mut self,
         q_model_rad: &[f64; N_ARM],
         qd_radps: &[f64; N_ARM],
+        flange: &Isometry3<f64>,
     ) -> FeedbackBatch {
+        let end_pose = end_pose_messages(flange);
         let s = &self.settings;
         let mut q = [0; N_ARM];
         let mut speed = [0i16; N_ARM];
@@ -238,6 +268,7 @@ impl ArmFirmware {
         let mut batch = FeedbackBatch::new(self.protocol.status_frame());
         if self.periods.is_multiple_of(s.feedback_every) {
             batch.extend(&[self.protocol.status_frame()]);
+            batch.extend(&end_pose.map(|m| codec::encode(&m)));
             batch.extend(&self.protocol.joint_frames(&q));
             batch.extend(&self.protocol.high_speed_frames(&speed));
         }
@@ -380,23 +411,35 @@ mod tests {
         let q = [0.1, 1.0, -1.1, 0.0, 0.2, 0.0];
         let mut ids = std::collections::BTreeMap::<u32, u32>::new();
         let mut joints = None;
+        let mut z_rx = None;
         for _ in 0..1000 {
-            for f in fw.feedback(&q, &[0.25, 0.0, 0.0, 0.0, 0.0, 0.0]).as_slice() {
+            let flange = Isometry3::translation(0.05613, 0.0, 0.21327);
+            for f in fw
+                .feedback(&q, &[0.25, 0.0, 0.0, 0.0, 0.0, 0.0], &flange)
+                .as_slice()
+            {
                 *ids.entry(f.id()).or_default() += 1;
-                if let Ok(Message::JointFeedback(j)) = codec::decode(f) {
-                    if j.pair == JointPair::J12 {
+                match codec::decode(f) {
+                    Ok(Message::JointFeedback(j)) if j.pair == JointPair::J12 => {
                         joints = Some(j.millideg);
                     }
+                    Ok(Message::EndPose(e)) if e.part == codec::EndPosePart::ZRx => {
+                        z_rx = Some(e.values);
+                    }
+                    _ => {}
                 }
             }
         }
-        // 1 s at 1 kHz: 200 status, joint and high-speed sets, 40 low-speed sets.
+        // 1 s at 1 kHz: 200 status, end-pose, joint and high-speed sets, 40 low-speed sets:
+        // 2840 frames/s (the vendor's ~3040 with the gripper's 0x2A8 at 200 Hz).
         assert_eq!(ids[&0x2A1], 200);
+        assert_eq!(ids[&0x2A2], 200);
         assert_eq!(ids[&0x2A5], 200);
         assert_eq!(ids[&0x251], 200);
         assert_eq!(ids[&0x261], 40);
-        assert_eq!(ids.values().sum::<u32>(), 200 * 10 + 40 * 6);
+        assert_eq!(ids.values().sum::<u32>(), 200 * 13 + 40 * 6);
         let j = joints.expect("joint frames");
         assert_eq!(j, [5730, 57296], "0.1 and 1.0 rad in 0.001 degree");
+        assert_eq!(z_rx, Some([213_270, 0]), "Z 213.27 mm, RX 0");
     }
 }

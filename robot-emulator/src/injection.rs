@@ -6,6 +6,7 @@
 //! | `arm-over-limit[:J]` | the arm reports status 0x04 "target over limit" with joint J's angle-limit bit (J1 by default) and stops moving, as the firmware does for a target beyond its limits |
 //! | `arm-feedback-silence` | the arm sends no more feedback frames |
 //! | `joint-states-silence`, `imu-silence`, `odometry-silence` | the base stops publishing that stream |
+//! | `can-garbage` | for a second the arm's link also carries junk datagrams at 5 kHz ([`crate::garbage`]) |
 //!
 //! Pure: parsing and the schedule on the robot's clock.
 
@@ -23,6 +24,7 @@ pub enum FaultKind {
     },
     ArmFeedbackSilence,
     BaseSilence(Stream),
+    CanGarbage,
 }
 
 impl fmt::Display for FaultKind {
@@ -34,6 +36,7 @@ impl fmt::Display for FaultKind {
             Self::BaseSilence(Stream::Imu) => f.write_str("imu-silence"),
             Self::BaseSilence(Stream::Odometry) => f.write_str("odometry-silence"),
             Self::BaseSilence(Stream::FsmMode) => f.write_str("fsm-mode-silence"),
+            Self::CanGarbage => f.write_str("can-garbage"),
         }
     }
 }
@@ -52,7 +55,7 @@ pub enum InjectionError {
     Form(String),
     #[error(
         "unknown fault {0:?}: one of arm-over-limit[:J1..J6], arm-feedback-silence, \
-         joint-states-silence, imu-silence, odometry-silence"
+         joint-states-silence, imu-silence, odometry-silence, can-garbage"
     )]
     Kind(String),
     #[error("start time {0:?} must be a finite number of seconds >= 0")]
@@ -78,6 +81,7 @@ impl FromStr for Injection {
             "joint-states-silence" => FaultKind::BaseSilence(Stream::JointStates),
             "imu-silence" => FaultKind::BaseSilence(Stream::Imu),
             "odometry-silence" => FaultKind::BaseSilence(Stream::Odometry),
+            "can-garbage" => FaultKind::CanGarbage,
             other => match other.strip_prefix("arm-over-limit:") {
                 Some(j) => {
                     let n = j
@@ -134,6 +138,11 @@ mod tests {
     fn injections_parse_and_fire_in_time_order() {
         let a: Injection = "odometry-silence@2.5".parse().expect("parses");
         assert_eq!(a.kind, FaultKind::BaseSilence(Stream::Odometry));
+        let g: Injection = "can-garbage@0.5".parse().expect("parses");
+        assert_eq!(
+            (g.kind, g.kind.to_string()),
+            (FaultKind::CanGarbage, "can-garbage".into())
+        );
         let b: Injection = "arm-over-limit:J2@1".parse().expect("parses");
         assert_eq!(b.kind, FaultKind::ArmOverLimit { joint: 1 });
         assert_eq!(b.kind.to_string(), "arm-over-limit:J2");

@@ -19,6 +19,8 @@
 
 pub mod arm;
 pub mod base;
+pub mod garbage;
+pub mod imperfections;
 pub mod injection;
 pub mod robot;
 

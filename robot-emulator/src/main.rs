@@ -13,6 +13,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use piper_can::transport::udp::UdpCan;
 use piper_can::transport::CanTransport;
+use robot_emulator::garbage::{self, BusGarbage};
 use robot_emulator::{EmulatedRobot, Injection};
 use shared_types::config::Config;
 use tita_ipc::{monotonic_ns, sleep_until_ns};
@@ -59,7 +60,7 @@ struct Cli {
     duration: Option<f64>,
     /// Inject a fault at a time on the robot's clock: KIND@SECONDS with KIND one of
     /// arm-over-limit[:J1..J6], arm-feedback-silence, joint-states-silence, imu-silence,
-    /// odometry-silence (repeatable).
+    /// odometry-silence, can-garbage (repeatable).
     #[arg(long, value_name = "KIND@S")]
     inject: Vec<Injection>,
     /// Write the emulator's report (periods, late wake-ups, frames, commands, stops, a fall,
@@ -81,6 +82,8 @@ struct Report {
     can_frames_received: u64,
     can_frames_sent: u64,
     can_send_failures: u64,
+    /// Junk datagrams sent on the arm's link (`--inject can-garbage@S`).
+    can_garbage_sent: u64,
     arm_targets_received: u64,
     arm_targets_over_limit: u64,
     locomotion_cmds_received: u64,
@@ -96,7 +99,18 @@ struct Report {
     final_torso_position_m: [f64; 3],
     final_forward_speed_mps: f64,
     final_arm_q_rad: [f64; 6],
+    /// Base feedback samples lost on DDS on purpose (`emulator.dds_sample_loss`).
+    dds_samples_lost: u64,
+    /// The tool point's true position at the end, m (what the bridge reports is seen through
+    /// the drifting odometry).
+    final_tcp_position_m: [f64; 3],
+    /// What the robot's imperfections (`[emulator]`) did: frames lost, the bus's delay, the
+    /// odometry's error at the end.
+    imperfections: robot_emulator::imperfections::ImperfectionReport,
 }
+
+/// Seed of the `can-garbage` junk (the same junk every run).
+const GARBAGE_SEED: u64 = 0x7174_a0a0;
 
 fn run(cli: Cli) -> Result<()> {
     let mut cfg = Config::load(cli.config.as_deref())?;
@@ -117,6 +131,11 @@ fn run(cli: Cli) -> Result<()> {
     let mut can = UdpCan::connect(local, peer).context("--can-udp")?;
     let b = &cfg.bridge.base;
     let mut base = tita_ros::RobotSettings::from_config(b)
+        .map(|s| tita_ros::RobotSettings {
+            sample_loss: cfg.emulator.dds_sample_loss,
+            loss_seed: cfg.emulator.seed,
+            ..s
+        })
         .and_then(|s| EmulatedBase::start(&s, robot.base_feedback()))
         .context("starting the base's DDS side")?;
     let stop = robot_side::service::stop_on_signals()?;
@@ -132,6 +151,8 @@ fn run(cli: Cli) -> Result<()> {
     let dt_ns = (cfg.timing.dt_s * 1e9).round() as u64;
     let mut next_ns = monotonic_ns() + dt_ns;
     let (mut periods, mut late_wakes, mut send_failures) = (0u64, 0u64, 0u64);
+    let mut junk = BusGarbage::new(GARBAGE_SEED);
+    let mut junk_buf = [0u8; garbage::DATAGRAM_MAX];
     let mut driving = false;
     let mut failure = None;
     while !stop.load(Ordering::Relaxed) {
@@ -156,6 +177,14 @@ fn run(cli: Cli) -> Result<()> {
         let command = base.active_command(Instant::now());
         if let Some(i) = robot.step(command.as_ref()) {
             warn!(fault = %i.kind, at_s = robot.time_s(), "fault injected");
+        }
+        if robot.bus_garbage_due() {
+            for _ in 0..garbage::PER_PERIOD {
+                let (_, n) = junk.next_datagram(&mut junk_buf);
+                if can.send_raw(&junk_buf[..n]).is_err() {
+                    send_failures += 1;
+                }
+            }
         }
         if let Some(batch) = robot.arm_feedback() {
             for f in batch.as_slice() {
@@ -195,10 +224,12 @@ fn run(cli: Cli) -> Result<()> {
         can_frames_received: can.stats().received,
         can_frames_sent: can.stats().sent,
         can_send_failures: send_failures,
+        can_garbage_sent: junk.sent(),
         arm_targets_received: arm.targets_received,
         arm_targets_over_limit: arm.targets_over_limit,
         locomotion_cmds_received: inbox.received,
         locomotion_cmds_rejected: inbox.rejected,
+        dds_samples_lost: inbox.lost.iter().sum(),
         base_commanded_periods: robot.base_counters().commanded_periods,
         base_silence_stops: robot.base_counters().silence_stops,
         fell_at_s: robot.fallen_at_s(),
@@ -218,6 +249,8 @@ fn run(cli: Cli) -> Result<()> {
             cos * s.torso_velocity_mps[0] + sin * s.torso_velocity_mps[1]
         },
         final_arm_q_rad: robot.state().arm_q_rad,
+        final_tcp_position_m: robot.state().tcp_position_m,
+        imperfections: robot.imperfections(),
     };
     info!(?report, "robot-emulator stopped");
     if let Some(p) = &cli.report {

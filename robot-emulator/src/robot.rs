@@ -14,10 +14,12 @@
 //! What the robot's interfaces report, from the simulation: the leg joints (positions,
 //! velocities, the applied torques as efforts), the IMU (torso orientation, body rates, the
 //! specific force), the odometry (the torso's position and heading and its body-frame
-//! velocity: the simulator's ground truth, no wheel-slip or drift model), the arm's joint
-//! angles and speeds (quantised by the frames).
+//! velocity), the arm's joint angles and speeds (quantised by the frames); between the
+//! simulator's ground truth and the interfaces, the robot's imperfections
+//! ([`crate::imperfections`]: odometry drift and wheel slip, sensor noise, a lossy, delaying
+//! bus).
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use shared_types::config::Config;
 use shared_types::msg::{robot_flags, RobotState};
 use sim_svc::Simulator;
@@ -29,6 +31,7 @@ use crate::arm::{
     ArmFirmware, ArmFirmwareError, ArmFirmwareSettings, FeedbackBatch, FirmwareCounters,
 };
 use crate::base::{BaseCounters, BaseFirmware};
+use crate::imperfections::{ImperfectionError, ImperfectionReport, Imperfections};
 use crate::injection::{FaultKind, Injection, Schedule};
 
 /// Why the emulated robot cannot be built.
@@ -42,6 +45,10 @@ pub enum EmulatorError {
     FsmMode(#[from] tita_ros::fsm_mode::FsmModeError),
     #[error("bridge.base.ready_fsm_modes is empty: the emulated base has no mode to report")]
     NoReadyMode,
+    #[error("[emulator]")]
+    Imperfections(#[from] ImperfectionError),
+    #[error("the robot's model")]
+    Model(#[from] tita_model::ModelError),
 }
 
 /// The simulated robot behind its native interfaces.
@@ -50,9 +57,15 @@ pub struct EmulatedRobot {
     arm: ArmFirmware,
     base: BaseFirmware,
     schedule: Schedule,
+    /// Between the simulation's truth and what the interfaces report (`[emulator]`).
+    imperfect: Imperfections,
+    /// The robot's model (the arm's forward kinematics of its end-pose frames).
+    model: tita_model::RobotModel,
     /// Per base stream (by [`Stream::index`]): still published.
     publishing: [bool; 4],
     arm_feedback_on: bool,
+    /// Until when the arm's link carries junk (`can-garbage`), s on the robot's clock.
+    garbage_until_s: f64,
     dt_s: f64,
     fallen_at_s: Option<f64>,
     state: RobotState,
@@ -86,8 +99,11 @@ impl EmulatedRobot {
             arm,
             base,
             schedule: Schedule::new(injections),
+            imperfect: Imperfections::new(&cfg.emulator, cfg.timing.dt_s)?,
+            model: tita_model::RobotModel::from_urdf_str(urdf_text)?,
             publishing: [true; 4],
             arm_feedback_on: true,
+            garbage_until_s: f64::NEG_INFINITY,
             dt_s: cfg.timing.dt_s,
             fallen_at_s: None,
             state,
@@ -151,6 +167,7 @@ impl EmulatedRobot {
                 FaultKind::ArmOverLimit { joint } => self.arm.inject_over_limit(joint),
                 FaultKind::ArmFeedbackSilence => self.arm_feedback_on = false,
                 FaultKind::BaseSilence(s) => self.publishing[s.index()] = false,
+                FaultKind::CanGarbage => self.garbage_until_s = t_s + crate::garbage::DURATION_S,
             }
         }
         let drive = self.base.update(command);
@@ -158,6 +175,7 @@ impl EmulatedRobot {
         self.sim
             .step_with(&drive.target, drive.accel_max_mps2, &arm);
         self.sim.fill_state(&mut self.state);
+        self.imperfect.advance(&self.state, self.dt_s);
         if self.fallen_at_s.is_none() && self.state.flags & robot_flags::FALLEN != 0 {
             self.fallen_at_s = Some(self.time_s());
             self.base.set_fallen();
@@ -165,15 +183,33 @@ impl EmulatedRobot {
         fired
     }
 
+    /// Whether the arm's link carries junk this period (an injected `can-garbage`: the caller
+    /// sends [`crate::garbage::PER_PERIOD`] junk datagrams besides the feedback).
+    pub fn bus_garbage_due(&self) -> bool {
+        self.time_s() < self.garbage_until_s
+    }
+
     /// The arm's feedback frames due this period (none once its feedback was silenced).
     pub fn arm_feedback(&mut self) -> Option<FeedbackBatch> {
         let s = &self.state;
-        let batch = self.arm.feedback(&s.arm_q_rad, &s.arm_qd_radps);
-        self.arm_feedback_on.then_some(batch)
+        let flange = self
+            .model
+            .flange_in_arm_base(&s.arm_q_rad)
+            .unwrap_or_else(Isometry3::identity);
+        let batch = self.arm.feedback(&s.arm_q_rad, &s.arm_qd_radps, &flange);
+        let imperfect = &mut self.imperfect;
+        self.arm_feedback_on
+            .then(|| batch.passed_through(|sent, out| imperfect.bus(sent, out)))
     }
 
-    /// What the base's topics report now.
-    pub fn base_feedback(&self) -> RobotFeedback {
+    /// What the imperfections (`[emulator]`) did so far.
+    pub fn imperfections(&self) -> ImperfectionReport {
+        self.imperfect.report()
+    }
+
+    /// What the base's topics report now: the simulation's truth as the imperfect robot sees
+    /// it (drifting odometry, noisy sensors; `[emulator]`).
+    pub fn base_feedback(&mut self) -> RobotFeedback {
         let s = &self.state;
         let [roll, pitch, yaw] = s.torso_rpy_rad;
         let orientation = quaternion_from_roll_pitch_yaw(roll, pitch, yaw);
@@ -181,7 +217,7 @@ impl EmulatedRobot {
         // bridge composes it.
         let attitude = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
         let body = |v: [f64; 3]| -> [f64; 3] { (attitude.inverse() * Vector3::from(v)).into() };
-        RobotFeedback {
+        let mut fb = RobotFeedback {
             joints: JointSample {
                 position_rad: s.leg_q_rad,
                 velocity_radps: s.leg_qd_radps,
@@ -206,7 +242,9 @@ impl EmulatedRobot {
             },
             fsm_mode: self.base.fsm_mode(),
             publishing: self.publishing,
-        }
+        };
+        self.imperfect.sensors(&mut fb);
+        fb
     }
 
     /// Whether base stream `s` is still published.

@@ -78,6 +78,26 @@ fn the_papers_reach_through_the_bridge_meets_the_papers_numbers() {
     assert_eq!(num(e, &["arm_targets_over_limit"]), 0.0);
     assert_eq!(num(e, &["can_send_failures"]), 0.0);
     assert!(e["fell_at_s"].is_null());
+    // The rehearsal was of an imperfect robot (`[emulator]`): frames and samples were lost,
+    // the odometry drifted; the run's figures above hold through them. The EE's true end (the
+    // emulator's ground truth) is off its goal by about the odometry's drift (0.5 % of the
+    // 1.44 m drive: 7.2 mm measured), which the report states.
+    let imp = &e["imperfections"];
+    assert!(num(imp, &["can_frames_lost"]) > 0.0, "{imp}");
+    assert!(num(e, &["dds_samples_lost"]) > 0.0, "{e}");
+    let drift = num(imp, &["odometry_error_m"]);
+    assert!((0.002..0.02).contains(&drift), "odometry drift {drift} m");
+    assert!(
+        run.stdout.contains("emulated robot: odometry off by"),
+        "{}",
+        run.stdout
+    );
+    // Nothing but the robot's traffic on its interfaces.
+    let bad = &v["robot_side"]["bridge"]["bad_traffic"];
+    assert!(bad.is_object(), "{}", v["robot_side"]["bridge"]);
+    for (k, n) in bad.as_object().expect("counts") {
+        assert_eq!(n.as_u64(), Some(0), "{k}: {bad}");
+    }
     // The torso drove the paper's distance (the EE is at x = 2.0 from about 0.56).
     let travel = num(v, &["torso", "travel_m"]);
     assert!((1.3..1.6).contains(&travel), "travel {travel} m");
@@ -136,6 +156,12 @@ fn faulted_run(name: &str, inject: &str, problem: &str, cycles_key: &str) -> Opt
     // A stream is stale once older than its limit (0.1 s), after the injection.
     let t = first_fault_s(&v, 2.5 + 0.1);
     assert!(num(&v, &["faults", cycles_key]) > 1000.0, "{}", v["faults"]);
+    // The bridge's own account: it held the base and froze the arm from the fault on.
+    assert!(
+        num(&v, &["faults", "safety_stop_periods"]) > 1000.0,
+        "{}",
+        v["faults"]
+    );
     let e = emulator_report(&v);
     let cmd = &e["last_locomotion_cmd"];
     assert_eq!(cmd[0].as_f64(), Some(0.0), "{e}");
@@ -244,6 +270,63 @@ fn a_bridge_killed_mid_run_leaves_a_report_and_the_base_stops_on_its_own() {
     let speed = num(e, &["final_forward_speed_mps"]);
     assert!(speed.abs() < 0.05, "the base still rolls at {speed} m/s");
     assert!(e["fell_at_s"].is_null(), "{e}");
+}
+
+/// A second of junk on the arm's link (5 000 datagrams: random bytes, cut headers, DLCs of
+/// 9-255, foreign identifiers, commands to the arm) 2.5 s into a reach: the bridge counts each
+/// kind apart from the arm's feedback, the run fails naming the bad traffic, and nothing else
+/// goes wrong (before, the junk was invisible and the verdict passed).
+#[test]
+fn garbage_on_the_arms_bus_is_counted_and_fails_the_run() {
+    let _one = serial();
+    let Some(ns) = NetNs::create("chain-garbage") else {
+        return;
+    };
+    let run = tita_run_in(
+        Some(&ns),
+        "chain-garbage",
+        &[
+            "reach",
+            "--robot",
+            "bridge",
+            "--duration",
+            "5",
+            "--inject",
+            "can-garbage@2.5",
+        ],
+    );
+    let v = &run.result;
+    assert!(!run.success, "{}", run.stdout);
+    assert_eq!(v["verdict"], "fail");
+    let failures: Vec<String> = serde_json::from_value(v["failures"].clone()).expect("failures");
+    assert!(
+        failures.len() == 1 && failures[0].starts_with("bad traffic on the robot's interfaces"),
+        "{failures:?}"
+    );
+    let sent = num(emulator_report(v), &["can_garbage_sent"]);
+    assert!(
+        (4500.0..=5500.0).contains(&sent),
+        "{sent} junk datagrams sent"
+    );
+    let bad = &v["robot_side"]["bridge"]["bad_traffic"];
+    let n = |k: &str| num(bad, &[k]);
+    // Three kinds of five are malformed, one an unknown identifier, one out of place; the
+    // loopback may drop a few under the burst.
+    assert!(n("can_malformed") >= 0.8 * 0.6 * sent, "{bad}");
+    assert!(n("can_unknown_id") >= 0.8 * 0.2 * sent, "{bad}");
+    assert!(n("can_out_of_place") >= 0.8 * 0.2 * sent, "{bad}");
+    assert_eq!(n("dds_rejected"), 0.0, "{bad}");
+    // The arm's feedback still counts as traffic, at its rate (2240 frames/s), and the arm
+    // was not disturbed: no fault, tracking within the paper's run's bound.
+    let feedback = num(&v["robot_side"]["bridge"], &["can_feedback_frames"]);
+    let elapsed = num(&v["robot_side"]["bridge"], &["elapsed_s"]);
+    assert!(
+        feedback / elapsed > 1500.0,
+        "{feedback} feedback frames in {elapsed} s"
+    );
+    assert_eq!(num(v, &["faults", "arm_fault_cycles"]), 0.0);
+    let track = num(v, &["ee", "tracking_error_max_m"]);
+    assert!(track < 0.015, "tracking {track} m");
 }
 
 const INNER_ENV: &str = "TITA_CHAIN_RESTART_INNER";

@@ -341,6 +341,33 @@ fn killed_recorder_leaves_a_recoverable_file_and_ctrl_c_closes_it() {
     );
     let counts = mcap_counts(&killed, false);
     assert_eq!(counts["/robot_state"], r.states.len() as u64);
+    // `tita recover` makes a complete file of it: the mcap crate's strict reader opens it.
+    let fixed = stand.dir.join("fixed.mcap");
+    let out = Command::new(tita())
+        .arg("recover")
+        .arg(&killed)
+        .arg("--out")
+        .arg(&fixed)
+        .output()
+        .expect("tita recover");
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && said.contains("ended before its footer"),
+        "{said}"
+    );
+    assert_eq!(
+        mcap_counts(&fixed, true)["/robot_state"],
+        r.states.len() as u64
+    );
+    // It refuses to overwrite what exists.
+    let again = Command::new(tita())
+        .arg("recover")
+        .arg(&killed)
+        .arg("--out")
+        .arg(&fixed)
+        .output()
+        .expect("tita recover");
+    assert!(!again.status.success());
 
     let closed = stand.dir.join("closed.mcap");
     let mut p = start_recorder(&mut stand, &closed, "closed.log");
@@ -862,4 +889,28 @@ fn live_view_port(line: &str) -> u16 {
         .and_then(|r| r.split_whitespace().next())
         .and_then(|p| p.parse().ok())
         .unwrap_or_else(|| panic!("no port in {line:?}"))
+}
+
+/// `tita plot`, `tita replay` and `tita recover` on an empty file or a text file renamed `.mcap`
+/// exit non-zero saying what the file is (`tita plot` wrote an empty figure and exited 0 before).
+#[test]
+fn tools_refuse_files_that_are_no_recording() {
+    let dir = tests::scratch("no-recording");
+    let empty = dir.join("empty.mcap");
+    std::fs::write(&empty, b"").expect("write");
+    let text = dir.join("text.mcap");
+    std::fs::write(&text, b"time,x\n0,1\n").expect("write");
+    for (file, says) in [(&empty, "empty"), (&text, "not an MCAP file")] {
+        for tool in ["plot", "replay", "recover"] {
+            let out = Command::new(tita())
+                .arg(tool)
+                .arg(file)
+                .output()
+                .expect("tita runs");
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert!(!out.status.success(), "tita {tool} {}", file.display());
+            assert!(err.contains(says), "tita {tool}: {err}");
+        }
+    }
+    assert!(!dir.join("empty.png").exists() && !dir.join("text.png").exists());
 }

@@ -226,6 +226,15 @@ impl RobotModel {
         pose.translation.vector
     }
 
+    /// The flange (the child frame of `joint6`, where a tool mounts) in the arm's base frame
+    /// (the child frame of `arm_mount`) for the arm angles `arm_q`: what the PiPER's firmware
+    /// reports as its end pose (0x2A2..0x2A4). `None` if the chain lacks either joint.
+    pub fn flange_in_arm_base(&self, arm_q: &[f64; N_ARM]) -> Option<Isometry3<f64>> {
+        let mount = self.link_pose_in_torso(arm_q, "arm_mount")?;
+        let flange = self.link_pose_in_torso(arm_q, "joint6")?;
+        Some(mount.inverse() * flange)
+    }
+
     /// Pose of the chain link after `joint_name` (its child link frame) relative to the torso
     /// frame, for the arm angles `arm_q` (J1..J6). `None` if there is no such joint.
     pub fn link_pose_in_torso(
@@ -278,9 +287,7 @@ mod tests {
     fn flange_at_zero_matches_vendor() {
         let m = RobotModel::builtin().expect("built-in URDF");
         let q = [0.0; N_ARM];
-        let mount = m.link_pose_in_torso(&q, "arm_mount").expect("mount");
-        let flange = m.link_pose_in_torso(&q, "joint6").expect("flange");
-        let p = (mount.inverse() * flange).translation.vector * 1000.0;
+        let p = m.flange_in_arm_base(&q).expect("flange").translation.vector * 1000.0;
         assert!((p.x - 56.13).abs() < 0.1, "x = {} mm", p.x);
         assert!(p.y.abs() < 0.1, "y = {} mm", p.y);
         assert!((p.z - 213.27).abs() < 0.1, "z = {} mm", p.z);

@@ -12,6 +12,8 @@ use std::sync::{mpsc, Arc};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use rand::rngs::SmallRng;
+use rand::{RngExt, SeedableRng};
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
 use ros2_client::{Publisher, Subscription};
 
@@ -63,6 +65,8 @@ pub struct CommandInbox {
     /// Per [`Stream`]: samples published, and publications that failed.
     pub published: [u64; 4],
     pub publish_failures: u64,
+    /// Per [`Stream`]: samples lost on purpose ([`RobotSettings::sample_loss`]).
+    pub lost: [u64; 4],
 }
 
 /// The emulated base. Dropping it stops its DDS thread.
@@ -233,6 +237,7 @@ fn robot_thread(
     let mut inbox = CommandInbox::default();
     let start = Instant::now();
     let mut deadlines = plan.feedback_periods.map(|p| start + p);
+    let mut loss = SmallRng::seed_from_u64(plan.loss_seed);
     while !stop.load(Ordering::Relaxed) {
         let first = deadlines.iter().min().copied().unwrap_or(start);
         // Wake at least every 10 ms to notice `stop`.
@@ -274,6 +279,11 @@ fn robot_thread(
             }
             deadlines[i] = next_deadline(deadlines[i], plan.feedback_periods[i], now);
             if !fb.publishing[i] {
+                continue;
+            }
+            if plan.sample_loss > 0.0 && loss.random::<f64>() < plan.sample_loss {
+                inbox.lost[i] += 1;
+                changed = true;
                 continue;
             }
             let stamp = ros_now();

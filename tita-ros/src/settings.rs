@@ -66,6 +66,10 @@ pub struct RobotSettings {
     pub feedback_periods: [Duration; 4],
     /// No command for this long stops the base (zero twist), as the robot does.
     pub command_silence: Duration,
+    /// Fraction of the feedback samples lost before they reach DDS (a rehearsal of a lossy
+    /// link), drawn from a generator seeded with `loss_seed`; 0 loses none.
+    pub sample_loss: f64,
+    pub loss_seed: u64,
 }
 
 #[cfg(feature = "config")]
@@ -143,6 +147,8 @@ mod from_config {
                 ]
                 .map(|hz| seconds(1.0 / hz)),
                 command_silence: seconds(b.robot_command_silence_s),
+                sample_loss: 0.0,
+                loss_seed: 0,
             })
         }
     }

@@ -2,9 +2,11 @@
 //!
 //! * `tita can encode joints --rad J1,J2,J3,J4,J5,J6`: the joint-target frames (0x155..0x157)
 //!   for six arm joint angles, as `candump -l` log lines (replayable with `canplayer`).
-//! * `tita can decode FILE.log [--json]`: decodes a `candump -l` log into PiPER messages; with
-//!   `--json` one object per frame and a final summary with the last joint angles
-//!   (`arm_q_rad`) and the last arm status.
+//! * `tita can decode FILE.log [--json] [--strict]`: decodes a `candump -l` log into PiPER
+//!   messages; with `--json` one object per frame and a final summary with the last joint angles
+//!   (`arm_q_rad`) and the last arm status. Lines that are no log line are counted and skipped
+//!   (the first few quoted, cut; a line is read no further than 4 KiB) and make the exit code 1;
+//!   `--strict` stops at the first.
 //!
 //! Angles are the arm's own (as on the bus, no calibration), in rad.
 
@@ -38,6 +40,10 @@ enum CanCommand {
         /// One JSON object per frame, then one summary object.
         #[arg(long)]
         json: bool,
+        /// Stop at the first line that is no candump log line (by default such lines are
+        /// counted, the first few quoted on stderr, and the exit code is 1 at the end).
+        #[arg(long)]
+        strict: bool,
     },
 }
 
@@ -68,7 +74,7 @@ pub fn run(args: &CanArgs) -> Result<()> {
                     time,
                 },
         } => encode_joints(rad, interface, *time),
-        CanCommand::Decode { file, json } => decode(file, *json),
+        CanCommand::Decode { file, json, strict } => decode(file, *json, *strict),
     }
 }
 
@@ -137,6 +143,8 @@ struct FrameOut<'a> {
 
 #[derive(Debug, Serialize)]
 struct DecodeSummary {
+    /// Lines that are no candump log line (skipped).
+    bad_lines: u64,
     frames: u64,
     decoded: u64,
     /// Frames with identifiers the codec does not know.
@@ -194,13 +202,63 @@ fn store(pair: &JointAngles, into: &mut [Option<f64>; 6]) -> [f64; 2] {
     r
 }
 
-fn decode(path: &PathBuf, json: bool) -> Result<()> {
+/// Longest line read whole, bytes (a classic CAN frame's candump line is under 60): the rest
+/// of a longer line is skipped unread into memory, and the line is a bad one.
+const LINE_MAX_BYTES: usize = 4096;
+/// Bad lines quoted on stderr at most (the others are counted).
+const BAD_LINES_QUOTED: u64 = 10;
+/// Characters of a bad line's error quoted.
+const QUOTE_CHARS: usize = 120;
+
+/// Reads one line into `buf` (without its line end), keeping at most `max` bytes and skipping
+/// the rest. `None` at the end of the input; otherwise whether the line was cut.
+fn read_line_bounded(
+    r: &mut impl BufRead,
+    buf: &mut Vec<u8>,
+    max: usize,
+) -> std::io::Result<Option<bool>> {
+    buf.clear();
+    let (mut cut, mut any) = (false, false);
+    loop {
+        let chunk = r.fill_buf()?;
+        if chunk.is_empty() {
+            return Ok(any.then_some(cut));
+        }
+        any = true;
+        let end = chunk.iter().position(|&b| b == b'\n');
+        let part = &chunk[..end.unwrap_or(chunk.len())];
+        let room = max.saturating_sub(buf.len());
+        cut |= part.len() > room;
+        buf.extend_from_slice(&part[..part.len().min(room)]);
+        let used = end.map_or(chunk.len(), |i| i + 1);
+        r.consume(used);
+        if end.is_some() {
+            if buf.last() == Some(&b'\r') {
+                buf.pop();
+            }
+            return Ok(Some(cut));
+        }
+    }
+}
+
+/// `text` cut to [`QUOTE_CHARS`] characters, saying how long it was.
+fn quoted(text: &str) -> String {
+    let n = text.chars().count();
+    if n <= QUOTE_CHARS {
+        return text.to_owned();
+    }
+    let head: String = text.chars().take(QUOTE_CHARS).collect();
+    format!("{head}… ({n} characters)")
+}
+
+fn decode(path: &PathBuf, json: bool, strict: bool) -> Result<()> {
     let file = std::fs::File::open(path)
         .with_context(|| format!("cannot open CAN log {}", path.display()))?;
-    let reader = std::io::BufReader::new(file);
+    let mut reader = std::io::BufReader::new(file);
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
     let mut s = DecodeSummary {
+        bad_lines: 0,
         frames: 0,
         decoded: 0,
         unknown: 0,
@@ -216,14 +274,39 @@ fn decode(path: &PathBuf, json: bool) -> Result<()> {
     };
     let mut first_t: Option<f64> = None;
     let mut last_t = 0.0;
-    for (n, line) in reader.lines().enumerate() {
-        let line_no = n + 1;
-        let line = line.with_context(|| format!("{}:{line_no}: cannot read", path.display()))?;
-        if line.trim().is_empty() {
+    let mut buf = Vec::new();
+    let mut line_no = 0usize;
+    while let Some(cut) = read_line_bounded(&mut reader, &mut buf, LINE_MAX_BYTES)
+        .with_context(|| format!("{}:{}: cannot read", path.display(), line_no + 1))?
+    {
+        line_no += 1;
+        let line = String::from_utf8_lossy(&buf);
+        if !cut && line.trim().is_empty() {
             continue;
         }
-        let entry = candump::parse_line(&line)
-            .with_context(|| format!("{}:{line_no}: not a candump log line", path.display()))?;
+        let parsed = if cut {
+            Err(format!("longer than {LINE_MAX_BYTES} bytes"))
+        } else {
+            candump::parse_line(&line).map_err(|e| e.to_string())
+        };
+        let entry = match parsed {
+            Ok(e) => e,
+            Err(e) => {
+                s.bad_lines += 1;
+                let what = format!(
+                    "{}:{line_no}: not a candump log line: {}",
+                    path.display(),
+                    quoted(&e)
+                );
+                if strict {
+                    bail!("{what}");
+                }
+                if s.bad_lines <= BAD_LINES_QUOTED {
+                    eprintln!("tita can decode: {what}");
+                }
+                continue;
+            }
+        };
         let t = entry.timestamp.as_secs_f64();
         first_t.get_or_insert(t);
         last_t = t;
@@ -306,8 +389,8 @@ fn decode(path: &PathBuf, json: bool) -> Result<()> {
     } else {
         writeln!(
             out,
-            "{} frames ({} decoded, {} unknown id, {} invalid) over {:.3} s",
-            s.frames, s.decoded, s.unknown, s.invalid, s.duration_s
+            "{} frames ({} decoded, {} unknown id, {} invalid) over {:.3} s; {} bad lines",
+            s.frames, s.decoded, s.unknown, s.invalid, s.duration_s, s.bad_lines
         )?;
         for (id, count) in &s.by_id {
             writeln!(out, "  {id}: {count}")?;
@@ -336,6 +419,20 @@ fn decode(path: &PathBuf, json: bool) -> Result<()> {
         }
     }
     out.flush()?;
+    if s.bad_lines > BAD_LINES_QUOTED {
+        eprintln!(
+            "tita can decode: … and {} more bad lines",
+            s.bad_lines - BAD_LINES_QUOTED
+        );
+    }
+    if s.bad_lines > 0 {
+        bail!(
+            "{}: {} of {line_no} lines are no candump log line (skipped; --strict stops at the \
+             first)",
+            path.display(),
+            s.bad_lines
+        );
+    }
     Ok(())
 }
 
@@ -370,6 +467,19 @@ fn describe(m: &Message) -> String {
                 i + 2,
                 deg(j.millideg[1])
             )
+        }
+        Message::EndPose(e) => {
+            let names = ["X", "Y", "Z", "RX", "RY", "RZ"];
+            let i = e.part.first_index();
+            let show = |k: usize| {
+                let v = f64::from(e.values[k - i]);
+                if k < 3 {
+                    format!("{} {:.3} mm", names[k], v / 1000.0)
+                } else {
+                    format!("{} {:.3}°", names[k], v / 1000.0)
+                }
+            };
+            format!("end pose {} {}", show(i), show(i + 1))
         }
         Message::Gripper(g) => format!(
             "gripper: stroke {} µm effort {} mN·m code 0x{:02X}",

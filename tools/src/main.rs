@@ -43,6 +43,9 @@ enum Command {
     Replay(record::ReplayArgs),
     /// Draw the run figure (as run.png) from a recording.
     Plot(record::PlotArgs),
+    /// Make a complete recording of one whose recorder was killed (what it holds, up to the
+    /// first damaged piece).
+    Recover(record::RecoverArgs),
 }
 
 fn main() -> ExitCode {
@@ -56,6 +59,7 @@ fn main() -> ExitCode {
         Command::View(args) => record::view(args, cli.config.as_deref()),
         Command::Replay(args) => record::replay(args, cli.config.as_deref()),
         Command::Plot(args) => record::plot(args),
+        Command::Recover(args) => record::recover(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

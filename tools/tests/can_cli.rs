@@ -104,7 +104,7 @@ fn decodes_feedback_status_and_bad_frames() {
             errors: ArmErrorBits(1 << 9),
         })),
     );
-    line(6000, CanFrame::standard(0x2A2, [0; 8]).unwrap());
+    line(6000, CanFrame::standard(0x2A9, [0; 8]).unwrap());
     line(7000, CanFrame::new(0x2A5, false, &[1, 2, 3]).unwrap());
     line(10_000, codec::encode(&codec::joint_targets([0; 6])[0]));
     let log = temp_file("feedback.log", &text);
@@ -112,7 +112,7 @@ fn decodes_feedback_status_and_bad_frames() {
     let v = json_lines(&tita(&["can", "decode", log.to_str().unwrap(), "--json"]));
     assert_eq!(v.len(), 8);
     assert_eq!(v[3]["message"]["status"], 4);
-    assert!(v[4]["error"].as_str().unwrap().contains("0x2A2"));
+    assert!(v[4]["error"].as_str().unwrap().contains("0x2A9"));
     assert!(v[5]["error"].as_str().unwrap().contains("3 data bytes"));
     let s = &v[7]["summary"];
     assert_eq!(s["frames"], 7);
@@ -201,4 +201,44 @@ fn can_reports_bad_input() {
         assert!(!out.status.success(), "{args:?} must fail");
         assert!(err.contains(needle), "{args:?}: {err}");
     }
+}
+
+/// A log with bad lines among good ones: every good frame is decoded, the bad lines are
+/// counted (the first ones quoted, cut to a readable length, a 1 MB line included) and the exit
+/// code is 1; `--strict` stops at the first.
+#[test]
+fn bad_lines_are_counted_and_decoding_goes_on() {
+    let good = "(1.000000) can0 155#00006FE8FFFFBCDB\n";
+    let mut text = String::new();
+    for k in 0..30 {
+        text.push_str(good);
+        text.push_str(&format!("garbage line {k}\n"));
+    }
+    text.push_str(&"X".repeat(1 << 20));
+    text.push('\n');
+    text.push_str(good);
+    let log = temp_file("mixed.log", &text);
+    let log = log.to_str().expect("path");
+    let out = tita(&["can", "decode", log, "--json"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    let last = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .last()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).expect("JSON"))
+        .expect("a summary");
+    assert_eq!(last["summary"]["frames"], 31);
+    assert_eq!(last["summary"]["bad_lines"], 31);
+    assert!(err.contains("mixed.log:2: not a candump log line"), "{err}");
+    assert!(err.contains("and 21 more bad lines"), "{err}");
+    assert!(err.contains("31 of 62 lines"), "{err}");
+    // Every quoted line is short, the 1 MB one included.
+    assert!(err.lines().all(|l| l.len() < 400), "a long line on stderr");
+    assert!(err.len() < 8000, "{} bytes on stderr", err.len());
+
+    let out = tita(&["can", "decode", log, "--strict"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("mixed.log:2:"), "{err}");
+    assert_eq!(String::from_utf8_lossy(&out.stdout).lines().count(), 1);
 }

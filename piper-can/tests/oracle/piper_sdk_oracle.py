@@ -72,6 +72,10 @@ def decode(case):
         out["communication"] = [bool(getattr(e, f"communication_status_joint_{j}"))
                                 for j in range(1, 7)]
         return out
+    if 0x2A2 <= cid <= 0x2A4:
+        names = ["X_axis", "Y_axis", "Z_axis", "RX_axis", "RY_axis", "RZ_axis"]
+        k = 2 * (cid - 0x2A2)
+        return fields(m.arm_end_pose, names[k:k + 2])
     if 0x2A5 <= cid <= 0x2A7:
         k = 2 * (cid - 0x2A5) + 1
         return fields(m.arm_joint_feedback, [f"joint_{k}", f"joint_{k + 1}"])

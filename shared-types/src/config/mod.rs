@@ -6,6 +6,7 @@
 //! that name the key. [`Config::validate`] then checks the values.
 
 mod bridge;
+mod emulator;
 mod sim;
 mod verdict;
 
@@ -14,6 +15,7 @@ use std::path::Path;
 use serde::Deserialize;
 
 pub use bridge::{ArmBusConfig, BaseLinkConfig, BridgeConfig, MAX_DOMAIN_ID, MAX_FSM_MODE_LEN};
+pub use emulator::EmulatorConfig;
 pub use sim::SimConfig;
 pub use verdict::VerdictConfig;
 
@@ -50,6 +52,7 @@ pub struct Config {
     pub contract: ContractConfig,
     pub sim: SimConfig,
     pub bridge: BridgeConfig,
+    pub emulator: EmulatorConfig,
     pub task: TaskConfig,
     pub verdict: VerdictConfig,
 }
@@ -301,9 +304,14 @@ impl Config {
         self.contract.validate()?;
         self.sim.validate(dt_s)?;
         self.bridge.validate()?;
+        self.emulator.validate()?;
         positive(
             "task.max_target_distance_m",
             self.task.max_target_distance_m,
+        )?;
+        non_negative(
+            "verdict.bad_traffic_per_s_max",
+            self.verdict.bad_traffic_per_s_max,
         )?;
         let tol = self.verdict.steady_error_max_m;
         if !(tol.is_finite() && tol > 0.0) {

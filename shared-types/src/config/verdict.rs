@@ -25,4 +25,8 @@ pub struct VerdictConfig {
     pub unanswered_cycles_fail: bool,
     /// A target out of reach (the planner drove to the closest reachable point).
     pub unreachable_target_fails: bool,
+    /// Most frames and samples per second on the robot's interfaces that are not the robot's
+    /// traffic (malformed, unknown, out-of-place CAN frames; rejected DDS samples), counted by
+    /// the bridge over its run, that passes; more fails the run (any at all is reported).
+    pub bad_traffic_per_s_max: f64,
 }

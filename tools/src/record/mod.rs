@@ -1,6 +1,7 @@
 //! `tita record`: attaches to the services of a running domain and records them as MCAP;
 //! `tita view`: serves them live to Foxglove; `tita replay`: feeds a recording through the
-//! planner node; `tita plot`: the run figure from a recording.
+//! planner node; `tita plot`: the run figure from a recording; `tita recover`: a complete copy of
+//! a recording whose recorder was killed.
 //!
 //! `record` and `view` read through recorder inboxes ([`tap::Tap`]) in this process: the
 //! services never wait for them. `record` hands the samples to a writer thread
@@ -8,6 +9,7 @@
 //! never delay the draining; Ctrl-C or `--duration` ends it and closes the file properly.
 
 mod plot;
+mod recover;
 mod replay;
 pub mod tap;
 mod view;
@@ -24,6 +26,7 @@ use shared_types::config::Config;
 use tita_ipc::Domain;
 
 pub use plot::{plot, PlotArgs};
+pub use recover::{recover, RecoverArgs};
 pub use replay::{replay, ReplayArgs};
 pub use view::{view, view_options, ViewArgs, ViewThread};
 

@@ -171,6 +171,9 @@ pub struct FaultSummary {
     pub stale_feedback_cycles: u64,
     /// Robot time of the first faulted cycle since the run's start, s.
     pub first_fault_s: Option<f64>,
+    /// Periods in which the bridge held the base at zero twist and froze the arm for a fault
+    /// (its own count, `robot-bridge --stats-json`; `None` without a bridge).
+    pub safety_stop_periods: Option<u64>,
 }
 
 /// What the QP dump (`tita run --dump-qp`) holds.
@@ -641,7 +644,14 @@ impl RunStats {
             cycles: self.cycles,
             cycles_unanswered: self.unanswered,
             fell: self.fell,
-            faults: self.faults,
+            faults: FaultSummary {
+                safety_stop_periods: end
+                    .robot_side
+                    .bridge
+                    .as_ref()
+                    .and_then(|b| b["fault_periods"].as_u64()),
+                ..self.faults
+            },
             robot_side: end.robot_side.clone(),
             ee: EeSummary {
                 final_error_m: sub3(self.target_m, last.ee_actual_m),

@@ -76,7 +76,7 @@ pub struct RunArgs {
     robot: RobotKind,
     /// With `--robot bridge`: have the emulated robot inject a fault at a time on its clock,
     /// KIND@SECONDS (`robot-emulator --inject`: arm-over-limit[:J1..J6], arm-feedback-silence,
-    /// joint-states-silence, imu-silence, odometry-silence; repeatable). The robot starts its
+    /// joint-states-silence, imu-silence, odometry-silence, can-garbage; repeatable). The robot starts its
     /// clock before the run's first cycle (the bridge's start-up comes first).
     #[arg(long, value_name = "KIND@S")]
     inject: Vec<robot_emulator::Injection>,
@@ -582,6 +582,10 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     }
     let robot_side_summary = robot_side.summary();
     found.extend(injections_not_fired(&args.inject, &robot_side_summary));
+    found.extend(bad_traffic(
+        &robot_side_summary,
+        cfg.verdict.bad_traffic_per_s_max,
+    ));
     if died.as_deref() == Some("robot-bridge") {
         found.extend(robot_after_bridge_death(&robot_side_summary));
     }
@@ -648,6 +652,42 @@ fn injections_not_fired(
             ))
         })
         .collect()
+}
+
+/// The bridge's count of what came in on the robot's interfaces that was not the robot's
+/// traffic (`robot-bridge --stats-json`, `bad_traffic`): reported when there is any, failing
+/// above `max_per_s` over the bridge's run (`verdict.bad_traffic_per_s_max`).
+fn bad_traffic(side: &RobotSideSummary, max_per_s: f64) -> Option<Problem> {
+    let stats = side.bridge.as_ref()?;
+    let bad = &stats["bad_traffic"];
+    let n = |k: &str| bad[k].as_u64().unwrap_or(0);
+    let keys = [
+        "can_malformed",
+        "can_unknown_id",
+        "can_invalid",
+        "can_out_of_place",
+        "dds_rejected",
+    ];
+    let total: u64 = keys.iter().map(|k| n(k)).sum();
+    if total == 0 {
+        return None;
+    }
+    let elapsed_s = stats["elapsed_s"].as_f64().unwrap_or(f64::NAN);
+    let rate = total as f64 / elapsed_s;
+    Some(Problem::reported(
+        format!(
+            "bad traffic on the robot's interfaces: {} malformed, {} unknown-id, {} invalid and \
+             {} out-of-place CAN frames, {} rejected DDS samples ({rate:.1} per s over {elapsed_s:.1} s; \
+             verdict.bad_traffic_per_s_max = {max_per_s})",
+            n("can_malformed"),
+            n("can_unknown_id"),
+            n("can_invalid"),
+            n("can_out_of_place"),
+            n("dds_rejected"),
+        ),
+        // A run too short to time is judged by its count.
+        rate.is_nan() || rate > max_per_s,
+    ))
 }
 
 /// A base slower than this has stopped, m/s.
@@ -814,6 +854,9 @@ fn print_summary(s: &RunSummary, dir: &Path) {
         r.states_unanswered,
         s.planner_silence_max_ms
     );
+    if let Some(e) = &s.robot_side.emulator {
+        print_emulated_robot(e, s.ee.goal_m.unwrap_or(s.target_m));
+    }
     if let Some(r) = &s.artifacts.recording {
         let count = |k: &str| r.messages.get(k).copied().unwrap_or(0);
         println!(
@@ -854,6 +897,28 @@ fn print_summary(s: &RunSummary, dir: &Path) {
         println!("  verdict: FAIL: {}", s.failures.join("; "));
     }
     println!("  artifacts in {}", dir.display());
+}
+
+/// What the emulated robot's imperfections did (its report, `[emulator]`), and where its EE
+/// truly ended: the run's figures are measured through the robot's drifting odometry.
+fn print_emulated_robot(e: &serde_json::Value, goal_m: [f64; 3]) {
+    let imp = &e["imperfections"];
+    let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+    let tcp: Vec<f64> = (0..3).map(|k| f(&e["final_tcp_position_m"][k])).collect();
+    let true_error_m = (0..3)
+        .map(|k| (tcp[k] - goal_m[k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    println!(
+        "  emulated robot: odometry off by {:.1} mm and {:.2} mrad at the end, the EE truly \
+         {:.1} mm from its goal; {} CAN frames lost (delay {} periods), {} DDS samples lost",
+        f(&imp["odometry_error_m"]) * 1e3,
+        f(&imp["odometry_yaw_error_rad"]) * 1e3,
+        true_error_m * 1e3,
+        imp["can_frames_lost"].as_u64().unwrap_or(0),
+        imp["can_delay_periods"].as_u64().unwrap_or(0),
+        e["dds_samples_lost"].as_u64().unwrap_or(0),
+    );
 }
 
 /// The EE at the start of a run: the home configuration (torso at the origin, nominal height,
