@@ -298,7 +298,7 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
             },
         );
         let now = clock.now();
-        let watchdog_timeout_s = cfg.sim.watchdog_timeout_s;
+        let watchdog_timeout_s = cfg.bridge.watchdog_timeout_s;
         let dt_s = cfg.timing.dt_s;
         let supervisor = Supervisor::new(
             limits.clone(),
@@ -541,6 +541,9 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
         let t_s = self.secs(self.clock.now());
         self.arm.reset(t_s);
         self.base.reset();
+        // The robot is where the fault left it: the next command must continue the measured
+        // arm and a stopped base, not the plan that ran on meanwhile.
+        self.supervisor.reseat(&self.state.arm_q_rad, t_s);
         self.counters.resets += 1;
     }
 

@@ -139,6 +139,15 @@ impl Supervisor {
         }
     }
 
+    /// After an operator reset of a fault that froze the arm and stopped the base: the arm is
+    /// where the fault left it, not where the last accepted command put it. The next command's
+    /// arm targets are checked for continuity against the measured angles from `now_s` on (the
+    /// base's speeds need none: its reference shaping ramps them from where the base is).
+    pub fn reseat(&mut self, measured_arm_q_rad: &[f64; shared_types::N_ARM], now_s: f64) {
+        self.last.0.arm_q_rad = *measured_arm_q_rad;
+        self.last.1 = now_s;
+    }
+
     /// The state just published got no answering command in time.
     pub fn note_unanswered(&mut self) {
         self.counters.states_unanswered += 1;
@@ -191,6 +200,37 @@ mod tests {
         c.header.seq = seq;
         c.arm_q_rad[0] = arm0;
         c
+    }
+
+    /// After a reset the measured arm, not the last command, is what the next command must
+    /// continue: the planner's reference that ran on during the fault is a jump.
+    #[test]
+    fn a_reset_reseats_continuity_on_the_measured_arm() {
+        let mut s = supervisor();
+        let mut t = 0.0;
+        for k in 1..=300u64 {
+            t = k as f64 * 1e-3;
+            s.offer(&cmd(k, t), t).expect("a smooth ramp");
+        }
+        // The arm froze at 0.1 rad (a fault); the last command said 0.3.
+        let mut measured = [0.0; N_ARM];
+        measured[0] = 0.1;
+        s.reseat(&measured, t + 0.5);
+        let e = s
+            .offer(&cmd(301, 0.3), t + 0.501)
+            .expect_err("a jump from 0.1");
+        assert!(
+            matches!(
+                e,
+                CommandRejection::Discontinuous {
+                    field: "arm_q_rad",
+                    ..
+                }
+            ),
+            "{e:?}"
+        );
+        s.offer(&cmd(302, 0.1), t + 0.502)
+            .expect("continues the measured arm");
     }
 
     #[test]

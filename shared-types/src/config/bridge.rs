@@ -25,6 +25,9 @@ pub const MAX_FSM_MODE_LEN: usize = 32;
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BridgeConfig {
+    /// The bridge's watchdog: no fresh valid command from the planner for this long (robot
+    /// clock) holds the robot (zero twist, the arm's last target), s.
+    pub watchdog_timeout_s: f64,
     pub base: BaseLinkConfig,
     pub arm: ArmBusConfig,
 }
@@ -32,6 +35,7 @@ pub struct BridgeConfig {
 impl BridgeConfig {
     /// Checks the values' ranges.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        super::positive("bridge.watchdog_timeout_s", self.watchdog_timeout_s)?;
         self.base.validate()?;
         self.arm.validate()
     }

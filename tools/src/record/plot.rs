@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::Args;
 use plotters::style::{BLUE, RED};
 use recorder::join::{Cycle, CycleJoin};
@@ -30,9 +30,9 @@ const JOIN_CAPACITY: usize = 4096;
 
 pub fn plot(args: &PlotArgs) -> Result<()> {
     let path = &args.file;
-    // A recording whose recorder was killed is plotted as far as it goes.
-    let mut reader =
-        RecordingReader::recover(path).with_context(|| format!("reading {}", path.display()))?;
+    // A recording whose recorder was killed is plotted as far as it goes. The reader's errors
+    // name the file.
+    let mut reader = RecordingReader::recover(path)?;
     let mut urdf = None;
     let mut ranges = None;
     let mut join = CycleJoin::new(JOIN_CAPACITY);
@@ -49,10 +49,7 @@ pub fn plot(args: &PlotArgs) -> Result<()> {
             &ranges.1,
         ));
     };
-    while let Some(m) = reader
-        .next_message()
-        .with_context(|| format!("reading {}", path.display()))?
-    {
+    while let Some(m) = reader.next_message()? {
         let sample = match m.entry {
             Entry::RobotDescription(d) => {
                 urdf.get_or_insert(d);

@@ -104,15 +104,11 @@ fn read_samples(mut reader: RecordingReader, out: mpsc::SyncSender<Result<Vec<(u
 
 pub fn replay(args: &ReplayArgs, overlay: Option<&Path>) -> Result<()> {
     let path = &args.file;
-    let mut reader =
-        RecordingReader::open(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut reader = RecordingReader::open(path)?;
     // The configuration and the URDF come at the start of a recording, before the payloads.
     let mut first = Vec::new();
     let mut urdf = None;
-    while let Some(m) = reader
-        .next_message()
-        .with_context(|| format!("reading {}", path.display()))?
-    {
+    while let Some(m) = reader.next_message()? {
         match m.entry {
             Entry::RobotDescription(d) => {
                 urdf = Some(d);

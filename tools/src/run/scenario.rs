@@ -383,7 +383,11 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         steady_window_s: 2.0,
         plot_path: plot_path.display().to_string(),
         csv_path: csv_path.display().to_string(),
-        silence_limit_ms: cfg.sim.watchdog_timeout_s * 1e3,
+        // The watchdog of the robot side that runs: the simulator's or the bridge's.
+        silence_limit_ms: match args.robot {
+            RobotKind::Sim => cfg.sim.watchdog_timeout_s,
+            RobotKind::Bridge => cfg.bridge.watchdog_timeout_s,
+        } * 1e3,
         verdict: cfg.verdict,
     };
     let mut sink = Sink {
