@@ -289,3 +289,33 @@ fn commands_the_robot_would_refuse_are_rejected_and_counted() {
     }
     assert_eq!(client.rejected_commands(), 3);
 }
+
+/// Feedback samples with invalid content (a NaN joint angle, a non-unit IMU quaternion) are
+/// counted as rejected, apart from the valid traffic, and the last valid values stay in force.
+#[test]
+fn malformed_feedback_samples_are_counted_and_ignored() {
+    let cfg = private_config("malformed");
+    let state = robot_state();
+    let (mut robot, mut client) = start_pair(&cfg, state);
+    client
+        .wait_until_ready(DISCOVERY_LIMIT)
+        .expect("robot seen with a ready fsm mode");
+    let valid = client.feedback().joints.expect("joint states").value;
+    let mut bad = state;
+    bad.joints.position_rad[1] = f64::NAN;
+    bad.imu.orientation_xyzw = [0.0; 4];
+    robot.set_feedback(bad);
+    let stats = drive_until(&mut client, CMD, "rejected samples counted", |c| {
+        let s = c.feedback().stats;
+        (s.rejected[Stream::JointStates.index()] >= 10 && s.rejected[Stream::Imu.index()] >= 10)
+            .then_some(s)
+    });
+    // The odometry and fsm mode samples stayed valid and kept coming.
+    assert_eq!(stats.rejected[Stream::Odometry.index()], 0);
+    assert_eq!(stats.rejected[Stream::FsmMode.index()], 0);
+    let fb = client.feedback();
+    assert_eq!(
+        fb.joints.expect("joint states").value.position_rad,
+        valid.position_rad
+    );
+}
