@@ -95,6 +95,18 @@ fn target_above_reach_ends_still_at_the_closest_point() {
     );
     assert_eq!(v["verdict"], "pass", "{}", v["problems"]);
     assert_eq!(v["planner"]["target_unreachable"], true);
+    // The report names the unreachable target and the closest point, and judges the EE there.
+    let problems = v["problems"].to_string();
+    assert!(
+        problems.contains("out of reach") && problems.contains("closest reachable point"),
+        "{problems}"
+    );
+    for k in 0..3 {
+        let e = v["ee"]["steady_error_to_goal_max_m"][k]
+            .as_f64()
+            .expect("judged at the goal");
+        assert!(e < 1e-3, "steady error to the closest point [{k}] {e} m");
+    }
     assert!(num(&v, &["planner", "reference_reseeds"]) <= 1.0);
     assert_eq!(num(&v, &["planner", "status_counts", "relaxed"]), 0.0);
     let final_err = vec3(&v, &["ee", "final_error_m"]);
@@ -148,6 +160,10 @@ fn tita_run_rejects_bad_arguments() {
         ),
         (
             vec!["run", "reach", "--duration", "0"],
+            "--duration must be a positive",
+        ),
+        (
+            vec!["run", "reach", "--duration", "-1"],
             "--duration must be a positive",
         ),
         (
