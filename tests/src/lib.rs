@@ -79,6 +79,17 @@ pub fn scratch(test: &str) -> PathBuf {
     d
 }
 
+/// Runs `tita run ARGS --domain DOMAIN --out DIR` and returns what it gave.
+pub fn tita_run_to(dir: &Path, domain: &str, args: &[&str]) -> std::process::Output {
+    Command::new(tita())
+        .arg("run")
+        .args(args)
+        .args(["--domain", domain, "--out"])
+        .arg(dir)
+        .output()
+        .expect("tita runs")
+}
+
 /// Runs `tita run` with `args` and returns its result JSON.
 pub fn tita_run(test: &str, args: &[&str]) -> Value {
     let run = tita_run_in(None, test, args);

@@ -343,13 +343,16 @@ fn killed_recorder_leaves_a_recoverable_file_and_ctrl_c_closes_it() {
     assert_eq!(counts["/robot_state"], r.states.len() as u64);
     // `tita recover` makes a complete file of it: the mcap crate's strict reader opens it.
     let fixed = stand.dir.join("fixed.mcap");
-    let out = Command::new(tita())
-        .arg("recover")
-        .arg(&killed)
-        .arg("--out")
-        .arg(&fixed)
-        .output()
-        .expect("tita recover");
+    let recover = || {
+        Command::new(tita())
+            .arg("recover")
+            .arg(&killed)
+            .arg("--out")
+            .arg(&fixed)
+            .output()
+            .expect("tita recover")
+    };
+    let out = recover();
     let said = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success() && said.contains("ended before its footer"),
@@ -360,14 +363,7 @@ fn killed_recorder_leaves_a_recoverable_file_and_ctrl_c_closes_it() {
         r.states.len() as u64
     );
     // It refuses to overwrite what exists.
-    let again = Command::new(tita())
-        .arg("recover")
-        .arg(&killed)
-        .arg("--out")
-        .arg(&fixed)
-        .output()
-        .expect("tita recover");
-    assert!(!again.status.success());
+    assert!(!recover().status.success());
 
     let closed = stand.dir.join("closed.mcap");
     let mut p = start_recorder(&mut stand, &closed, "closed.log");

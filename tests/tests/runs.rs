@@ -1,21 +1,11 @@
 //! Runs users can trust: reproducible in lockstep, one run per domain, faults in the verdict.
 //! The real `tita`, `planner-svc` and `sim-svc` binaries in private domains.
 
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use tests::{scratch, tita, LiveRun};
-
-fn run_tita(dir: &std::path::Path, domain: &str, args: &[&str]) -> Output {
-    Command::new(tita())
-        .arg("run")
-        .args(args)
-        .args(["--domain", domain, "--out"])
-        .arg(dir)
-        .output()
-        .expect("tita runs")
-}
+use tests::{scratch, tita, tita_run_to, LiveRun};
 
 fn result(dir: &std::path::Path) -> Value {
     let text = std::fs::read_to_string(dir.join("result.json")).expect("result.json");
@@ -47,7 +37,7 @@ fn lockstep_runs_are_reproducible() {
     let mut results = Vec::new();
     for k in 0..2 {
         let dir = scratch(&format!("repro{k}"));
-        let out = run_tita(
+        let out = tita_run_to(
             &dir,
             &format!("e2e{pid}-repro{k}"),
             &["reach", "--duration", "7"],
@@ -97,7 +87,7 @@ fn a_domain_is_used_by_one_run_at_a_time() {
         std::thread::sleep(Duration::from_millis(50));
     }
     std::thread::sleep(Duration::from_millis(500));
-    let second = run_tita(&scratch("busy2"), &domain, &["stand", "--duration", "1"]);
+    let second = tita_run_to(&scratch("busy2"), &domain, &["stand", "--duration", "1"]);
     let err = String::from_utf8_lossy(&second.stderr);
     assert!(!second.status.success(), "second run accepted");
     assert!(
@@ -193,10 +183,10 @@ fn impossible_outputs_are_refused_up_front() {
     let dir = scratch("refuse");
     let domain = format!("e2e{}-refuse", std::process::id());
     let t0 = Instant::now();
-    let out = run_tita(&dir, &domain, &["reach", "--duration", "1e6"]);
+    let out = tita_run_to(&dir, &domain, &["reach", "--duration", "1e6"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("--duration"), "{err}");
-    let out = run_tita(
+    let out = tita_run_to(
         &dir,
         &domain,
         &["reach", "--json", "/nonexistent-dir/result.json"],

@@ -14,7 +14,7 @@ use std::process::Command;
 use std::time::Duration;
 
 use serde_json::Value;
-use tests::{scratch, tita, LiveRun};
+use tests::{scratch, tita, tita_run_to, LiveRun};
 
 fn result(dir: &Path) -> Value {
     let text = std::fs::read_to_string(dir.join("result.json")).expect("result.json");
@@ -25,22 +25,12 @@ fn problems(v: &Value) -> Vec<String> {
     serde_json::from_value(v["problems"].clone()).expect("problems")
 }
 
-fn tita_run(dir: &Path, domain: &str, args: &[&str]) -> std::process::Output {
-    Command::new(tita())
-        .arg("run")
-        .args(args)
-        .args(["--domain", domain, "--out"])
-        .arg(dir)
-        .output()
-        .expect("tita runs")
-}
-
 /// A target a billion metres away is refused by name before anything starts (it passed with
 /// a 10^12 mm error before).
 #[test]
 fn a_target_beyond_the_workspace_is_refused_before_anything_starts() {
     let dir = scratch("far").join("run");
-    let out = tita_run(
+    let out = tita_run_to(
         &dir,
         &format!("e2e{}-far", std::process::id()),
         &["reach", "--target", "1e9,0,0"],
@@ -56,7 +46,7 @@ fn a_target_beyond_the_workspace_is_refused_before_anything_starts() {
 #[test]
 fn a_run_shorter_than_its_plan_is_incomplete() {
     let dir = scratch("short");
-    let out = tita_run(
+    let out = tita_run_to(
         &dir,
         &format!("e2e{}-short", std::process::id()),
         &["reach", "--duration", "0.0001"],
@@ -83,7 +73,7 @@ fn an_existing_run_is_kept_unless_forced() {
     let dir = scratch("keep");
     std::fs::write(dir.join("result.json"), "{\"verdict\": \"pass\"}").expect("write");
     let domain = format!("e2e{}-keep", std::process::id());
-    let out = tita_run(&dir, &domain, &["stand", "--duration", "0.5"]);
+    let out = tita_run_to(&dir, &domain, &["stand", "--duration", "0.5"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(
@@ -94,7 +84,7 @@ fn an_existing_run_is_kept_unless_forced() {
         std::fs::read_to_string(dir.join("result.json")).expect("kept"),
         "{\"verdict\": \"pass\"}"
     );
-    let out = tita_run(&dir, &domain, &["stand", "--duration", "0.5", "--force"]);
+    let out = tita_run_to(&dir, &domain, &["stand", "--duration", "0.5", "--force"]);
     assert!(
         out.status.code().is_some_and(|c| c == 0 || c == 3),
         "{}",
