@@ -272,6 +272,37 @@ fn a_bridge_killed_mid_run_leaves_a_report_and_the_base_stops_on_its_own() {
     assert!(e["fell_at_s"].is_null(), "{e}");
 }
 
+/// The emulated robot killed (SIGKILL) 3 s into a `tita run` through the bridge: the report is
+/// written and names the robot's death, its signal and the time.
+#[test]
+fn a_robot_killed_mid_run_leaves_a_report_that_names_it() {
+    let _one = serial();
+    let Some(ns) = NetNs::create("chain-robot-killed") else {
+        return;
+    };
+    let dir = scratch("chain-robot-killed");
+    let run = LiveRun::start_in(
+        Some(&ns),
+        &dir,
+        &format!("e2e{}-chain-robot-killed", std::process::id()),
+        &["reach", "--robot", "bridge", "--duration", "8"],
+    );
+    std::thread::sleep(Duration::from_secs(3));
+    LiveRun::signal(run.pid_of("robot-emulator"), libc::SIGKILL);
+    let (status, _, _) = run.finish();
+    assert_eq!(status.code(), Some(1));
+    let text = std::fs::read_to_string(dir.join("result.json")).expect("result.json");
+    let v: Value = serde_json::from_str(&text).expect("JSON");
+    assert_eq!(v["verdict"], "fail");
+    let failures: Vec<String> = serde_json::from_value(v["failures"].clone()).expect("failures");
+    assert!(
+        failures
+            .iter()
+            .any(|p| p.starts_with("robot-emulator died at") && p.contains("signal: 9")),
+        "{failures:?}"
+    );
+}
+
 /// A second of junk on the arm's link (5 000 datagrams: random bytes, cut headers, DLCs of
 /// 9-255, foreign identifiers, commands to the arm) 2.5 s into a reach: the bridge counts each
 /// kind apart from the arm's feedback, the run fails naming the bad traffic, and nothing else
