@@ -166,7 +166,8 @@ pub struct BridgeCounters {
 }
 
 /// What came in that was not the robot's traffic: counted apart from it, never acted on.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+/// Written to `--stats-json` as `bad_traffic`, and read back from there by `tita run`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct BadTraffic {
     /// Datagrams or frames of the arm's link that were no classic CAN data frame (a torn or
     /// garbled cannelloni packet, a DLC beyond 8, remote, error and FD frames).

@@ -79,6 +79,12 @@ pub fn scratch(test: &str) -> PathBuf {
     d
 }
 
+/// The `result.json` a run wrote into `dir`.
+pub fn result_json(dir: &Path) -> Value {
+    let text = std::fs::read_to_string(dir.join("result.json")).expect("result.json");
+    serde_json::from_str(&text).expect("JSON")
+}
+
 /// Runs `tita run ARGS --domain DOMAIN --out DIR` and returns what it gave.
 pub fn tita_run_to(dir: &Path, domain: &str, args: &[&str]) -> std::process::Output {
     Command::new(tita())

@@ -228,42 +228,61 @@ fn an_injection_that_never_fired_fails_the_run() {
     );
 }
 
+/// A reach through the bridge with `service` killed (SIGKILL) 3 s in: `tita` exits 1 and its
+/// report says `fail`. Returns the report (`None`: skipped, see `tests::SKIP_UNAVAILABLE`).
+fn killed_mid_run(name: &str, service: &str) -> Option<Value> {
+    let _one = serial();
+    let ns = NetNs::create(name)?;
+    let dir = scratch(name);
+    let run = LiveRun::start_in(
+        Some(&ns),
+        &dir,
+        &format!("e2e{}-{name}", std::process::id()),
+        &["reach", "--robot", "bridge", "--duration", "8"],
+    );
+    std::thread::sleep(Duration::from_secs(3));
+    LiveRun::signal(run.pid_of(service), libc::SIGKILL);
+    let (status, _, _) = run.finish();
+    assert_eq!(status.code(), Some(1));
+    let v = tests::result_json(&dir);
+    assert_eq!(v["verdict"], "fail");
+    Some(v)
+}
+
+/// Whether a `problems` or `failures` entry of `v[key]` starts with `prefix` and contains
+/// `also`.
+fn names(v: &Value, key: &str, prefix: &str, also: &str) -> bool {
+    v[key]
+        .as_array()
+        .expect("a list")
+        .iter()
+        .filter_map(Value::as_str)
+        .any(|p| p.starts_with(prefix) && p.contains(also))
+}
+
 /// `robot-bridge` killed (SIGKILL) 3 s into a `tita run` through it: the report is written and
 /// names the death; the emulated robot outlives its bridge and its base stops by its own
 /// silence rule (before, `tita` stopped the emulator 4 ms after the bridge died, wrote no
 /// report, and the base was still rolling at 0.31 m/s).
 #[test]
 fn a_bridge_killed_mid_run_leaves_a_report_and_the_base_stops_on_its_own() {
-    let _one = serial();
-    let Some(ns) = NetNs::create("chain-bridge-killed") else {
+    let Some(v) = killed_mid_run("chain-bridge-killed", "robot-bridge") else {
         return;
     };
-    let dir = scratch("chain-bridge-killed");
-    let run = LiveRun::start_in(
-        Some(&ns),
-        &dir,
-        &format!("e2e{}-chain-bridge-killed", std::process::id()),
-        &["reach", "--robot", "bridge", "--duration", "8"],
-    );
-    std::thread::sleep(Duration::from_secs(3));
-    LiveRun::signal(run.pid_of("robot-bridge"), libc::SIGKILL);
-    let (status, _, _) = run.finish();
-    assert_eq!(status.code(), Some(1));
-    let text = std::fs::read_to_string(dir.join("result.json")).expect("result.json");
-    let v: Value = serde_json::from_str(&text).expect("JSON");
-    assert_eq!(v["verdict"], "fail");
-    let problems: Vec<String> = serde_json::from_value(v["problems"].clone()).expect("problems");
     assert!(
-        problems
-            .iter()
-            .any(|p| p.starts_with("robot-bridge died at") && p.contains("signal: 9")),
-        "{problems:?}"
+        names(&v, "problems", "robot-bridge died at", "signal: 9"),
+        "{}",
+        v["problems"]
     );
     assert!(
-        problems
-            .iter()
-            .any(|p| p.starts_with("after robot-bridge died the base stopped")),
-        "{problems:?}"
+        names(
+            &v,
+            "problems",
+            "after robot-bridge died the base stopped",
+            ""
+        ),
+        "{}",
+        v["problems"]
     );
     let e = emulator_report(&v);
     assert!(num(e, &["base_silence_stops"]) >= 1.0, "{e}");
@@ -276,30 +295,13 @@ fn a_bridge_killed_mid_run_leaves_a_report_and_the_base_stops_on_its_own() {
 /// written and names the robot's death, its signal and the time.
 #[test]
 fn a_robot_killed_mid_run_leaves_a_report_that_names_it() {
-    let _one = serial();
-    let Some(ns) = NetNs::create("chain-robot-killed") else {
+    let Some(v) = killed_mid_run("chain-robot-killed", "robot-emulator") else {
         return;
     };
-    let dir = scratch("chain-robot-killed");
-    let run = LiveRun::start_in(
-        Some(&ns),
-        &dir,
-        &format!("e2e{}-chain-robot-killed", std::process::id()),
-        &["reach", "--robot", "bridge", "--duration", "8"],
-    );
-    std::thread::sleep(Duration::from_secs(3));
-    LiveRun::signal(run.pid_of("robot-emulator"), libc::SIGKILL);
-    let (status, _, _) = run.finish();
-    assert_eq!(status.code(), Some(1));
-    let text = std::fs::read_to_string(dir.join("result.json")).expect("result.json");
-    let v: Value = serde_json::from_str(&text).expect("JSON");
-    assert_eq!(v["verdict"], "fail");
-    let failures: Vec<String> = serde_json::from_value(v["failures"].clone()).expect("failures");
     assert!(
-        failures
-            .iter()
-            .any(|p| p.starts_with("robot-emulator died at") && p.contains("signal: 9")),
-        "{failures:?}"
+        names(&v, "failures", "robot-emulator died at", "signal: 9"),
+        "{}",
+        v["failures"]
     );
 }
 

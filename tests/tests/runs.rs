@@ -7,11 +7,6 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 use tests::{scratch, tita, tita_run_to, LiveRun};
 
-fn result(dir: &std::path::Path) -> Value {
-    let text = std::fs::read_to_string(dir.join("result.json")).expect("result.json");
-    serde_json::from_str(&text).expect("JSON")
-}
-
 /// The keys of `result.json` that hold wall-clock measurements or paths.
 fn without_timing(mut v: Value) -> Value {
     for key in ["wall_time_s", "realtime_factor", "artifacts"] {
@@ -48,7 +43,7 @@ fn lockstep_runs_are_reproducible() {
             String::from_utf8_lossy(&out.stderr)
         );
         csvs.push(std::fs::read(dir.join("run.csv")).expect("run.csv"));
-        results.push(without_timing(result(&dir)));
+        results.push(without_timing(tests::result_json(&dir)));
     }
     // One row per cycle: the task's first and one per period of the 7 s, and the header.
     let rows = csvs[0].iter().filter(|b| **b == b'\n').count();
@@ -134,7 +129,7 @@ fn a_planner_stall_fails_the_run_and_is_named() {
     LiveRun::signal(pid, libc::SIGCONT);
     let (status, _, _) = run.finish();
     assert!(!status.success(), "a stalled run exited 0");
-    let v = result(&dir);
+    let v = tests::result_json(&dir);
     assert_eq!(v["verdict"], "fail");
     let problems: Vec<String> = serde_json::from_value(v["problems"].clone()).expect("problems");
     assert!(

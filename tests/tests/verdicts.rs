@@ -9,17 +9,11 @@
 //! | the simulator killed mid-run            | `fail`        | 1    |
 //! | Ctrl-C (SIGINT) on `tita`               | `interrupted` | 130  |
 
-use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
 use serde_json::Value;
 use tests::{scratch, tita, tita_run_to, LiveRun};
-
-fn result(dir: &Path) -> Value {
-    let text = std::fs::read_to_string(dir.join("result.json")).expect("result.json");
-    serde_json::from_str(&text).expect("JSON")
-}
 
 fn problems(v: &Value) -> Vec<String> {
     serde_json::from_value(v["problems"].clone()).expect("problems")
@@ -57,7 +51,7 @@ fn a_run_shorter_than_its_plan_is_incomplete() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let v = result(&dir);
+    let v = tests::result_json(&dir);
     assert_eq!(v["verdict"], "incomplete");
     assert_eq!(v["cycles"], 1);
     let p = problems(&v);
@@ -90,7 +84,7 @@ fn an_existing_run_is_kept_unless_forced() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert_eq!(result(&dir)["cycles"], 501);
+    assert_eq!(tests::result_json(&dir)["cycles"], 501);
 }
 
 /// The simulator killed (SIGKILL) 2 s into a real-time reach: `result.json` is still written,
@@ -108,7 +102,7 @@ fn a_killed_simulator_leaves_a_report_that_names_it() {
     LiveRun::signal(run.pid_of("sim-svc"), libc::SIGKILL);
     let (status, _, _) = run.finish();
     assert_eq!(status.code(), Some(1));
-    let v = result(&dir);
+    let v = tests::result_json(&dir);
     assert_eq!(v["verdict"], "fail");
     let p = problems(&v);
     let died = p
@@ -151,7 +145,7 @@ fn an_interrupted_run_is_reported_as_interrupted() {
     LiveRun::signal(run.pid(), libc::SIGINT);
     let (status, _, _) = run.finish();
     assert_eq!(status.code(), Some(130));
-    let v = result(&dir);
+    let v = tests::result_json(&dir);
     assert_eq!(v["verdict"], "interrupted");
     let p = problems(&v);
     assert!(p.iter().any(|p| p.starts_with("interrupted")), "{p:?}");

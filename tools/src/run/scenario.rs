@@ -663,33 +663,21 @@ fn injections_not_fired(
 /// above `max_per_s` over the bridge's run (`verdict.bad_traffic_per_s_max`).
 fn bad_traffic(side: &RobotSideSummary, max_per_s: f64) -> Option<Problem> {
     let stats = side.bridge.as_ref()?;
-    let bad = &stats["bad_traffic"];
-    let n = |k: &str| bad[k].as_u64().unwrap_or(0);
-    let keys = [
-        "can_malformed",
-        "can_unknown_id",
-        "can_invalid",
-        "can_out_of_place",
-        "dds_rejected",
-    ];
-    let total: u64 = keys.iter().map(|k| n(k)).sum();
-    if total == 0 {
+    let bad: robot_bridge::BadTraffic =
+        serde_json::from_value(stats["bad_traffic"].clone()).ok()?;
+    if bad.total() == 0 {
         return None;
     }
     let elapsed_s = stats["elapsed_s"].as_f64().unwrap_or(f64::NAN);
-    let rate = total as f64 / elapsed_s;
+    let rate = bad.total() as f64 / elapsed_s;
     Some(Problem::reported(
         format!(
             "bad traffic on the robot's interfaces: {} malformed, {} unknown-id, {} invalid and \
              {} out-of-place CAN frames, {} rejected DDS samples ({rate:.1} per s over {elapsed_s:.1} s; \
              verdict.bad_traffic_per_s_max = {max_per_s})",
-            n("can_malformed"),
-            n("can_unknown_id"),
-            n("can_invalid"),
-            n("can_out_of_place"),
-            n("dds_rejected"),
+            bad.can_malformed, bad.can_unknown_id, bad.can_invalid, bad.can_out_of_place, bad.dds_rejected,
         ),
-        // A run too short to time is judged by its count.
+        // Without the bridge's run time the rate is unknown: judged as too high.
         rate.is_nan() || rate > max_per_s,
     ))
 }
