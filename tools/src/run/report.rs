@@ -292,21 +292,18 @@ fn problems(s: &RunSummary, ctx: &RunContext) -> (Vec<Problem>, bool) {
     let window = ctx.steady_window_s;
     let settled_by = |t: Option<f64>| t.is_some_and(|t| t <= s.sim_time_s - window);
     let max3 = |v: &[f64; 3]| v.iter().fold(0.0f64, |a, b| a.max(*b));
-    let (judged, steady_max, against) = if s.planner.counters.target_unreachable {
+    let (arrival, steady_max, against) = if s.planner.counters.target_unreachable {
         // Toward an unreachable target the plan ends at the closest reachable point: the EE
         // must settle there.
         (
-            settled_by(s.ee.goal_reached_s),
+            s.ee.goal_reached_s,
             max3(&s.ee.steady_error_to_goal_max_m),
             "its closest reachable point",
         )
     } else {
-        (
-            settled_by(s.ee.arrived_s),
-            max3(&s.ee.steady_error_max_m),
-            "its target",
-        )
+        (s.ee.arrived_s, max3(&s.ee.steady_error_max_m), "its target")
     };
+    let judged = settled_by(arrival);
     let mut incomplete = false;
     if judged && (steady_max > also.steady_error_max_m || steady_max.is_nan()) {
         p.push(Problem::failing(format!(
@@ -317,11 +314,6 @@ fn problems(s: &RunSummary, ctx: &RunContext) -> (Vec<Problem>, bool) {
         )));
     } else if !judged {
         incomplete = true;
-        let arrival = if s.planner.counters.target_unreachable {
-            s.ee.goal_reached_s
-        } else {
-            s.ee.arrived_s
-        };
         p.push(Problem::reported(
             match arrival {
                 Some(t) => format!(
