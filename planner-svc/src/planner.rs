@@ -123,8 +123,8 @@ pub struct PlannerParams {
     pub soft_ee_weight: f64,
     pub relaxed_ee_weight: f64,
     pub default_mode: EeTaskMode,
-    pub mean_speed_mps: f64,
-    pub min_duration_s: f64,
+    /// The reach's duration when a task gives none ([`shared_types::config::TrajectoryConfig::reach_duration_s`]).
+    pub trajectory: shared_types::config::TrajectoryConfig,
     /// How far inside the reachable EE heights an unreachable target is moved, m.
     pub reach_margin_m: f64,
     /// Lowest EE goal height, m.
@@ -197,8 +197,7 @@ impl PlannerParams {
             soft_ee_weight: p.soft_ee_weight,
             relaxed_ee_weight: p.relaxed_ee_weight,
             default_mode: p.mode,
-            mean_speed_mps: p.trajectory.mean_speed_mps,
-            min_duration_s: p.trajectory.min_duration_s,
+            trajectory: p.trajectory.clone(),
             reach_margin_m: p.trajectory.reach_margin_m,
             min_ee_height_m: p.trajectory.min_ee_height_m,
             closest_reachable: p.trajectory.closest_reachable,
@@ -409,8 +408,9 @@ impl Planner {
                 let duration = if req.duration_s > 0.0 {
                     req.duration_s
                 } else {
-                    ((goal - ee_m).norm() / self.params.mean_speed_mps)
-                        .max(self.params.min_duration_s)
+                    self.params
+                        .trajectory
+                        .reach_duration_s((goal - ee_m).norm())
                 };
                 MinimumJerk::new(ee_m, goal, duration)
             }

@@ -15,12 +15,10 @@
 //! The overlays are the same on every run (fixed seed); `PROPTEST_CASES=2000` and
 //! `PROPTEST_RNG_SEED=<n>` draw more or other ones.
 
-mod one_process;
-
 use std::cell::Cell;
 use std::error::Error;
 
-use one_process::{OneProcess, Step};
+use lockstep::{OneProcess, Step};
 use planner_svc::reach::paper_reach_target;
 use proptest::prelude::*;
 use proptest::test_runner::{RngSeed, TestCaseError, TestRunner};
@@ -347,10 +345,11 @@ fn try_overlay(entries: &[(String, toml::Value)]) -> Result<Outcome, String> {
     }
     let mut one = match OneProcess::new(&cfg, &urdf, &task) {
         Ok(o) => o,
-        Err(e) => return Ok(Outcome::Refused(chain(&*e))),
+        Err(e) => return Ok(Outcome::Refused(chain(&e))),
     };
-    let run = one.run(REACH_S);
-    let bad = one.samples().iter().find_map(|s: &Step| {
+    let mut samples: Vec<Step> = Vec::new();
+    let run = one.run(REACH_S, |s| samples.push(*s));
+    let bad = samples.iter().find_map(|s: &Step| {
         state_fields(&s.state)
             .or_else(|| command_fields(&s.command))
             .or_else(|| status_fields(&s.status))
@@ -359,10 +358,10 @@ fn try_overlay(entries: &[(String, toml::Value)]) -> Result<Outcome, String> {
     if let Some(b) = bad.or_else(|| state_fields(&one.robot_state())) {
         return Err(format!("non-finite value: {b}"));
     }
-    run.map_err(|e| format!("the run stopped: {}", chain(&*e)))?;
+    run.map_err(|e| format!("the run stopped: {}", chain(&e)))?;
     let status = one.status();
     Ok(Outcome::Ran {
-        cycles: one.samples().len(),
+        cycles: samples.len(),
         solved: status.solved_cycles + status.relaxed_cycles,
     })
 }

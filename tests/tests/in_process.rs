@@ -2,9 +2,9 @@
 //! robot-side driver, with in-process ports instead of iceoryx2. The fast regression test of the
 //! planner node, the robot side's validation and the contract between them.
 
-mod one_process;
+use std::error::Error;
 
-use one_process::{OneProcess, Step};
+use lockstep::{OneProcess, Step};
 use shared_types::config::{self, Config};
 use shared_types::msg::{robot_flags, Task, TaskKind, TaskMode};
 use tita_model::BUILTIN_URDF;
@@ -44,7 +44,8 @@ fn reach(cfg: &Config, target_m: [f64; 3], duration_s: f64) -> Result<Reach, Str
         ..Task::default()
     };
     let mut one = OneProcess::new(cfg, BUILTIN_URDF, &task).map_err(|e| e.to_string())?;
-    let run = one.run(duration_s);
+    let mut samples: Vec<Step> = Vec::new();
+    let run = one.run(duration_s, |s| samples.push(*s));
     let last = one.robot_state();
     let status = one.status();
 
@@ -66,7 +67,7 @@ fn reach(cfg: &Config, target_m: [f64; 3], duration_s: f64) -> Result<Reach, Str
         state: s,
         status: st,
         command: cmd,
-    } in one.samples()
+    } in &samples
     {
         let e: Vec<f64> = (0..3)
             .map(|k| s.tcp_position_m[k] - st.ee_desired_m[k])

@@ -51,8 +51,7 @@ fn trajectory_s(cfg: &Config, start: [f64; 3], target: [f64; 3]) -> f64 {
         .map(|i| (target[i] - start[i]).powi(2))
         .sum::<f64>()
         .sqrt();
-    let t = &cfg.planner.trajectory;
-    (d / t.mean_speed_mps).max(t.min_duration_s)
+    cfg.planner.trajectory.reach_duration_s(d)
 }
 
 #[test]

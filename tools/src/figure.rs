@@ -18,7 +18,7 @@ pub type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
 const FONT: &[u8] = include_bytes!("../fonts/DejaVuSans.ttf");
 
 /// Registers [`FONT`] as plotters' `sans-serif` (once per process).
-fn register_font() -> Result<()> {
+pub(crate) fn register_font() -> Result<()> {
     static LOADED: OnceLock<bool> = OnceLock::new();
     if *LOADED.get_or_init(|| {
         plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok()

@@ -11,6 +11,8 @@
 //! * [`record`]: record a running domain as MCAP (`tita record`), serve it live to Foxglove
 //!   (`tita view`), replay a recording through the planner (`tita replay`), plot it
 //!   (`tita plot`).
+//! * [`sweep`]: `tita sweep`, the reachability and accuracy map over many targets, in worker
+//!   processes and shards.
 //! * [`replay`]: a recording streamed through the planner node, each answer compared with the
 //!   recorded command.
 
@@ -22,3 +24,4 @@ pub mod kin;
 pub mod record;
 pub mod replay;
 pub mod run;
+pub mod sweep;

@@ -7,8 +7,10 @@
 //! * `tita record` / `tita view`: record a running domain as MCAP / serve it live to Foxglove.
 //! * `tita replay`: feed a recording through the planner node and compare its commands.
 //! * `tita plot`: the run figure from a recording.
+//! * `tita sweep`: the reachability and accuracy map over a grid of targets, in parallel and
+//!   sharded across a cluster.
 
-use tools::{can, jitter, kin, record, run};
+use tools::{can, jitter, kin, record, run, sweep};
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -43,6 +45,8 @@ enum Command {
     Replay(record::ReplayArgs),
     /// Draw the run figure (as run.png) from a recording.
     Plot(record::PlotArgs),
+    /// Run a grid (or list) of reach targets, each in one process, and map the results.
+    Sweep(sweep::SweepArgs),
     /// Make a complete recording of one whose recorder was killed (what it holds, up to the
     /// first damaged piece).
     Recover(record::RecoverArgs),
@@ -60,6 +64,7 @@ fn main() -> ExitCode {
         Command::Replay(args) => record::replay(args, cli.config.as_deref()),
         Command::Plot(args) => record::plot(args),
         Command::Recover(args) => record::recover(args),
+        Command::Sweep(args) => sweep::run(args, cli.config.as_deref()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

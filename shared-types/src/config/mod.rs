@@ -199,6 +199,14 @@ pub struct TrajectoryConfig {
     pub closest_reachable: bool,
 }
 
+impl TrajectoryConfig {
+    /// How long a reach over `distance_m` takes when its task gives no duration: at the mean
+    /// speed, and no shorter than the minimum, s.
+    pub fn reach_duration_s(&self, distance_m: f64) -> f64 {
+        (distance_m / self.mean_speed_mps).max(self.min_duration_s)
+    }
+}
+
 /// The QP solver a planner cycle uses first, `planner.solver.backend`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]

@@ -8,8 +8,8 @@ use std::collections::VecDeque;
 use anyhow::Result;
 use hdrhistogram::Histogram;
 use serde::Serialize;
-use shared_types::config::VerdictConfig;
-use shared_types::msg::{robot_flags, CycleMode};
+use shared_types::config::{Config, VerdictConfig};
+use shared_types::msg::{robot_flags, task_flags, CycleMode, PlannerStatus, RobotState};
 
 use crate::cycles::CycleRecord;
 
@@ -76,6 +76,17 @@ pub struct PlannerCounters {
     pub solver_fallbacks: u64,
     /// The target was out of reach: the planner drove to the closest reachable point.
     pub target_unreachable: bool,
+}
+
+impl PlannerCounters {
+    /// The counters of the planner's last status.
+    pub fn from_status(s: &PlannerStatus) -> Self {
+        Self {
+            reference_reseeds: s.reference_reseeds,
+            solver_fallbacks: s.solver_fallbacks,
+            target_unreachable: s.task_flags & task_flags::TARGET_UNREACHABLE != 0,
+        }
+    }
 }
 
 /// Something a run did not do as asked, and whether it fails the run.
@@ -202,6 +213,19 @@ pub struct RobotSummary {
     pub states_unanswered: u64,
 }
 
+impl RobotSummary {
+    /// The counters of the robot side's last state.
+    pub fn from_state(s: &RobotState) -> Self {
+        Self {
+            commands_rejected: s.commands_rejected,
+            commands_discontinuous: s.commands_discontinuous,
+            watchdog_trips: s.watchdog_trips,
+            hold_cycles: s.hold_periods,
+            states_unanswered: s.states_unanswered,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Artifacts {
     pub plot: String,
@@ -275,6 +299,40 @@ pub struct RunContext {
     pub silence_limit_ms: f64,
     /// Which degraded outcomes fail the run too.
     pub verdict: VerdictConfig,
+}
+
+/// Attitude maxima ignore the first this many seconds of a run (settling after the start), s.
+pub const ATTITUDE_SKIP_S: f64 = 0.5;
+/// The window at the end of a run over which its steady-state error is taken, s.
+pub const STEADY_WINDOW_S: f64 = 2.0;
+
+impl RunContext {
+    /// How a run of `cfg` is judged: against `target_m` (`None`: a stand), with a planner
+    /// silence beyond `silence_limit_s` (the watchdog of the robot side that runs) failing it.
+    /// No files (`plot_path`, `csv_path` empty) until the caller names them.
+    pub fn new(
+        cfg: &Config,
+        scenario: &str,
+        pace: &str,
+        mode: &str,
+        target_m: Option<[f64; 3]>,
+        silence_limit_s: f64,
+    ) -> Self {
+        Self {
+            scenario: scenario.to_owned(),
+            pace: pace.to_owned(),
+            mode: mode.to_owned(),
+            target_m,
+            dt_s: cfg.timing.dt_s,
+            deadline_us: cfg.timing.dt_s * 1e6,
+            attitude_skip_s: ATTITUDE_SKIP_S,
+            steady_window_s: STEADY_WINDOW_S,
+            plot_path: String::new(),
+            csv_path: String::new(),
+            silence_limit_ms: silence_limit_s * 1e3,
+            verdict: cfg.verdict,
+        }
+    }
 }
 
 /// What fails a run: a fall, any rejected command, a watchdog trip, a planner silence beyond

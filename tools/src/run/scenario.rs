@@ -12,7 +12,7 @@ use planner_svc::qp::record::QpRecord;
 use planner_svc::reach::paper_reach_target;
 use shared_types::config::Config;
 use shared_types::joints::{ARM_JOINTS, LEG_JOINTS};
-use shared_types::msg::{task_flags, PlannerStatus, RobotState, Task, TaskKind, TaskMode};
+use shared_types::msg::{PlannerStatus, RobotState, Task, TaskKind, TaskMode};
 use tita_model::JointRange;
 
 use super::launch::{deliver_task, Ports, Session};
@@ -245,19 +245,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     };
     // The workspace a task may ask for: refused before anything starts (the planner would
     // refuse it too).
-    let distance_m = (0..3)
-        .map(|k| (target_m[k] - home_tcp[k]).powi(2))
-        .sum::<f64>()
-        .sqrt();
-    if distance_m > cfg.task.max_target_distance_m {
-        bail!(
-            "--target {:?} is {distance_m:.3} m from the end effector's start {:?}, beyond \
-             task.max_target_distance_m = {} m",
-            target_m,
-            home_tcp.map(|x| (x * 1e3).round() / 1e3),
-            cfg.task.max_target_distance_m
-        );
-    }
+    check_target_distance(&cfg, home_tcp, target_m).context("--target")?;
     let mode = match args.mode {
         Some(ModeArg::Auto) => TaskMode::Auto,
         Some(ModeArg::Hard) => TaskMode::Hard,
@@ -265,19 +253,15 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         None => TaskMode::from(cfg.planner.mode),
     };
     let task_id = 1;
-    let task = Task {
+    let task = reach_task(
         task_id,
-        target_m,
-        duration_s: 0.0,
-        kind: match args.scenario {
-            Scenario::Reach => TaskKind::Reach as u32,
-            Scenario::Stand => TaskKind::Stand as u32,
+        match args.scenario {
+            Scenario::Reach => TaskKind::Reach,
+            Scenario::Stand => TaskKind::Stand,
         },
-        mode: mode as u32,
-        // At the robot side's first state: the run starts at a defined state.
-        start_state_seq: 1,
-        ..Task::default()
-    };
+        target_m,
+        mode,
+    );
 
     let domain_name = args
         .domain
@@ -371,25 +355,21 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
 
     let csv_path = dir.join("run.csv");
     let plot_path = dir.join("run.png");
-    let ctx = RunContext {
-        scenario: format!("{:?}", args.scenario).to_lowercase(),
-        pace: format!("{pace:?}").to_lowercase(),
-        mode: format!("{mode:?}").to_lowercase(),
+    let mut ctx = RunContext::new(
+        &cfg,
+        &format!("{:?}", args.scenario).to_lowercase(),
+        &format!("{pace:?}").to_lowercase(),
+        &format!("{mode:?}").to_lowercase(),
         // A stand holds the EE where it is at the first cycle.
-        target_m: (args.scenario == Scenario::Reach).then_some(target_m),
-        dt_s: cfg.timing.dt_s,
-        deadline_us: cfg.timing.dt_s * 1e6,
-        attitude_skip_s: 0.5,
-        steady_window_s: 2.0,
-        plot_path: plot_path.display().to_string(),
-        csv_path: csv_path.display().to_string(),
+        (args.scenario == Scenario::Reach).then_some(target_m),
         // The watchdog of the robot side that runs: the simulator's or the bridge's.
-        silence_limit_ms: match args.robot {
+        match args.robot {
             RobotKind::Sim => cfg.sim.watchdog_timeout_s,
             RobotKind::Bridge => cfg.bridge.watchdog_timeout_s,
-        } * 1e3,
-        verdict: cfg.verdict,
-    };
+        },
+    );
+    ctx.plot_path = plot_path.display().to_string();
+    ctx.csv_path = csv_path.display().to_string();
     let mut sink = Sink {
         trace: TraceWriter::create(&csv_path, &dir.join("timing.csv"))?,
         stats: RunStats::new(&ctx)?,
@@ -555,17 +535,9 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         })
         .transpose()?;
 
-    let robot = last_state.map_or(RobotSummary::default(), |s| RobotSummary {
-        commands_rejected: s.commands_rejected,
-        commands_discontinuous: s.commands_discontinuous,
-        watchdog_trips: s.watchdog_trips,
-        hold_cycles: s.hold_periods,
-        states_unanswered: s.states_unanswered,
-    });
-    let planner_counters = last_status.map_or(PlannerCounters::default(), |s| PlannerCounters {
-        reference_reseeds: s.reference_reseeds,
-        solver_fallbacks: s.solver_fallbacks,
-        target_unreachable: s.task_flags & task_flags::TARGET_UNREACHABLE != 0,
+    let robot = last_state.map_or(RobotSummary::default(), |s| RobotSummary::from_state(&s));
+    let planner_counters = last_status.map_or(PlannerCounters::default(), |s| {
+        PlannerCounters::from_status(&s)
     });
     for (name, exit) in &exits {
         if died.as_deref() == Some(name.as_str()) {
@@ -913,9 +885,42 @@ fn print_emulated_robot(e: &serde_json::Value, goal_m: [f64; 3]) {
     );
 }
 
+/// The task of a run: to `target_m` (a reach) or holding (a stand), starting at the robot
+/// side's first state so that the run starts at a defined state.
+pub fn reach_task(task_id: u64, kind: TaskKind, target_m: [f64; 3], mode: TaskMode) -> Task {
+    Task {
+        task_id,
+        target_m,
+        duration_s: 0.0,
+        kind: kind as u32,
+        mode: mode as u32,
+        start_state_seq: 1,
+        ..Task::default()
+    }
+}
+
+/// Refuses a target farther than `task.max_target_distance_m` from the EE's start `home_tcp`
+/// (the planner would refuse it too).
+pub fn check_target_distance(cfg: &Config, home_tcp: [f64; 3], target_m: [f64; 3]) -> Result<()> {
+    let distance_m = (0..3)
+        .map(|k| (target_m[k] - home_tcp[k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    if distance_m > cfg.task.max_target_distance_m {
+        bail!(
+            "target {:?} is {distance_m:.3} m from the end effector's start {:?}, beyond \
+             task.max_target_distance_m = {} m",
+            target_m,
+            home_tcp.map(|x| (x * 1e3).round() / 1e3),
+            cfg.task.max_target_distance_m
+        );
+    }
+    Ok(())
+}
+
 /// The EE at the start of a run: the home configuration (torso at the origin, nominal height,
 /// arm at home) through the planner's model of the URDF. The simulator starts there.
-fn home_tcp_m(cfg: &Config, urdf: &str) -> Result<[f64; 3]> {
+pub fn home_tcp_m(cfg: &Config, urdf: &str) -> Result<[f64; 3]> {
     let model = tita_model::RobotModel::from_urdf_str(urdf)?;
     let kin = tita_model::kinematics::WholeBodyKinematics::new(model, cfg.robot.arm_hold_j456_rad);
     Ok(kin

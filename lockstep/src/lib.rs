@@ -1,24 +1,47 @@
-//! The whole loop in one process: the planner node driving the Rapier simulator through the
-//! robot-side driver in lockstep, with in-process ports instead of iceoryx2. Shared by the
-//! closed-loop tests that need no IPC (`in_process`, `config_overlays`).
+//! The whole control loop in one process: the planner node drives the Rapier simulator through
+//! the robot-side driver in lockstep, with in-process ports instead of iceoryx2.
+//!
+//! The same planner node, driver and simulator as `planner-svc` and `sim-svc` run, in the same
+//! order (state k, the command answering k, step), so a run here is the lockstep run of the two
+//! services without their shared memory: deterministic and as fast as one core allows. `tita
+//! sweep` runs each of its targets this way; the closed-loop tests that need no IPC too.
 
-// Each test crate that includes this module uses a part of it.
-#![allow(dead_code)]
+#![forbid(unsafe_code)]
 
 use std::cell::Cell;
-use std::error::Error;
 use std::rc::Rc;
 use std::time::Duration;
 
-use planner_svc::node::Answer;
-use planner_svc::PlannerNode;
+use planner_svc::node::{Answer, TaskRejection};
+use planner_svc::{PlannerError, PlannerNode};
 use robot_side::driver::PortError;
-use robot_side::{CommandPort, Driver, Pace, Received, RobotSide, StatePort};
-use shared_types::clock::NoClock;
-use shared_types::clock::{MonotonicClock, PacingClock};
+use robot_side::{CommandPort, Driver, DriverError, Pace, Received, RobotSide, StatePort};
+use shared_types::clock::{MonotonicClock, NoClock, PacingClock};
 use shared_types::config::Config;
 use shared_types::msg::{PlannerStatus, RobotState, Task, WholeBodyCommand};
-use sim_svc::Simulator;
+use sim_svc::{SimError, Simulator};
+
+/// Why a one-process loop could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    #[error("simulator")]
+    Simulator(#[from] SimError),
+    #[error("planner")]
+    Planner(#[from] PlannerError),
+    #[error("the planner refused the task")]
+    Task(#[from] TaskRejection),
+}
+
+/// Why a period of the loop failed.
+#[derive(Debug, thiserror::Error)]
+pub enum PeriodError {
+    #[error("period {period}")]
+    Driver {
+        period: u64,
+        #[source]
+        source: DriverError<std::convert::Infallible>,
+    },
+}
 
 /// One cycle as the planner saw it: the state it answered, its status and its command.
 #[derive(Debug, Clone, Copy)]
@@ -35,7 +58,8 @@ struct PlannerPort {
     seq: u64,
     answer: Rc<Cell<Option<WholeBodyCommand>>>,
     status: PlannerStatus,
-    samples: Vec<Step>,
+    /// The cycle of the last state the planner answered, until it is taken.
+    step: Option<Step>,
 }
 
 impl StatePort for PlannerPort {
@@ -51,7 +75,7 @@ impl StatePort for PlannerPort {
             Answer::Answered => {
                 command.header.seq = self.seq;
                 self.answer.set(Some(command));
-                self.samples.push(Step {
+                self.step = Some(Step {
                     state,
                     status: self.status,
                     command,
@@ -96,12 +120,13 @@ pub struct OneProcess {
     planner: PlannerPort,
     commands: AnswerPort,
     dt_s: f64,
+    periods: u64,
 }
 
 impl OneProcess {
     /// Builds the simulator and the planner node from `cfg` and `urdf` and hands `task` to the
-    /// planner. Errors are those the services would start with.
-    pub fn new(cfg: &Config, urdf: &str, task: &Task) -> Result<Self, Box<dyn Error>> {
+    /// planner. The errors are those the services would start with.
+    pub fn new(cfg: &Config, urdf: &str, task: &Task) -> Result<Self, BuildError> {
         let sim = Simulator::new(cfg, urdf)?;
         let mut node = PlannerNode::new(cfg, urdf)?;
         node.on_task(task)?;
@@ -113,26 +138,37 @@ impl OneProcess {
                 seq: 0,
                 answer: Rc::clone(&answer),
                 status: PlannerStatus::default(),
-                samples: Vec::new(),
+                step: None,
             },
             commands: AnswerPort(answer),
             dt_s: cfg.timing.dt_s,
+            periods: 0,
         })
     }
 
-    /// Runs `duration_s` of simulated time (whole periods).
-    pub fn run(&mut self, duration_s: f64) -> Result<(), Box<dyn Error>> {
-        let periods = (duration_s / self.dt_s).round() as u64;
-        for _ in 0..periods {
-            self.driver
-                .period(&mut self.planner, &mut self.commands, &NoWait)?;
-        }
-        Ok(())
+    /// One control period: the state published, answered by the planner, the command applied,
+    /// the simulator stepped. Returns the cycle the planner answered in it.
+    pub fn period(&mut self) -> Result<Option<Step>, PeriodError> {
+        self.driver
+            .period(&mut self.planner, &mut self.commands, &NoWait)
+            .map_err(|source| PeriodError::Driver {
+                period: self.periods,
+                source,
+            })?;
+        self.periods += 1;
+        Ok(self.planner.step.take())
     }
 
-    /// Every cycle so far.
-    pub fn samples(&self) -> &[Step] {
-        &self.planner.samples
+    /// Runs `duration_s` of simulated time (whole periods), handing each answered cycle to
+    /// `each`.
+    pub fn run(&mut self, duration_s: f64, mut each: impl FnMut(&Step)) -> Result<(), PeriodError> {
+        let periods = (duration_s / self.dt_s).round() as u64;
+        for _ in 0..periods {
+            if let Some(step) = self.period()? {
+                each(&step);
+            }
+        }
+        Ok(())
     }
 
     /// The planner's last status.
@@ -140,10 +176,15 @@ impl OneProcess {
         &self.planner.status
     }
 
-    /// The robot's state after the last period.
+    /// The robot's state now (after the last period).
     pub fn robot_state(&self) -> RobotState {
         let mut s = RobotState::default();
         RobotSide::fill_state(self.driver.robot(), &mut s);
         s
+    }
+
+    /// Control period, s.
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
     }
 }

@@ -1,0 +1,362 @@
+//! A sweep's files: what it was asked (its spec), the rows as they finish (the journal a
+//! `--resume` continues from), and the finished table (`sweep.csv`, `sweep.json`).
+//!
+//! The finished files hold the rows in index order and nothing of the run's wall clock or
+//! layout, so a sweep gives the same bytes whatever its workers, and the merge of its shards
+//! the same bytes as the sweep run whole.
+
+use std::fs::{File, OpenOptions};
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+
+use super::row::{csv_header, Row};
+use super::study::Study;
+
+/// What a sweep was asked: two sweeps (or shards) with the same spec run the same rows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Spec {
+    /// The targets as given: `--grid x=...,y=...,z=...` or `--targets NAME`.
+    pub targets: String,
+    pub target_count: u64,
+    /// The parameter study, if any.
+    pub study: Option<Study>,
+    /// `--duration`, s; `None`: each target's reach duration + the steady-state window + 1 s.
+    pub duration_s: Option<f64>,
+    /// The `--config` overlay's text, if any.
+    pub config: Option<String>,
+    /// Rows of the whole sweep (targets × values).
+    pub rows: u64,
+}
+
+/// One of `count` shards: the rows whose index is `index` modulo `count`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    pub index: u64,
+    pub count: u64,
+}
+
+impl Shard {
+    pub fn holds(&self, row: u64) -> bool {
+        row % self.count == self.index
+    }
+}
+
+/// `sweep.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepFile {
+    pub spec: Spec,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub shard: Option<Shard>,
+    pub rows: Vec<Row>,
+}
+
+pub const CSV: &str = "sweep.csv";
+pub const JSON: &str = "sweep.json";
+const JOURNAL: &str = "sweep.partial.csv";
+const JOURNAL_SPEC: &str = "sweep.partial.json";
+
+/// What a journal's spec file holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Started {
+    spec: Spec,
+    shard: Option<Shard>,
+}
+
+/// The rows of an unfinished sweep, appended (and flushed) as each one finishes.
+pub struct Journal {
+    file: File,
+    dir: PathBuf,
+}
+
+impl Journal {
+    /// A new journal in `dir` (created), refusing a folder that holds a sweep (finished or
+    /// not) unless `force`.
+    pub fn create(dir: &Path, spec: &Spec, shard: Option<Shard>, force: bool) -> Result<Self> {
+        if !force {
+            if dir.join(JOURNAL).exists() {
+                bail!(
+                    "--out {} holds an unfinished sweep: --resume continues it, --force starts \
+                     it over",
+                    dir.display()
+                );
+            }
+            if dir.join(CSV).exists() {
+                bail!(
+                    "--out {} holds a sweep already ({CSV}): choose another folder, or pass \
+                     --force to overwrite it",
+                    dir.display()
+                );
+            }
+        }
+        std::fs::create_dir_all(dir).with_context(|| format!("--out {}", dir.display()))?;
+        let started = Started {
+            spec: spec.clone(),
+            shard,
+        };
+        std::fs::write(
+            dir.join(JOURNAL_SPEC),
+            serde_json::to_string_pretty(&started)?,
+        )
+        .with_context(|| format!("--out {}: not writable", dir.display()))?;
+        let mut file = File::create(dir.join(JOURNAL))
+            .with_context(|| format!("--out {}: not writable", dir.display()))?;
+        file.write_all(csv_header().as_bytes())?;
+        file.flush()?;
+        for f in [CSV, JSON] {
+            let _ = std::fs::remove_file(dir.join(f));
+        }
+        Ok(Self {
+            file,
+            dir: dir.to_owned(),
+        })
+    }
+
+    /// The journal of the unfinished sweep in `dir`, and its rows; refused unless it was
+    /// started with the same spec and shard. A row cut short by a kill is dropped.
+    pub fn resume(dir: &Path, spec: &Spec, shard: Option<Shard>) -> Result<(Self, Vec<Row>)> {
+        let spec_path = dir.join(JOURNAL_SPEC);
+        let text = match std::fs::read_to_string(&spec_path) {
+            Ok(t) => t,
+            Err(_) if dir.join(CSV).exists() => {
+                bail!("--resume: the sweep in {} is finished", dir.display())
+            }
+            Err(_) => bail!("--resume: no unfinished sweep in {}", dir.display()),
+        };
+        let started: Started = serde_json::from_str(&text)
+            .with_context(|| format!("--resume: {}", spec_path.display()))?;
+        if started.spec != *spec {
+            bail!(
+                "--resume: the sweep in {} was started with other arguments ({}); give the \
+                 same ones, or --force to start over",
+                dir.display(),
+                serde_json::to_string(&started.spec)?
+            );
+        }
+        if started.shard != shard {
+            bail!(
+                "--resume: the sweep in {} was started as shard {:?}, not {:?}",
+                dir.display(),
+                started.shard,
+                shard
+            );
+        }
+        let path = dir.join(JOURNAL);
+        let reader = BufReader::new(
+            File::open(&path).with_context(|| format!("--resume: {}", path.display()))?,
+        );
+        let mut rows = Vec::new();
+        for line in reader.lines().skip(1) {
+            let line = line?;
+            match Row::from_csv_line(&line) {
+                Ok(r) => rows.push(r),
+                // Only the last line can be cut short; anything after it is gone too.
+                Err(_) => break,
+            }
+        }
+        // Rewrite what was read, so that a cut-short line is not followed by new rows.
+        let mut file = File::create(&path)?;
+        file.write_all(csv_header().as_bytes())?;
+        for r in &rows {
+            file.write_all(r.to_csv_line()?.as_bytes())?;
+        }
+        file.flush()?;
+        let file = OpenOptions::new().append(true).open(&path)?;
+        Ok((
+            Self {
+                file,
+                dir: dir.to_owned(),
+            },
+            rows,
+        ))
+    }
+
+    pub fn append(&mut self, row: &Row) -> Result<()> {
+        self.file.write_all(row.to_csv_line()?.as_bytes())?;
+        self.file.flush()?;
+        Ok(())
+    }
+
+    /// The sweep is finished: the journal goes.
+    pub fn finish(self) -> Result<()> {
+        drop(self.file);
+        std::fs::remove_file(self.dir.join(JOURNAL))?;
+        std::fs::remove_file(self.dir.join(JOURNAL_SPEC))?;
+        Ok(())
+    }
+}
+
+/// Writes `sweep.csv` and `sweep.json` in `dir`, the rows in index order.
+pub fn write(dir: &Path, file: &SweepFile) -> Result<()> {
+    let mut rows = file.rows.clone();
+    rows.sort_by_key(|r| r.index);
+    let mut csv = csv_header();
+    for r in &rows {
+        csv.push_str(&r.to_csv_line()?);
+    }
+    std::fs::write(dir.join(CSV), csv).with_context(|| format!("writing {}", dir.display()))?;
+    let sorted = SweepFile {
+        rows,
+        ..file.clone()
+    };
+    let mut json = serde_json::to_string_pretty(&sorted)?;
+    json.push('\n');
+    std::fs::write(dir.join(JSON), json)?;
+    Ok(())
+}
+
+/// The rows of a table written by [`write`] (or any CSV with its header).
+pub fn read_rows(path: &Path) -> Result<Vec<Row>> {
+    let mut reader =
+        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut rows = Vec::new();
+    for (i, r) in reader.deserialize().enumerate() {
+        rows.push(r.with_context(|| format!("{}: row {}", path.display(), i + 1))?);
+    }
+    Ok(rows)
+}
+
+/// The spec and shard of a finished sweep's folder, and its rows (read from its CSV, as
+/// written).
+pub fn read_dir(dir: &Path) -> Result<SweepFile> {
+    let json = dir.join(JSON);
+    let text = std::fs::read_to_string(&json).with_context(|| {
+        if dir.join(JOURNAL).exists() {
+            format!(
+                "{}: the sweep there is unfinished (--resume it first)",
+                dir.display()
+            )
+        } else {
+            format!("{}: no finished sweep ({JSON})", dir.display())
+        }
+    })?;
+    #[derive(Deserialize)]
+    struct Head {
+        spec: Spec,
+        #[serde(default)]
+        shard: Option<Shard>,
+    }
+    let head: Head =
+        serde_json::from_str(&text).with_context(|| format!("reading {}", json.display()))?;
+    Ok(SweepFile {
+        spec: head.spec,
+        shard: head.shard,
+        rows: read_rows(&dir.join(CSV))?,
+    })
+}
+
+/// The shards' files as one: the same spec, every shard of the layout once, every row once.
+pub fn merge(parts: Vec<SweepFile>) -> Result<SweepFile> {
+    let Some(first) = parts.first() else {
+        bail!("merge: no sweep folders given");
+    };
+    let spec = first.spec.clone();
+    let mut seen_shards = Vec::new();
+    let mut rows: Vec<Row> = Vec::new();
+    for (k, p) in parts.iter().enumerate() {
+        if p.spec != spec {
+            bail!(
+                "merge: folder {} was swept with other arguments than folder 1 ({} against {})",
+                k + 1,
+                serde_json::to_string(&p.spec)?,
+                serde_json::to_string(&spec)?
+            );
+        }
+        match p.shard {
+            Some(s) => {
+                if seen_shards.contains(&s) {
+                    bail!("merge: shard {}/{} given twice", s.index, s.count);
+                }
+                seen_shards.push(s);
+            }
+            None => bail!("merge: folder {} holds a whole sweep, not a shard", k + 1),
+        }
+        rows.extend(p.rows.iter().cloned());
+    }
+    let count = seen_shards[0].count;
+    if let Some(s) = seen_shards.iter().find(|s| s.count != count) {
+        bail!(
+            "merge: shard {}/{} is of another layout than {count} shards",
+            s.index,
+            s.count
+        );
+    }
+    let missing: Vec<u64> = (0..count)
+        .filter(|i| !seen_shards.iter().any(|s| s.index == *i))
+        .collect();
+    if !missing.is_empty() {
+        bail!("merge: shards {missing:?} of {count} are missing");
+    }
+    rows.sort_by_key(|r| r.index);
+    rows.dedup_by_key(|r| r.index);
+    if rows.len() as u64 != spec.rows {
+        bail!(
+            "merge: {} rows of the sweep's {} are there",
+            rows.len(),
+            spec.rows
+        );
+    }
+    Ok(SweepFile {
+        spec,
+        shard: None,
+        rows,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sweep::job::Job;
+
+    fn part(spec: &Spec, shard: Option<Shard>) -> SweepFile {
+        let rows = (0..spec.rows)
+            .filter(|i| shard.is_none_or(|s| s.holds(*i)))
+            .map(|index| {
+                let job = Job {
+                    index,
+                    value: String::new(),
+                    target_m: [index as f64, 0.0, 0.8],
+                    duration_s: 4.0,
+                };
+                Row::failed(&job, "")
+            })
+            .collect();
+        SweepFile {
+            spec: spec.clone(),
+            shard,
+            rows,
+        }
+    }
+
+    #[test]
+    fn a_merge_takes_every_shard_of_one_layout_once() {
+        let spec = Spec {
+            targets: "--grid x=0:4:1,y=0,z=0.8".into(),
+            target_count: 5,
+            study: None,
+            duration_s: Some(4.0),
+            config: None,
+            rows: 5,
+        };
+        let shard = |index| Some(Shard { index, count: 2 });
+        let merged = merge(vec![part(&spec, shard(1)), part(&spec, shard(0))]).expect("merge");
+        assert_eq!(merged.shard, None);
+        let indexes: Vec<u64> = merged.rows.iter().map(|r| r.index).collect();
+        assert_eq!(indexes, [0, 1, 2, 3, 4]);
+        let err = |parts| merge(parts).expect_err("refused").to_string();
+        assert!(err(vec![part(&spec, shard(0)), part(&spec, shard(0))]).contains("twice"));
+        assert!(err(vec![part(&spec, shard(0))]).contains("shards [1] of 2 are missing"));
+        assert!(err(vec![part(&spec, None)]).contains("a whole sweep"));
+        let other = Spec {
+            duration_s: Some(5.0),
+            ..spec.clone()
+        };
+        assert!(
+            err(vec![part(&spec, shard(0)), part(&other, shard(1))]).contains("other arguments")
+        );
+        let three = Some(Shard { index: 2, count: 3 });
+        assert!(err(vec![part(&spec, shard(0)), part(&spec, three)]).contains("another layout"));
+    }
+}
