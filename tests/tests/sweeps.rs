@@ -277,6 +277,31 @@ fn a_parameter_study_runs_every_target_per_value() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A robot whose wheels cannot hold it up (0.5 N·m of the 48 the default allows) falls: its
+/// row is a failed one that says so, beside the passing row of the default.
+#[test]
+fn a_robot_that_falls_is_a_failed_row() {
+    let dir = scratch("sweep-fall");
+    let out_dir = dir.join("out");
+    ok(&sweep(
+        &[
+            "--grid",
+            "x=2,y=0,z=0.8",
+            "--set",
+            "sim.wheel_torque_max_nm=48,0.5",
+            "--out",
+            path(&out_dir),
+        ],
+        &[],
+    ));
+    let r = rows(&out_dir);
+    assert_eq!(r.len(), 2);
+    assert!(r[0].verdict == "pass" && !r[0].fell, "{:?}", r[0]);
+    assert!(r[1].verdict == "fail" && r[1].fell, "{:?}", r[1]);
+    assert!(r[1].problems.starts_with("robot fell"), "{:?}", r[1]);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// The children of `pid` (its worker processes), whichever of its threads started them.
 fn children(pid: i32) -> Vec<i32> {
     let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).expect("/proc");

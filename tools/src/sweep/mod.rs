@@ -219,10 +219,17 @@ fn draw_maps(
     Ok(files)
 }
 
-fn sweep(args: &RunSweep, config: Option<&Path>) -> Result<()> {
-    let Some(dir) = &args.out else {
-        bail!("tita sweep needs --out DIR (the sweep's folder)");
-    };
+/// What a sweep runs: its jobs (this shard's), its spec and its shard.
+struct Plan {
+    jobs: Vec<Job>,
+    spec: Spec,
+    shard: Option<Shard>,
+}
+
+/// The jobs of a sweep from its arguments: every target read, every configuration built, every
+/// run's duration set and every target checked against the workspace a task may ask for,
+/// before anything runs.
+fn plan(args: &RunSweep, config: Option<&Path>) -> Result<Plan> {
     let (targets, described) = match (&args.grid, &args.targets) {
         (Some(g), None) => (targets::parse_grid(g, args.yes)?, format!("--grid {g}")),
         (None, Some(f)) => (
@@ -262,8 +269,6 @@ fn sweep(args: &RunSweep, config: Option<&Path>) -> Result<()> {
         );
     }
     let shard = shard_of(args)?;
-    // Every run's duration, and every target checked against the workspace a task may ask
-    // for, before anything runs.
     let mut jobs = Vec::new();
     for (v, cfg) in configs.iter().enumerate() {
         let urdf = tita_model::urdf_text(cfg.model.urdf_path())?;
@@ -309,6 +314,41 @@ fn sweep(args: &RunSweep, config: Option<&Path>) -> Result<()> {
         config: base.as_ref().map(|(t, _)| t.clone()),
         rows: count,
     };
+    Ok(Plan { jobs, spec, shard })
+}
+
+/// How `tita sweep` starts its workers: itself, with the same `--config`.
+fn worker_command(
+    log_dir: &Path,
+    config: Option<&Path>,
+    study: Option<&Study>,
+) -> Result<pool::WorkerCommand> {
+    let mut args = Vec::new();
+    if let Some(p) = config {
+        args.push("--config".to_owned());
+        args.push(p.display().to_string());
+    }
+    args.extend(["sweep".to_owned(), "worker".to_owned()]);
+    if let Some(s) = study {
+        args.extend(["--set-key".to_owned(), s.key.clone()]);
+    }
+    Ok(pool::WorkerCommand {
+        exe: std::env::current_exe().context("the tita executable")?,
+        args,
+        log_dir: log_dir.to_owned(),
+    })
+}
+
+fn sweep(args: &RunSweep, config: Option<&Path>) -> Result<()> {
+    let Some(dir) = &args.out else {
+        bail!("tita sweep needs --out DIR (the sweep's folder)");
+    };
+    let Plan {
+        mut jobs,
+        spec,
+        shard,
+    } = plan(args, config)?;
+    let count = spec.rows;
     let marks = marks(config)?;
     let (mut journal, mut rows) = if args.resume {
         Journal::resume(dir, &spec, shard)?
@@ -327,20 +367,7 @@ fn sweep(args: &RunSweep, config: Option<&Path>) -> Result<()> {
     let workers = workers.min(jobs.len().max(1));
     let log_dir = dir.join("logs");
     std::fs::create_dir_all(&log_dir).with_context(|| format!("{}", log_dir.display()))?;
-    let mut worker_args = Vec::new();
-    if let Some(p) = config {
-        worker_args.push("--config".to_owned());
-        worker_args.push(p.display().to_string());
-    }
-    worker_args.extend(["sweep".to_owned(), "worker".to_owned()]);
-    if let Some(s) = &study {
-        worker_args.extend(["--set-key".to_owned(), s.key.clone()]);
-    }
-    let cmd = pool::WorkerCommand {
-        exe: std::env::current_exe().context("the tita executable")?,
-        args: worker_args,
-        log_dir: log_dir.clone(),
-    };
+    let cmd = worker_command(&log_dir, config, spec.study.as_ref())?;
     println!(
         "tita sweep: {} runs{}{} on {workers} workers into {}",
         jobs.len(),
