@@ -20,4 +20,4 @@ out=results/shard-$SLURM_ARRAY_TASK_ID
 resume=()
 [ -f "$out/sweep.partial.json" ] && resume=(--resume)
 tita sweep --grid x=-1:3:0.25,y=-1.5:1.5:0.25,z=0.2:1.4:0.2 \
-    --shard-count 4 --jobs "$SLURM_CPUS_PER_TASK" --out "$out" "${resume[@]}"
+    --shard-count 4 --jobs "$SLURM_CPUS_PER_TASK" --out "$out" ${resume[@]+"${resume[@]}"}

@@ -21,6 +21,9 @@ spec:
   completions: 4          # the number of shards: keep it equal to --shard-count
   parallelism: 4
   backoffLimitPerIndex: 2
+  # A replacement pod starts only once the failed one is gone (the shard's folder is locked
+  # while a sweep runs in it: a second one would be refused).
+  podReplacementPolicy: Failed
   template:
     spec:
       restartPolicy: Never

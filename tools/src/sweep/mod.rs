@@ -122,7 +122,7 @@ struct RunSweep {
 pub fn run(args: &SweepArgs, config: Option<&Path>) -> Result<()> {
     match &args.action {
         Some(Action::Plot { csv, out }) => plot(csv, out.as_deref(), config),
-        Some(Action::Merge { dirs, out, force }) => merge(dirs, out, *force, config),
+        Some(Action::Merge { dirs, out, force }) => merge(dirs, out, *force),
         Some(Action::Worker { set_key }) => pool::serve(config, set_key.as_deref()),
         None => sweep(&args.sweep, config),
     }
@@ -181,10 +181,10 @@ pub(crate) fn base_overlay(config: Option<&Path>) -> Result<Option<(String, Stri
         .transpose()
 }
 
-/// Where the robot starts and the paper's target, for the maps.
-fn marks(config: Option<&Path>) -> Result<Marks> {
-    let base = base_overlay(config)?;
-    let cfg = config_with(base.as_ref().map(|(t, o)| (t.as_str(), o.as_str())), None)?;
+/// Where the robot starts and the paper's target, for the maps, under the sweep's own
+/// `--config` overlay (`spec.config`: a merge or a plot draws what the sweep drew).
+fn marks(config_text: Option<&str>) -> Result<Marks> {
+    let cfg = config_with(config_text.map(|t| (t, "the sweep's --config")), None)?;
     let urdf = tita_model::urdf_text(cfg.model.urdf_path())?;
     let start_m = home_tcp_m(&cfg, &urdf)?;
     Ok(Marks {
@@ -230,8 +230,12 @@ struct Plan {
 /// run's duration set and every target checked against the workspace a task may ask for,
 /// before anything runs.
 fn plan(args: &RunSweep, config: Option<&Path>) -> Result<Plan> {
-    let (targets, described) = match (&args.grid, &args.targets) {
-        (Some(g), None) => (targets::parse_grid(g, args.yes)?, format!("--grid {g}")),
+    let (targets, described, listed) = match (&args.grid, &args.targets) {
+        (Some(g), None) => (
+            targets::parse_grid(g, args.yes)?,
+            format!("--grid {g}"),
+            false,
+        ),
         (None, Some(f)) => (
             targets::read_csv(f, args.yes)?,
             format!(
@@ -239,6 +243,7 @@ fn plan(args: &RunSweep, config: Option<&Path>) -> Result<Plan> {
                 f.file_name()
                     .map_or(String::new(), |n| n.to_string_lossy().into_owned())
             ),
+            true,
         ),
         _ => bail!(
             "tita sweep needs its targets: --grid x=A:B:STEP,y=...,z=... or --targets FILE.csv"
@@ -252,10 +257,6 @@ fn plan(args: &RunSweep, config: Option<&Path>) -> Result<Plan> {
     let base = base_overlay(config)?;
     let base_ref = base.as_ref().map(|(t, o)| (t.as_str(), o.as_str()));
     let study = args.set.as_deref().map(Study::parse).transpose()?;
-    let configs = match &study {
-        Some(s) => s.configs(base_ref)?,
-        None => vec![config_with(base_ref, None)?],
-    };
     let values: Vec<String> = study
         .as_ref()
         .map_or(vec![String::new()], |s| s.values.clone());
@@ -268,6 +269,16 @@ fn plan(args: &RunSweep, config: Option<&Path>) -> Result<Plan> {
             targets::MAX_TARGETS_UNASKED
         );
     }
+    if count > targets::MAX_TARGETS {
+        bail!(
+            "{count} runs, more than a sweep holds ({}); split the study",
+            targets::MAX_TARGETS
+        );
+    }
+    let configs = match &study {
+        Some(s) => s.configs(base_ref)?,
+        None => vec![config_with(base_ref, None)?],
+    };
     let shard = shard_of(args)?;
     let mut jobs = Vec::new();
     for (v, cfg) in configs.iter().enumerate() {
@@ -309,6 +320,7 @@ fn plan(args: &RunSweep, config: Option<&Path>) -> Result<Plan> {
     let spec = Spec {
         targets: described,
         target_count: targets.len() as u64,
+        target_list: listed.then(|| targets.clone()),
         study: study.clone(),
         duration_s: args.duration,
         config: base.as_ref().map(|(t, _)| t.clone()),
@@ -349,7 +361,14 @@ fn sweep(args: &RunSweep, config: Option<&Path>) -> Result<()> {
         shard,
     } = plan(args, config)?;
     let count = spec.rows;
-    let marks = marks(config)?;
+    let marks = marks(spec.config.as_deref())?;
+    // Ctrl-C or SIGTERM: no new jobs, the ones under way finish, the rows are kept; a second
+    // one ends the sweep at once (its workers end at their next row, their stdin closed).
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register_conditional_shutdown(signal, 130, Arc::clone(&stop))?;
+        signal_hook::flag::register(signal, Arc::clone(&stop))?;
+    }
     let (mut journal, mut rows) = if args.resume {
         Journal::resume(dir, &spec, shard)?
     } else {
@@ -382,9 +401,6 @@ fn sweep(args: &RunSweep, config: Option<&Path>) -> Result<()> {
         },
         dir.display()
     );
-    let stop = Arc::new(AtomicBool::new(false));
-    signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&stop))?;
-    signal_hook::flag::register(signal_hook::consts::SIGTERM, Arc::clone(&stop))?;
     let progress = Progress::new(total as u64, rows.len() as u64);
     let wall = Instant::now();
     let (mut busy, mut simulated) = (Duration::ZERO, 0.0);
@@ -399,18 +415,21 @@ fn sweep(args: &RunSweep, config: Option<&Path>) -> Result<()> {
     })?;
     progress.finish();
     let wall_s = wall.elapsed().as_secs_f64();
-    if rows.len() < total {
+    let finished: std::collections::HashSet<u64> = rows.iter().map(|r| r.index).collect();
+    if finished.len() < total {
         return Err(VerdictError {
             verdict: "interrupted".into(),
             failures: vec![format!(
                 "{} of {total} runs finished and kept in {}; `tita sweep ... --resume` with the \
                  same arguments continues",
-                rows.len(),
+                finished.len(),
                 dir.display()
             )],
         }
         .into());
     }
+    rows.sort_by_key(|r| r.index);
+    rows.dedup_by_key(|r| r.index);
     let file = SweepFile { spec, shard, rows };
     table::write(dir, &file)?;
     let maps = draw_maps(dir, &file.rows, file.spec.study.as_ref(), &marks)?;
@@ -552,20 +571,25 @@ fn plot(csv: &Path, out: Option<&Path>, config: Option<&Path>) -> Result<()> {
             .map_or_else(|| PathBuf::from("."), Path::to_owned),
     };
     std::fs::create_dir_all(&dir).with_context(|| format!("--out {}", dir.display()))?;
-    // The study, if the table is one: its values in their order of appearance.
-    let json = csv.with_file_name(table::JSON);
-    let study = std::fs::read_to_string(&json)
+    // The study and the `--config` of the sweep, from its `sweep.json` beside the table; a
+    // table alone is drawn under `--config`.
+    let spec = std::fs::read_to_string(csv.with_file_name(table::JSON))
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|v| serde_json::from_value::<Study>(v["spec"]["study"].clone()).ok());
-    let files = draw_maps(&dir, &rows, study.as_ref(), &marks(config)?)?;
+        .and_then(|v| serde_json::from_value::<Spec>(v["spec"].clone()).ok());
+    let config_text = match &spec {
+        Some(s) => s.config.clone(),
+        None => base_overlay(config)?.map(|(t, _)| t),
+    };
+    let study = spec.and_then(|s| s.study);
+    let files = draw_maps(&dir, &rows, study.as_ref(), &marks(config_text.as_deref())?)?;
     for f in files {
         println!("{}", f.display());
     }
     Ok(())
 }
 
-fn merge(dirs: &[PathBuf], out: &Path, force: bool, config: Option<&Path>) -> Result<()> {
+fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> Result<()> {
     if !force && out.join(table::CSV).exists() {
         bail!(
             "--out {} holds a sweep already ({}): choose another folder, or pass --force",
@@ -580,7 +604,12 @@ fn merge(dirs: &[PathBuf], out: &Path, force: bool, config: Option<&Path>) -> Re
     let file = table::merge(parts)?;
     std::fs::create_dir_all(out).with_context(|| format!("--out {}", out.display()))?;
     table::write(out, &file)?;
-    draw_maps(out, &file.rows, file.spec.study.as_ref(), &marks(config)?)?;
+    draw_maps(
+        out,
+        &file.rows,
+        file.spec.study.as_ref(),
+        &marks(file.spec.config.as_deref())?,
+    )?;
     print_rows(&file.rows);
     println!("  merged {} shards into {}", dirs.len(), out.display());
     Ok(())

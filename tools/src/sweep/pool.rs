@@ -9,7 +9,7 @@
 
 use std::collections::VecDeque;
 use std::io::{BufRead, BufReader, Write};
-use std::os::unix::process::ExitStatusExt;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -47,6 +47,13 @@ struct Worker {
     log: PathBuf,
 }
 
+/// What a worker gave for a job.
+enum Answer {
+    Row(Box<Row>),
+    /// It died (or answered something that is not the job's row, and was killed): why.
+    Died(String),
+}
+
 impl Worker {
     fn start(cmd: &WorkerCommand, k: usize) -> Result<Self> {
         let log = cmd.log_dir.join(format!("worker-{k}.log"));
@@ -60,6 +67,9 @@ impl Worker {
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(err)
+            // Its own process group: a Ctrl-C at the terminal reaches the sweep, which lets
+            // the job under way finish, not the worker.
+            .process_group(0)
             .spawn()
             .with_context(|| format!("starting a worker ({})", cmd.exe.display()))?;
         let (Some(stdin), Some(stdout)) = (child.stdin.take(), child.stdout.take()) else {
@@ -73,21 +83,36 @@ impl Worker {
         })
     }
 
-    /// The row of `job`, or `None` if the worker died over it.
-    fn ask(&mut self, job: &Job) -> Option<String> {
-        let line = serde_json::to_string(job).ok()?;
-        writeln!(self.stdin, "{line}").ok()?;
-        self.stdin.flush().ok()?;
+    /// Runs `job` on the worker: its row, or how the worker died over it. A worker that
+    /// answers a cut line, or the row of another job, is killed.
+    fn ask(&mut self, job: &Job) -> Answer {
+        let log_start = std::fs::metadata(&self.log).map_or(0, |m| m.len());
+        let sent = serde_json::to_string(job)
+            .map_err(std::io::Error::other)
+            .and_then(|line| writeln!(self.stdin, "{line}"))
+            .and_then(|()| self.stdin.flush());
         let mut answer = String::new();
-        match self.stdout.read_line(&mut answer) {
-            Ok(n) if n > 0 => Some(answer),
-            _ => None,
+        let read = sent.and_then(|()| self.stdout.read_line(&mut answer));
+        let why = match read {
+            Ok(n) if n > 0 && answer.ends_with('\n') => match Row::from_csv_line(&answer) {
+                Ok(row) if row.index == job.index && row.value == job.value => {
+                    return Answer::Row(Box::new(row))
+                }
+                Ok(row) => format!("the worker answered the row of run {}", row.index),
+                Err(e) => format!("the worker answered an unreadable row ({e})"),
+            },
+            Ok(n) if n > 0 => "the worker's row was cut short".to_owned(),
+            _ => String::new(),
+        };
+        if !why.is_empty() {
+            let _ = self.child.kill();
         }
+        Answer::Died(self.death(log_start, &why))
     }
 
-    /// How the worker ended, and the last line of its log.
-    fn death(mut self) -> String {
-        drop(self.stdin);
+    /// How the worker ended, and the last line its log gained since `log_start` (a panic's
+    /// message: `serve` prints it on one line).
+    fn death(&mut self, log_start: u64, why: &str) -> String {
         let status = match self.child.wait() {
             Ok(s) => match (s.code(), s.signal()) {
                 (_, Some(sig)) => format!("signal {sig}"),
@@ -96,16 +121,23 @@ impl Worker {
             },
             Err(e) => format!("unknown ({e})"),
         };
-        let tail = std::fs::read_to_string(&self.log)
+        let tail = std::fs::read(&self.log)
             .ok()
-            .and_then(|t| {
-                t.lines()
+            .and_then(|bytes| {
+                let new = bytes.get(log_start as usize..)?;
+                String::from_utf8_lossy(new)
+                    .lines()
                     .rev()
                     .find(|l| !l.trim().is_empty())
                     .map(str::to_owned)
             })
-            .unwrap_or_else(|| "(empty)".into());
-        format!("the worker died on this target ({status}); the last line of its log: {tail}")
+            .unwrap_or_else(|| "(nothing)".into());
+        let why = if why.is_empty() {
+            String::new()
+        } else {
+            format!("{why}; ")
+        };
+        format!("{why}the worker died on this target ({status}); the last line of its log: {tail}")
     }
 
     fn finish(mut self) {
@@ -151,16 +183,14 @@ pub fn run(
                     };
                     let t0 = Instant::now();
                     let row = match w.ask(&job) {
-                        Some(line) => {
+                        Answer::Row(row) => {
                             worker = Some(w);
-                            Row::from_csv_line(&line).unwrap_or_else(|e| {
-                                Row::failed(
-                                    &job,
-                                    &format!("the worker answered an unreadable row ({e})"),
-                                )
-                            })
+                            *row
                         }
-                        None => Row::failed(&job, &w.death()),
+                        // Interrupted: the job is left for `--resume` (a worker that dies
+                        // then may have been stopped with the sweep).
+                        Answer::Died(_) if stop.load(Ordering::Relaxed) => break,
+                        Answer::Died(why) => Row::failed(&job, &why),
                     };
                     let busy = t0.elapsed();
                     if tx.send(Ok(Done { row, busy })).is_err() {
@@ -197,6 +227,11 @@ pub fn serve(base: Option<&Path>, set_key: Option<&str>) -> Result<()> {
     let stop = std::sync::Arc::new(AtomicBool::new(false));
     signal_hook::flag::register(signal_hook::consts::SIGINT, std::sync::Arc::clone(&stop))?;
     signal_hook::flag::register(signal_hook::consts::SIGTERM, stop)?;
+    // A panic aborts (the release build): its message goes to the log on one line, the line
+    // the sweep's row of this target quotes.
+    std::panic::set_hook(Box::new(|info| {
+        eprintln!("{}", info.to_string().replace('\n', " "));
+    }));
     let base_text = super::base_overlay(base)?;
     let mut benches: Vec<(String, Bench)> = Vec::new();
     let stdin = std::io::stdin();
@@ -223,4 +258,95 @@ pub fn serve(base: Option<&Path>, set_key: Option<&str>) -> Result<()> {
         out.flush()?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn job(index: u64) -> Job {
+        Job {
+            index,
+            value: String::new(),
+            target_m: [index as f64, 0.0, 0.8],
+            duration_s: 1.0,
+        }
+    }
+
+    /// The rows the pool gives for jobs 0 and 1 on one worker that runs `script` (sh).
+    fn rows_of(script: &str, name: &str) -> Vec<Row> {
+        let log_dir = std::env::temp_dir().join(format!("tita-pool-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&log_dir).expect("log dir");
+        let cmd = WorkerCommand {
+            exe: "/bin/sh".into(),
+            args: vec!["-c".into(), script.into()],
+            log_dir: log_dir.clone(),
+        };
+        let mut rows = Vec::new();
+        run(
+            vec![job(0), job(1)],
+            1,
+            &cmd,
+            &AtomicBool::new(false),
+            |d| {
+                rows.push(d.row);
+                Ok(())
+            },
+        )
+        .expect("the pool runs");
+        std::fs::remove_dir_all(&log_dir).ok();
+        rows.sort_by_key(|r| r.index);
+        rows
+    }
+
+    #[test]
+    fn a_worker_that_dies_or_answers_wrong_costs_its_job_a_failed_row_and_no_more() {
+        // A panic: its one-line message on stderr, then the abort's exit.
+        let r = rows_of(
+            "read job; echo 'panicked at src/x.rs:1:1: boom' >&2; exit 101",
+            "panic",
+        );
+        assert_eq!(r.iter().map(|r| r.index).collect::<Vec<_>>(), [0, 1]);
+        for row in &r {
+            assert_eq!(row.verdict, "fail");
+            assert!(
+                row.problems
+                    .contains("the worker died on this target (exit code 101)")
+                    && row
+                        .problems
+                        .ends_with("the last line of its log: panicked at src/x.rs:1:1: boom"),
+                "{row:?}"
+            );
+        }
+        // The row of another job: the worker is killed, the job is a failed row.
+        let other = Row::failed(&job(99), "").to_csv_line().expect("line");
+        let r = rows_of(
+            &format!("while read job; do printf '%s' '{other}'; done"),
+            "other",
+        );
+        assert!(
+            r.iter().all(|r| r
+                .problems
+                .starts_with("the worker answered the row of run 99")),
+            "{r:?}"
+        );
+        // A line cut short (no newline): the same.
+        let r = rows_of("read job; printf '0,,1.0'; exit 0", "cut");
+        assert!(
+            r.iter()
+                .all(|r| r.problems.starts_with("the worker's row was cut short")),
+            "{r:?}"
+        );
+        // A healthy worker's rows pass through as they are.
+        let good = |i: u64| Row::failed(&job(i), "fine").to_csv_line().expect("line");
+        let (g0, g1) = (good(0), good(1));
+        let r = rows_of(
+            &format!("read a; printf '%s' '{g0}'; read b; printf '%s' '{g1}'"),
+            "good",
+        );
+        assert_eq!(
+            r.iter().map(|r| r.problems.as_str()).collect::<Vec<_>>(),
+            ["fine", "fine"]
+        );
+    }
 }

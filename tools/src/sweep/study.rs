@@ -12,6 +12,8 @@ pub enum StudyError {
     UnknownKey(String),
     #[error("--set: {key} is a table; give one of its keys")]
     Table { key: String },
+    #[error("the configuration")]
+    Config(#[source] ConfigError),
     #[error("--set {key}={value}")]
     Value {
         key: String,
@@ -97,10 +99,13 @@ pub fn config_with(
     if let Some(l) = &line {
         overlays.push((l, "--set"));
     }
-    Config::from_overlays(&overlays).map_err(|source| StudyError::Value {
-        key: set.map_or(String::new(), |s| s.0.to_owned()),
-        value: set.map_or(String::new(), |s| s.1.to_owned()),
-        source,
+    Config::from_overlays(&overlays).map_err(|source| match set {
+        Some((key, value)) => StudyError::Value {
+            key: key.to_owned(),
+            value: value.to_owned(),
+            source,
+        },
+        None => StudyError::Config(source),
     })
 }
 

@@ -6,7 +6,7 @@
 //! the same bytes as the sweep run whole.
 
 use std::fs::{File, OpenOptions};
-use std::io::{BufRead, BufReader, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
@@ -21,6 +21,9 @@ pub struct Spec {
     /// The targets as given: `--grid x=...,y=...,z=...` or `--targets NAME`.
     pub targets: String,
     pub target_count: u64,
+    /// The targets of a `--targets` file (a grid is its text), m.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub target_list: Option<Vec<[f64; 3]>>,
     /// The parameter study, if any.
     pub study: Option<Study>,
     /// `--duration`, s; `None`: each target's reach duration + the steady-state window + 1 s.
@@ -65,10 +68,65 @@ struct Started {
     shard: Option<Shard>,
 }
 
-/// The rows of an unfinished sweep, appended (and flushed) as each one finishes.
+/// The rows of an unfinished sweep, appended (and flushed) as each one finishes. The folder is
+/// locked while a sweep runs in it: a second sweep (a replacement pod while the first one
+/// still ends) is refused instead of writing over its rows.
 pub struct Journal {
     file: File,
     dir: PathBuf,
+    _lock: File,
+}
+
+const LOCK: &str = "sweep.lock";
+
+/// Takes the folder's lock, or says who holds it.
+fn lock(dir: &Path) -> Result<File> {
+    let path = dir.join(LOCK);
+    let file = OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("--out {}: not writable", dir.display()))?;
+    match file.try_lock() {
+        Ok(()) => Ok(file),
+        Err(std::fs::TryLockError::WouldBlock) => bail!(
+            "--out {}: another sweep is running in this folder (it holds {LOCK})",
+            dir.display()
+        ),
+        Err(std::fs::TryLockError::Error(e)) => {
+            Err(e).with_context(|| format!("--out {}: locking {LOCK}", dir.display()))
+        }
+    }
+}
+
+/// Writes `text` to `path` whole or not at all (a temporary file renamed over it).
+fn replace(path: &Path, text: &[u8]) -> Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+impl Spec {
+    /// The first thing in which `other` differs from this spec, by its argument's name.
+    fn difference(&self, other: &Spec) -> Option<&'static str> {
+        if self.targets != other.targets || self.target_count != other.target_count {
+            Some("the targets (--grid or --targets)")
+        } else if self.target_list != other.target_list {
+            Some("the targets in the --targets file")
+        } else if self.study != other.study {
+            Some("--set")
+        } else if self.duration_s != other.duration_s {
+            Some("--duration")
+        } else if self.config != other.config {
+            Some("the --config overlay")
+        } else if self.rows != other.rows {
+            Some("the number of runs")
+        } else {
+            None
+        }
+    }
 }
 
 impl Journal {
@@ -92,25 +150,37 @@ impl Journal {
             }
         }
         std::fs::create_dir_all(dir).with_context(|| format!("--out {}", dir.display()))?;
+        let lock = lock(dir)?;
+        // What an earlier sweep left here goes (its maps may be of other values).
+        if let Ok(entries) = std::fs::read_dir(dir) {
+            for e in entries.flatten() {
+                let name = e.file_name().to_string_lossy().into_owned();
+                if name == CSV
+                    || name == JSON
+                    || (name.starts_with("map-") && name.ends_with(".png"))
+                {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
+        let _ = std::fs::remove_dir_all(dir.join("logs"));
         let started = Started {
             spec: spec.clone(),
             shard,
         };
-        std::fs::write(
-            dir.join(JOURNAL_SPEC),
-            serde_json::to_string_pretty(&started)?,
-        )
-        .with_context(|| format!("--out {}: not writable", dir.display()))?;
-        let mut file = File::create(dir.join(JOURNAL))
+        replace(
+            &dir.join(JOURNAL_SPEC),
+            serde_json::to_string_pretty(&started)?.as_bytes(),
+        )?;
+        replace(&dir.join(JOURNAL), csv_header().as_bytes())?;
+        let file = OpenOptions::new()
+            .append(true)
+            .open(dir.join(JOURNAL))
             .with_context(|| format!("--out {}: not writable", dir.display()))?;
-        file.write_all(csv_header().as_bytes())?;
-        file.flush()?;
-        for f in [CSV, JSON] {
-            let _ = std::fs::remove_file(dir.join(f));
-        }
         Ok(Self {
             file,
             dir: dir.to_owned(),
+            _lock: lock,
         })
     }
 
@@ -127,12 +197,11 @@ impl Journal {
         };
         let started: Started = serde_json::from_str(&text)
             .with_context(|| format!("--resume: {}", spec_path.display()))?;
-        if started.spec != *spec {
+        if let Some(what) = started.spec.difference(spec) {
             bail!(
-                "--resume: the sweep in {} was started with other arguments ({}); give the \
-                 same ones, or --force to start over",
-                dir.display(),
-                serde_json::to_string(&started.spec)?
+                "--resume: the sweep in {} was started with other arguments ({what} differs); \
+                 give the same ones, or --force to start over",
+                dir.display()
             );
         }
         if started.shard != shard {
@@ -143,31 +212,37 @@ impl Journal {
                 shard
             );
         }
+        let lock = lock(dir)?;
         let path = dir.join(JOURNAL);
-        let reader = BufReader::new(
-            File::open(&path).with_context(|| format!("--resume: {}", path.display()))?,
-        );
+        let bytes =
+            std::fs::read(&path).with_context(|| format!("--resume: {}", path.display()))?;
+        // Whole lines only: a kill may have cut the last one short (no newline), and anything
+        // after an unreadable line is dropped with it.
         let mut rows = Vec::new();
-        for line in reader.lines().skip(1) {
-            let line = line?;
-            match Row::from_csv_line(&line) {
+        let mut lines = bytes.split_inclusive(|b| *b == b'\n').skip(1);
+        for line in lines.by_ref() {
+            let Some(text) = line
+                .strip_suffix(b"\n")
+                .and_then(|l| std::str::from_utf8(l).ok())
+            else {
+                break;
+            };
+            match Row::from_csv_line(text) {
                 Ok(r) => rows.push(r),
-                // Only the last line can be cut short; anything after it is gone too.
                 Err(_) => break,
             }
         }
-        // Rewrite what was read, so that a cut-short line is not followed by new rows.
-        let mut file = File::create(&path)?;
-        file.write_all(csv_header().as_bytes())?;
+        let mut kept = csv_header();
         for r in &rows {
-            file.write_all(r.to_csv_line()?.as_bytes())?;
+            kept.push_str(&r.to_csv_line()?);
         }
-        file.flush()?;
+        replace(&path, kept.as_bytes())?;
         let file = OpenOptions::new().append(true).open(&path)?;
         Ok((
             Self {
                 file,
                 dir: dir.to_owned(),
+                _lock: lock,
             },
             rows,
         ))
@@ -182,8 +257,11 @@ impl Journal {
     /// The sweep is finished: the journal goes.
     pub fn finish(self) -> Result<()> {
         drop(self.file);
-        std::fs::remove_file(self.dir.join(JOURNAL))?;
+        // The spec first: a kill between the two leaves a finished sweep, not a journal
+        // without its spec.
         std::fs::remove_file(self.dir.join(JOURNAL_SPEC))?;
+        std::fs::remove_file(self.dir.join(JOURNAL))?;
+        let _ = std::fs::remove_file(self.dir.join(LOCK));
         Ok(())
     }
 }
@@ -256,18 +334,29 @@ pub fn merge(parts: Vec<SweepFile>) -> Result<SweepFile> {
     let mut seen_shards = Vec::new();
     let mut rows: Vec<Row> = Vec::new();
     for (k, p) in parts.iter().enumerate() {
-        if p.spec != spec {
+        if let Some(what) = spec.difference(&p.spec) {
             bail!(
-                "merge: folder {} was swept with other arguments than folder 1 ({} against {})",
-                k + 1,
-                serde_json::to_string(&p.spec)?,
-                serde_json::to_string(&spec)?
+                "merge: folder {} was swept with other arguments than folder 1 ({what} differs)",
+                k + 1
             );
         }
         match p.shard {
             Some(s) => {
                 if seen_shards.contains(&s) {
                     bail!("merge: shard {}/{} given twice", s.index, s.count);
+                }
+                if let Some(r) = p
+                    .rows
+                    .iter()
+                    .find(|r| !s.holds(r.index) || r.index >= spec.rows)
+                {
+                    bail!(
+                        "merge: folder {} (shard {}/{}) holds run {}, not one of its own",
+                        k + 1,
+                        s.index,
+                        s.count,
+                        r.index
+                    );
                 }
                 seen_shards.push(s);
             }
@@ -335,6 +424,7 @@ mod tests {
         let spec = Spec {
             targets: "--grid x=0:4:1,y=0,z=0.8".into(),
             target_count: 5,
+            target_list: None,
             study: None,
             duration_s: Some(4.0),
             config: None,
@@ -358,5 +448,61 @@ mod tests {
         );
         let three = Some(Shard { index: 2, count: 3 });
         assert!(err(vec![part(&spec, shard(0)), part(&spec, three)]).contains("another layout"));
+    }
+
+    #[test]
+    fn a_resumed_journal_keeps_whole_rows_and_a_running_sweep_locks_its_folder() {
+        let dir = std::env::temp_dir().join(format!("tita-journal-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let spec = Spec {
+            targets: "--grid x=0:4:1,y=0,z=0.8".into(),
+            target_count: 5,
+            target_list: None,
+            study: None,
+            duration_s: Some(4.0),
+            config: None,
+            rows: 5,
+        };
+        let rows = part(&spec, None).rows;
+        let mut journal = Journal::create(&dir, &spec, None, false).expect("journal");
+        journal.append(&rows[0]).expect("row");
+        journal.append(&rows[1]).expect("row");
+        let busy = Journal::create(&dir, &spec, None, true)
+            .err()
+            .expect("locked");
+        assert!(
+            busy.to_string().contains("another sweep is running"),
+            "{busy}"
+        );
+        drop(journal);
+        // A kill in the middle of the third row.
+        let cut = rows[2].to_csv_line().expect("line");
+        let mut f = OpenOptions::new()
+            .append(true)
+            .open(dir.join(JOURNAL))
+            .expect("open");
+        f.write_all(&cut.as_bytes()[..cut.len() / 2]).expect("cut");
+        drop(f);
+        let other = Spec {
+            config: Some("[planner]\nee_kp = 100.0\n".into()),
+            ..spec.clone()
+        };
+        let e = Journal::resume(&dir, &other, None)
+            .err()
+            .expect("other spec");
+        assert!(
+            e.to_string().contains("the --config overlay differs"),
+            "{e}"
+        );
+        let (mut journal, kept) = Journal::resume(&dir, &spec, None).expect("resume");
+        assert_eq!(kept.iter().map(|r| r.index).collect::<Vec<_>>(), [0, 1]);
+        journal.append(&rows[2]).expect("row");
+        drop(journal);
+        let (journal, kept) = Journal::resume(&dir, &spec, None).expect("resume");
+        assert_eq!(kept.iter().map(|r| r.index).collect::<Vec<_>>(), [0, 1, 2]);
+        journal.finish().expect("finish");
+        let e = Journal::resume(&dir, &spec, None).err().expect("finished");
+        assert!(e.to_string().contains("no unfinished sweep"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

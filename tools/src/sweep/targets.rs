@@ -5,6 +5,8 @@ use std::path::Path;
 
 /// Targets a sweep runs without `--yes`.
 pub const MAX_TARGETS_UNASKED: u64 = 100_000;
+/// Runs a sweep holds at all (about 6 GB of table; 800 days of one worker).
+pub const MAX_TARGETS: u64 = 20_000_000;
 
 /// A grid value is rounded to this many decimals (so that `0.1 + 2 × 0.1` is 0.3, as written).
 const DECIMALS: i32 = 9;
@@ -20,6 +22,8 @@ pub enum TargetsError {
         "--grid: {count} targets, more than {MAX_TARGETS_UNASKED}; pass --yes to run them all"
     )]
     TooMany { count: f64 },
+    #[error("--grid: {count} targets, more than a sweep holds ({MAX_TARGETS})")]
+    Beyond { count: f64 },
     #[error("--targets {file}: {reason}")]
     File { file: String, reason: String },
 }
@@ -113,6 +117,9 @@ pub fn parse_grid(text: &str, allow_many: bool) -> Result<Vec<[f64; 3]>, Targets
     let axes = axes.map(|a| a.unwrap_or((0.0, 0.0, 1.0)));
     let counts = axes.map(axis_count);
     let count = counts.iter().product::<f64>();
+    if count > MAX_TARGETS as f64 || !count.is_finite() {
+        return Err(TargetsError::Beyond { count });
+    }
     if count > MAX_TARGETS_UNASKED as f64 && !allow_many {
         return Err(TargetsError::TooMany { count });
     }
@@ -174,7 +181,9 @@ pub fn read_csv(path: &Path, allow_many: bool) -> Result<Vec<[f64; 3]>, TargetsE
                 })?;
         }
         targets.push(t);
-        if targets.len() as u64 > MAX_TARGETS_UNASKED && !allow_many {
+        if targets.len() as u64 > MAX_TARGETS
+            || (targets.len() as u64 > MAX_TARGETS_UNASKED && !allow_many)
+        {
             return Err(err(format!(
                 "more than {MAX_TARGETS_UNASKED} targets; pass --yes to run them all"
             )));
@@ -234,6 +243,11 @@ mod tests {
             Err(TargetsError::TooMany { count: 110_000.0 })
         );
         assert_eq!(parse_grid(many, true).map(|t| t.len()), Ok(110_000));
+        let tiny = "x=0:1:1e-300,y=0,z=0";
+        assert!(matches!(
+            parse_grid(tiny, true),
+            Err(TargetsError::Beyond { .. })
+        ));
     }
 
     #[test]
