@@ -419,9 +419,9 @@ mod tests {
         }
     }
 
-    #[test]
-    fn a_merge_takes_every_shard_of_one_layout_once() {
-        let spec = Spec {
+    /// A sweep of five targets, one run each.
+    fn five_runs() -> Spec {
+        Spec {
             targets: "--grid x=0:4:1,y=0,z=0.8".into(),
             target_count: 5,
             target_list: None,
@@ -429,7 +429,12 @@ mod tests {
             duration_s: Some(4.0),
             config: None,
             rows: 5,
-        };
+        }
+    }
+
+    #[test]
+    fn a_merge_takes_every_shard_of_one_layout_once() {
+        let spec = five_runs();
         let shard = |index| Some(Shard { index, count: 2 });
         let merged = merge(vec![part(&spec, shard(1)), part(&spec, shard(0))]).expect("merge");
         assert_eq!(merged.shard, None);
@@ -443,9 +448,8 @@ mod tests {
             duration_s: Some(5.0),
             ..spec.clone()
         };
-        assert!(
-            err(vec![part(&spec, shard(0)), part(&other, shard(1))]).contains("other arguments")
-        );
+        assert!(err(vec![part(&spec, shard(0)), part(&other, shard(1))])
+            .contains("other arguments than folder 1 (--duration differs)"));
         let three = Some(Shard { index: 2, count: 3 });
         assert!(err(vec![part(&spec, shard(0)), part(&spec, three)]).contains("another layout"));
     }
@@ -454,15 +458,7 @@ mod tests {
     fn a_resumed_journal_keeps_whole_rows_and_a_running_sweep_locks_its_folder() {
         let dir = std::env::temp_dir().join(format!("tita-journal-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        let spec = Spec {
-            targets: "--grid x=0:4:1,y=0,z=0.8".into(),
-            target_count: 5,
-            target_list: None,
-            study: None,
-            duration_s: Some(4.0),
-            config: None,
-            rows: 5,
-        };
+        let spec = five_runs();
         let rows = part(&spec, None).rows;
         let mut journal = Journal::create(&dir, &spec, None, false).expect("journal");
         journal.append(&rows[0]).expect("row");
