@@ -348,6 +348,7 @@ fn worker_command(
         exe: std::env::current_exe().context("the tita executable")?,
         args,
         log_dir: log_dir.to_owned(),
+        timeout: pool::RunTimeout::SWEEP,
     })
 }
 

@@ -31,6 +31,29 @@ pub struct WorkerCommand {
     pub args: Vec<String>,
     /// Where each worker's stderr goes (`worker-K.log`).
     pub log_dir: PathBuf,
+    /// How long a run may take before its worker is killed as hung.
+    pub timeout: RunTimeout,
+}
+
+/// The wall-clock limit of one run: `per_simulated_s` seconds per simulated second, and never
+/// less than `min_s` (a healthy run takes a tenth of its simulated time on one core).
+#[derive(Debug, Clone, Copy)]
+pub struct RunTimeout {
+    pub per_simulated_s: f64,
+    pub min_s: f64,
+}
+
+impl RunTimeout {
+    /// The sweep's: ten times the simulated time (a run a hundred times slower than usual),
+    /// at least a minute.
+    pub const SWEEP: Self = Self {
+        per_simulated_s: 10.0,
+        min_s: 60.0,
+    };
+
+    fn of(&self, job: &Job) -> Duration {
+        Duration::from_secs_f64((self.per_simulated_s * job.duration_s).max(self.min_s))
+    }
 }
 
 /// A finished job: its row and how long the worker took over it.
@@ -43,8 +66,30 @@ pub struct Done {
 struct Worker {
     child: Child,
     stdin: ChildStdin,
-    stdout: BufReader<ChildStdout>,
+    /// The worker's stdout, line by line, from a reader thread (so that a hung run can time
+    /// out).
+    lines: mpsc::Receiver<std::io::Result<String>>,
     log: PathBuf,
+}
+
+/// Forwards `stdout`'s lines until it closes (the worker ended or was killed).
+fn read_lines(stdout: ChildStdout) -> mpsc::Receiver<std::io::Result<String>> {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let mut reader = BufReader::new(stdout);
+        loop {
+            let mut line = String::new();
+            let got = reader.read_line(&mut line);
+            let end = !matches!(got, Ok(n) if n > 0);
+            if (!end || got.is_err()) && tx.send(got.map(|_| line)).is_err() {
+                break;
+            }
+            if end {
+                break;
+            }
+        }
+    });
+    rx
 }
 
 /// What a worker gave for a job.
@@ -78,30 +123,34 @@ impl Worker {
         Ok(Self {
             child,
             stdin,
-            stdout: BufReader::new(stdout),
+            lines: read_lines(stdout),
             log,
         })
     }
 
     /// Runs `job` on the worker: its row, or how the worker died over it. A worker that
     /// answers a cut line, or the row of another job, is killed.
-    fn ask(&mut self, job: &Job) -> Answer {
+    fn ask(&mut self, job: &Job, timeout: &RunTimeout) -> Answer {
         let log_start = std::fs::metadata(&self.log).map_or(0, |m| m.len());
         let sent = serde_json::to_string(job)
             .map_err(std::io::Error::other)
             .and_then(|line| writeln!(self.stdin, "{line}"))
             .and_then(|()| self.stdin.flush());
-        let mut answer = String::new();
-        let read = sent.and_then(|()| self.stdout.read_line(&mut answer));
-        let why = match read {
-            Ok(n) if n > 0 && answer.ends_with('\n') => match Row::from_csv_line(&answer) {
+        let limit = timeout.of(job);
+        let why = match sent.map(|()| self.lines.recv_timeout(limit)) {
+            Ok(Ok(Ok(answer))) if answer.ends_with('\n') => match Row::from_csv_line(&answer) {
                 Ok(row) if row.index == job.index && row.value == job.value => {
                     return Answer::Row(Box::new(row))
                 }
                 Ok(row) => format!("the worker answered the row of run {}", row.index),
                 Err(e) => format!("the worker answered an unreadable row ({e})"),
             },
-            Ok(n) if n > 0 => "the worker's row was cut short".to_owned(),
+            Ok(Ok(Ok(_))) => "the worker's row was cut short".to_owned(),
+            Ok(Err(mpsc::RecvTimeoutError::Timeout)) => format!(
+                "the run took longer than {:.0} s of wall time ({} s simulated): killed as hung",
+                limit.as_secs_f64(),
+                job.duration_s
+            ),
             _ => String::new(),
         };
         if !why.is_empty() {
@@ -182,7 +231,7 @@ pub fn run(
                         },
                     };
                     let t0 = Instant::now();
-                    let row = match w.ask(&job) {
+                    let row = match w.ask(&job, &cmd.timeout) {
                         Answer::Row(row) => {
                             worker = Some(w);
                             *row
@@ -281,6 +330,10 @@ mod tests {
             exe: "/bin/sh".into(),
             args: vec!["-c".into(), script.into()],
             log_dir: log_dir.clone(),
+            timeout: RunTimeout {
+                per_simulated_s: 0.0,
+                min_s: 0.5,
+            },
         };
         let mut rows = Vec::new();
         run(
@@ -347,6 +400,16 @@ mod tests {
         assert_eq!(
             r.iter().map(|r| r.problems.as_str()).collect::<Vec<_>>(),
             ["fine", "fine"]
+        );
+        // A run that hangs: its worker is killed at the run's limit (0.5 s here).
+        let t0 = Instant::now();
+        let r = rows_of("read job; sleep 30", "hung");
+        assert!(t0.elapsed() < Duration::from_secs(20), "{:?}", t0.elapsed());
+        assert!(
+            r.iter().all(|r| r.problems.contains(
+                "(1 s simulated): killed as hung; the worker died on this target (signal 9)"
+            )),
+            "{r:?}"
         );
     }
 }
