@@ -900,8 +900,8 @@ pub fn reach_task(task_id: u64, kind: TaskKind, target_m: [f64; 3], mode: TaskMo
 }
 
 /// Refuses a target farther than `task.max_target_distance_m` from the EE's start `home_tcp`
-/// (the planner would refuse it too).
-pub fn check_target_distance(cfg: &Config, home_tcp: [f64; 3], target_m: [f64; 3]) -> Result<()> {
+/// (the planner would refuse it too); the distance, m.
+pub fn check_target_distance(cfg: &Config, home_tcp: [f64; 3], target_m: [f64; 3]) -> Result<f64> {
     let distance_m = (0..3)
         .map(|k| (target_m[k] - home_tcp[k]).powi(2))
         .sum::<f64>()
@@ -915,7 +915,7 @@ pub fn check_target_distance(cfg: &Config, home_tcp: [f64; 3], target_m: [f64; 3
             cfg.task.max_target_distance_m
         );
     }
-    Ok(())
+    Ok(distance_m)
 }
 
 /// The EE at the start of a run: the home configuration (torso at the origin, nominal height,

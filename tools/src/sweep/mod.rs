@@ -286,16 +286,12 @@ fn plan(args: &RunSweep, config: Option<&Path>) -> Result<Plan> {
         tita_model::RobotModel::from_urdf_str(&urdf)?.check_postures(&cfg.robot)?;
         let home = home_tcp_m(cfg, &urdf)?;
         for (t, target) in targets.iter().enumerate() {
-            check_target_distance(cfg, home, *target)
+            let distance = check_target_distance(cfg, home, *target)
                 .with_context(|| format!("target {} of the sweep", t + 1))?;
             let index = (t * values.len() + v) as u64;
             if shard.is_some_and(|s| !s.holds(index)) {
                 continue;
             }
-            let distance = (0..3)
-                .map(|k| (target[k] - home[k]).powi(2))
-                .sum::<f64>()
-                .sqrt();
             let duration_s = args.duration.unwrap_or_else(|| {
                 let s = cfg.planner.trajectory.reach_duration_s(distance)
                     + STEADY_WINDOW_S
@@ -378,8 +374,6 @@ fn sweep(args: &RunSweep, config: Option<&Path>) -> Result<()> {
     let done: std::collections::HashSet<u64> = rows.iter().map(|r| r.index).collect();
     let total = jobs.len();
     jobs.retain(|j| !done.contains(&j.index));
-    let sim_s: std::collections::HashMap<u64, f64> =
-        jobs.iter().map(|j| (j.index, j.duration_s)).collect();
     let workers = args.jobs.map_or_else(
         || std::thread::available_parallelism().map_or(1, |n| n.get()),
         |j| j as usize,
@@ -402,14 +396,14 @@ fn sweep(args: &RunSweep, config: Option<&Path>) -> Result<()> {
         },
         dir.display()
     );
-    let progress = Progress::new(total as u64, rows.len() as u64);
+    let mut progress = Progress::new(total as u64, rows.len() as u64);
     let wall = Instant::now();
     let (mut busy, mut simulated) = (Duration::ZERO, 0.0);
     let ran = jobs.len();
     pool::run(jobs, workers, &cmd, &stop, |d| {
         journal.append(&d.row)?;
         busy += d.busy;
-        simulated += sim_s.get(&d.row.index).copied().unwrap_or(0.0);
+        simulated += d.row.duration_s;
         progress.row(&d.row);
         rows.push(d.row);
         Ok(())
@@ -496,10 +490,10 @@ fn remove_empty_logs(dir: &Path) {
 struct Progress {
     bar: Option<indicatif::ProgressBar>,
     total: u64,
-    done: std::cell::Cell<u64>,
+    done: u64,
     started: Instant,
     first: u64,
-    last_line: std::cell::Cell<Instant>,
+    last_line: Instant,
 }
 
 impl Progress {
@@ -519,16 +513,16 @@ impl Progress {
         Self {
             bar,
             total,
-            done: std::cell::Cell::new(done),
+            done,
             started: Instant::now(),
             first: done,
-            last_line: std::cell::Cell::new(Instant::now()),
+            last_line: Instant::now(),
         }
     }
 
-    fn row(&self, row: &Row) {
-        let done = self.done.get() + 1;
-        self.done.set(done);
+    fn row(&mut self, row: &Row) {
+        self.done += 1;
+        let done = self.done;
         match &self.bar {
             Some(bar) => {
                 bar.set_position(done);
@@ -536,10 +530,8 @@ impl Progress {
                     bar.set_message(format!("(#{} {})", row.index, row.verdict));
                 }
             }
-            None if self.last_line.get().elapsed() >= Duration::from_secs(10)
-                || done == self.total =>
-            {
-                self.last_line.set(Instant::now());
+            None if self.last_line.elapsed() >= Duration::from_secs(10) || done == self.total => {
+                self.last_line = Instant::now();
                 let rate = (done - self.first) as f64 / self.started.elapsed().as_secs_f64();
                 let eta = (self.total - done) as f64 / rate.max(1e-9);
                 eprintln!(
