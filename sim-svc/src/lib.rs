@@ -7,6 +7,7 @@
 //! * [`sensors`]: what the robot measures, and the [`shared_types::msg::RobotState`] it reports.
 //! * validation, the watchdog and the base reference shaping come from the `robot-side` crate,
 //!   shared with every robot side; [`Simulator`] implements its `RobotSide` trait.
+//! * [`dynamics`]: the mass matrix, bias forces and accelerations Rapier computes at a state.
 //! * [`balance`] and [`lqr`]: the wheeled-inverted-pendulum LQR with gains solved from the model.
 //! * [`legs`]: leg inverse kinematics and the virtual-leg force mapping.
 //! * [`arm`]: the PiPER joint servos.
@@ -36,6 +37,7 @@
 
 pub mod arm;
 pub mod balance;
+pub mod dynamics;
 pub mod error;
 pub mod legs;
 pub mod lqr;

@@ -26,7 +26,7 @@ use crate::error::SimError;
 use crate::legs::LegGeometry;
 use crate::onboard::{Diagnostics, Onboard, Torques};
 use crate::sensors::{self, Measurement, GRAVITY};
-use crate::world::{SimRobot, World};
+use crate::world::{apply_joint_torque, SimRobot, World};
 use robot_side::{
     BaseReference, BaseTarget, CommandLimits, CommandRejection, Directive, RobotSide,
     ShapingLimits, Supervisor,
@@ -416,31 +416,16 @@ impl Simulator {
                 rb.reset_torques(false);
             }
         }
-        let mut apply = |child: usize, parent: usize, axis_child: DVec3, torque_nm: f64| {
-            let rot = self.meas.bodies[child].rotation;
-            let t = (rot * axis_child * torque_nm).as_vec3();
-            if let Some(rb) = bodies.get_mut(model.bodies[child].handle) {
-                rb.add_torque(t, false);
-            }
-            if let Some(rb) = bodies.get_mut(model.bodies[parent].handle) {
-                rb.add_torque(-t, false);
-            }
-        };
         for (side, leg) in model.legs.iter().enumerate() {
             for (k, j) in [&leg.abduction, &leg.hip, &leg.knee, &leg.wheel]
                 .into_iter()
                 .enumerate()
             {
-                apply(
-                    j.child,
-                    j.parent,
-                    j.axis_child,
-                    self.torques.leg_nm[side * 4 + k],
-                );
+                apply_joint_torque(bodies, model, j, self.torques.leg_nm[side * 4 + k]);
             }
         }
         for (i, j) in model.arm.iter().enumerate() {
-            apply(j.child, j.parent, j.axis_child, self.torques.arm_nm[i]);
+            apply_joint_torque(bodies, model, j, self.torques.arm_nm[i]);
         }
         if let Some((force, until)) = self.push {
             if self.steps < until {

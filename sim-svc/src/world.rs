@@ -445,7 +445,7 @@ impl World {
         Ok(())
     }
 
-    /// Places the torso at `torso_pose` (world) with the given joint angles, at rest.
+    /// Places the torso at `torso_position` (world, level) with the given joint angles, at rest.
     ///
     /// `angles` lists `(joint link id, angle)`; joints not listed are left at their angle.
     pub fn set_posture(
@@ -453,9 +453,21 @@ impl World {
         torso_position: DVec3,
         angles: &[(usize, f64)],
     ) -> Result<(), SimError> {
+        self.place(torso_position, DQuat::IDENTITY, angles)
+    }
+
+    /// Places the torso at `torso_position` with `torso_rotation` (world) and the given joint
+    /// angles (`(joint link id, angle)`; joints not listed keep theirs), at rest.
+    pub fn place(
+        &mut self,
+        torso_position: DVec3,
+        torso_rotation: DQuat,
+        angles: &[(usize, f64)],
+    ) -> Result<(), SimError> {
         let torso = self.model.bodies[self.model.torso].handle;
         if let Some(rb) = self.physics.bodies.get_mut(torso) {
-            rb.set_position(Pose::from_translation(torso_position.as_vec3()), false);
+            let pose = Pose::from_parts(torso_position.as_vec3(), torso_rotation.as_quat());
+            rb.set_position(pose, false);
         }
         let PhysicsWorld {
             bodies,
@@ -484,5 +496,30 @@ impl World {
             }
         }
         Ok(())
+    }
+}
+
+/// Applies `torque_nm` about `joint`'s axis: equal and opposite body torques on its child and
+/// parent, added to the forces the bodies already carry (Rapier maps them onto the joint's
+/// generalized force through the body Jacobians).
+pub fn apply_joint_torque(
+    bodies: &mut RigidBodySet,
+    model: &SimRobot,
+    joint: &JointInfo,
+    torque_nm: f64,
+) {
+    let child = model.bodies[joint.child].handle;
+    let Some(rotation) = bodies
+        .get(child)
+        .map(|rb| rb.position().rotation.as_dquat())
+    else {
+        return;
+    };
+    let t = (rotation * joint.axis_child * torque_nm).as_vec3();
+    if let Some(rb) = bodies.get_mut(child) {
+        rb.add_torque(t, false);
+    }
+    if let Some(rb) = bodies.get_mut(model.bodies[joint.parent].handle) {
+        rb.add_torque(-t, false);
     }
 }

@@ -13,6 +13,7 @@
 //!   (`tita plot`).
 //! * [`sweep`]: `tita sweep`, the reachability and accuracy map over many targets, in worker
 //!   processes and shards.
+//! * [`sim`]: `tita sim dynamics`, the simulator's dynamics at a state.
 //! * [`replay`]: a recording streamed through the planner node, each answer compared with the
 //!   recorded command.
 
@@ -24,4 +25,5 @@ pub mod kin;
 pub mod record;
 pub mod replay;
 pub mod run;
+pub mod sim;
 pub mod sweep;

@@ -9,8 +9,9 @@
 //! * `tita plot`: the run figure from a recording.
 //! * `tita sweep`: the reachability and accuracy map over a grid of targets, in parallel and
 //!   sharded across a cluster.
+//! * `tita sim dynamics`: the simulator's mass matrix, bias forces and accelerations at a state.
 
-use tools::{can, jitter, kin, record, run, sweep};
+use tools::{can, jitter, kin, record, run, sim, sweep};
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -47,6 +48,8 @@ enum Command {
     Plot(record::PlotArgs),
     /// Run a grid (or list) of reach targets, each in one process, and map the results.
     Sweep(sweep::SweepArgs),
+    /// The simulator's model on its own: its dynamics at a state.
+    Sim(sim::SimArgs),
     /// Make a complete recording of one whose recorder was killed (what it holds, up to the
     /// first damaged piece).
     Recover(record::RecoverArgs),
@@ -65,6 +68,7 @@ fn main() -> ExitCode {
         Command::Plot(args) => record::plot(args),
         Command::Recover(args) => record::recover(args),
         Command::Sweep(args) => sweep::run(args, cli.config.as_deref()),
+        Command::Sim(args) => sim::run(args, cli.config.as_deref()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,540 @@
+//! The simulator's rigid-body dynamics at one state, as Rapier computes them: the generalized
+//! mass matrix, the bias forces and the accelerations of one step. The hook for checking the
+//! simulated robot against an independent rigid-body engine, and a tool to debug a model.
+//!
+//! The probe is the simulator's own world (the same URDF loading, the same joint damping and
+//! integration parameters) with the ground removed and no onboard control: gravity on, the
+//! given joint torques applied, nothing else.
+//!
+//! # Coordinates
+//!
+//! The generalized velocity `ν` has `6 + n` entries, the floating base's first:
+//!
+//! * `ν[0..3]`: the linear velocity of the torso's **centre of mass**, world frame (Rapier's
+//!   free root joint: its Jacobian maps this velocity to the torso's centre of mass),
+//! * `ν[3..6]`: the torso's angular velocity, world frame,
+//! * then one rate per actuated joint, in [`Probe::joint_names`] order (the URDF's).
+//!
+//! # What one step does
+//!
+//! Rapier integrates the joint damping `D` implicitly and, with velocity, linearises the
+//! gyroscopic and Coriolis terms over the step. The acceleration of one step of `dt` then obeys
+//!
+//! ```text
+//! M(q) qdd + b + D (ν + dt qdd) = τ
+//! ```
+//!
+//! where `M` is the mass matrix Rapier factorises (without the damping's `dt D` diagonal), and
+//! `b` the bias this step implies: gravity and velocity products `C(q, ν) ν`, exact at zero
+//! velocity and within O(dt) of the continuous ones otherwise.
+
+use rapier3d::glamx::{DQuat, DVec3, EulerRot};
+use rapier3d::prelude::*;
+use shared_types::config::Config;
+
+use crate::error::SimError;
+use crate::world::{apply_joint_torque, JointInfo, World};
+
+/// The floating base's degrees of freedom.
+pub const BASE_DOFS: usize = 6;
+
+/// Why a state could not be evaluated.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StateError {
+    /// A vector has the wrong length.
+    #[error("{field} has {got} values, the robot has {expected}")]
+    Length {
+        field: &'static str,
+        got: usize,
+        expected: usize,
+    },
+    /// A value is NaN or infinite.
+    #[error("{field}[{index}] is not finite")]
+    NotFinite { field: &'static str, index: usize },
+    /// A joint angle is outside the joint's range: its limit would act on the step.
+    #[error("q of joint `{joint}` ({q_rad} rad) is outside its range [{lower_rad}, {upper_rad}]")]
+    OutOfRange {
+        joint: String,
+        q_rad: f64,
+        lower_rad: f64,
+        upper_rad: f64,
+    },
+}
+
+/// A state of the robot: the torso's pose and velocity, the joints' angles, rates and torques.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProbeState {
+    /// The torso link's origin, world, m.
+    pub base_position_m: [f64; 3],
+    /// The torso's orientation as URDF roll, pitch, yaw (fixed axes x, y, z), rad.
+    pub base_rpy_rad: [f64; 3],
+    /// The base's generalized velocity (see the module's coordinates), m/s and rad/s.
+    pub base_velocity: [f64; BASE_DOFS],
+    /// Joint angles in [`Probe::joint_names`] order, rad.
+    pub q_rad: Vec<f64>,
+    /// Joint rates, rad/s.
+    pub qd_radps: Vec<f64>,
+    /// Applied joint torques, N m.
+    pub tau_nm: Vec<f64>,
+}
+
+/// The dynamics at one state (all vectors `6 + n`, the base's first).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dynamics {
+    /// The step the accelerations were taken over, s.
+    pub dt_s: f64,
+    /// `M(q)`, row-major, `(6 + n)²` values.
+    pub mass_matrix: Vec<f64>,
+    /// The bias forces `b` (see the module's equation).
+    pub bias: Vec<f64>,
+    /// The generalized accelerations of one step, `(ν⁺ - ν) / dt`.
+    pub qdd: Vec<f64>,
+    /// The viscous damping per degree of freedom, N m s/rad (0 on the base).
+    pub damping: Vec<f64>,
+    /// The whole robot's mass, kg.
+    pub mass_kg: f64,
+    /// The whole robot's centre of mass, world, m.
+    pub com_m: [f64; 3],
+    /// The rate of change of its velocity over the step, m/s².
+    pub com_acceleration_mps2: [f64; 3],
+}
+
+impl Dynamics {
+    /// The number of generalized velocities, `6 + n`.
+    pub fn ndofs(&self) -> usize {
+        self.qdd.len()
+    }
+
+    /// `M[row][col]`.
+    pub fn mass(&self, row: usize, col: usize) -> f64 {
+        self.mass_matrix[row * self.ndofs() + col]
+    }
+}
+
+/// One step of a passive motion.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotionSample {
+    /// Time since the start, s.
+    pub t_s: f64,
+    /// Joint angles, [`Probe::joint_names`] order, rad.
+    pub q_rad: Vec<f64>,
+    /// Joint rates, rad/s.
+    pub qd_radps: Vec<f64>,
+    /// Kinetic energy of every body (translation of its centre of mass and rotation), J.
+    pub kinetic_j: f64,
+    /// Potential energy in gravity, zero at z = 0, J.
+    pub potential_j: f64,
+    /// The whole robot's centre of mass, world, m.
+    pub com_m: [f64; 3],
+}
+
+/// The simulator's world set up for evaluating states.
+pub struct Probe {
+    world: World,
+    /// The actuated joints, URDF order.
+    joints: Vec<JointInfo>,
+    names: Vec<String>,
+    /// Each joint's index into the multibody's generalized velocity.
+    dof: Vec<usize>,
+    dt_s: f64,
+}
+
+impl Probe {
+    /// The simulator's world for `urdf_text` and `cfg` without its ground, stepping `dt_s`
+    /// (the configuration's `timing.dt_s` when `None`).
+    pub fn new(cfg: &Config, urdf_text: &str, dt_s: Option<f64>) -> Result<Self, SimError> {
+        let mut world = World::build(cfg, urdf_text)?;
+        let dt_s = dt_s.unwrap_or(cfg.timing.dt_s);
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            return Err(SimError::Config {
+                key: "dt_s",
+                reason: format!("the step must be positive, got {dt_s}"),
+            });
+        }
+        world.physics.integration_parameters.dt = dt_s as Real;
+        world.physics.remove_collider(world.model.ground_collider);
+        // The bodies' mass properties come from the URDF through their colliders; Rapier
+        // gathers them at the first step, the mass matrix needs them before.
+        let PhysicsWorld {
+            bodies, colliders, ..
+        } = &mut world.physics;
+        for b in &world.model.bodies {
+            if let Some(rb) = bodies.get_mut(b.handle) {
+                rb.recompute_mass_properties_from_colliders(colliders);
+            }
+        }
+
+        let model = &world.model;
+        let joints: Vec<JointInfo> = model
+            .legs
+            .iter()
+            .flat_map(|l| [&l.abduction, &l.hip, &l.knee, &l.wheel])
+            .chain(&model.arm)
+            .cloned()
+            .collect();
+        let mb = world
+            .physics
+            .multibody_joints
+            .get_multibody(model.multibody)
+            .ok_or_else(|| SimError::Model("multibody missing".into()))?;
+        let dof = joints
+            .iter()
+            .map(|j| {
+                mb.link(j.link_id)
+                    .map(|l| l.assembly_id())
+                    .ok_or_else(|| SimError::Model("joint link missing".into()))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        if mb.ndofs() != BASE_DOFS + joints.len() {
+            return Err(SimError::Model(format!(
+                "the multibody has {} degrees of freedom, expected a free base and {} joints",
+                mb.ndofs(),
+                joints.len()
+            )));
+        }
+        let names = joints.iter().map(|j| j.name.clone()).collect();
+        Ok(Self {
+            world,
+            joints,
+            names,
+            dof,
+            dt_s,
+        })
+    }
+
+    /// The actuated joints, URDF order: the order of every per-joint vector.
+    pub fn joint_names(&self) -> &[String] {
+        &self.names
+    }
+
+    /// Each actuated joint's range, rad (infinite for a continuous joint).
+    pub fn joint_range_rad(&self, index: usize) -> (f64, f64) {
+        let j = &self.joints[index];
+        (j.lower_rad, j.upper_rad)
+    }
+
+    /// The step of [`Self::evaluate`], s.
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
+    }
+
+    fn check(&self, state: &ProbeState) -> Result<(), StateError> {
+        let n = self.joints.len();
+        for (field, v) in [
+            ("q", &state.q_rad),
+            ("qd", &state.qd_radps),
+            ("tau", &state.tau_nm),
+        ] {
+            if v.len() != n {
+                return Err(StateError::Length {
+                    field,
+                    got: v.len(),
+                    expected: n,
+                });
+            }
+        }
+        let finite = |field: &'static str, v: &[f64]| match v.iter().position(|x| !x.is_finite()) {
+            Some(index) => Err(StateError::NotFinite { field, index }),
+            None => Ok(()),
+        };
+        finite("base_position_m", &state.base_position_m)?;
+        finite("base_rpy_rad", &state.base_rpy_rad)?;
+        finite("base_velocity", &state.base_velocity)?;
+        finite("q", &state.q_rad)?;
+        finite("qd", &state.qd_radps)?;
+        finite("tau", &state.tau_nm)?;
+        for (j, &q) in self.joints.iter().zip(&state.q_rad) {
+            if !(j.lower_rad..=j.upper_rad).contains(&q) {
+                return Err(StateError::OutOfRange {
+                    joint: j.name.clone(),
+                    q_rad: q,
+                    lower_rad: j.lower_rad,
+                    upper_rad: j.upper_rad,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The mass matrix, bias and one step's accelerations at `state`.
+    pub fn evaluate(&mut self, state: &ProbeState) -> Result<Dynamics, StateError> {
+        self.check(state)?;
+        self.set_state(state, true);
+        let ndofs = BASE_DOFS + self.joints.len();
+        let mut nu = vec![0.0; ndofs];
+        nu[..BASE_DOFS].copy_from_slice(&state.base_velocity);
+        for (&d, &qd) in self.dof.iter().zip(&state.qd_radps) {
+            nu[d] = qd;
+        }
+
+        let World { physics, model } = &mut self.world;
+        let mut mass_matrix = vec![0.0; ndofs * ndofs];
+        let mut damping = vec![0.0; ndofs];
+        let com_velocity_before;
+        if let Some(mb) = physics.multibody_joints.get_multibody_mut(model.multibody) {
+            // `dof_inverse_inertia` assembles `M` (plus the armature, zero here) at `dt = 0`:
+            // the matrix Rapier factorises, without the damping diagonal.
+            mb.dof_inverse_inertia(&physics.bodies);
+            let lu = mb.inv_augmented_mass();
+            let mut m = lu.l() * lu.u();
+            lu.p().inv_permute_rows(&mut m);
+            for r in 0..ndofs {
+                for c in 0..ndofs {
+                    mass_matrix[r * ndofs + c] = f64::from(m[(r, c)]);
+                }
+            }
+            for (d, &x) in damping.iter_mut().zip(mb.damping().iter()) {
+                *d = f64::from(x);
+            }
+            com_velocity_before = com_velocity(mb, model, &physics.bodies);
+        } else {
+            com_velocity_before = DVec3::ZERO;
+        }
+
+        for b in &model.bodies {
+            if let Some(rb) = physics.bodies.get_mut(b.handle) {
+                rb.reset_forces(false);
+                rb.reset_torques(false);
+            }
+        }
+        for (j, &tau) in self.joints.iter().zip(&state.tau_nm) {
+            apply_joint_torque(&mut physics.bodies, model, j, tau);
+        }
+        physics.step();
+
+        let mut qdd = vec![0.0; ndofs];
+        let mut com_velocity_after = DVec3::ZERO;
+        if let Some(mb) = physics.multibody_joints.get_multibody(model.multibody) {
+            for ((a, &v1), &v0) in qdd
+                .iter_mut()
+                .zip(mb.generalized_velocity().iter())
+                .zip(&nu)
+            {
+                *a = (f64::from(v1) - v0) / self.dt_s;
+            }
+            com_velocity_after = com_velocity(mb, model, &physics.bodies);
+        }
+        // Reset the applied torques: the world holds no state between evaluations.
+        for b in &model.bodies {
+            if let Some(rb) = physics.bodies.get_mut(b.handle) {
+                rb.reset_forces(false);
+                rb.reset_torques(false);
+            }
+        }
+
+        // b = τ - M qdd - D (ν + dt qdd)
+        let mut tau = vec![0.0; ndofs];
+        for (&d, &t) in self.dof.iter().zip(&state.tau_nm) {
+            tau[d] = t;
+        }
+        let bias: Vec<f64> = (0..ndofs)
+            .map(|r| {
+                let m_qdd: f64 = (0..ndofs)
+                    .map(|c| mass_matrix[r * ndofs + c] * qdd[c])
+                    .sum();
+                tau[r] - m_qdd - damping[r] * (nu[r] + self.dt_s * qdd[r])
+            })
+            .collect();
+
+        // Per-joint vectors in the caller's (URDF) order; the base keeps its 6 first.
+        let order: Vec<usize> = (0..BASE_DOFS).chain(self.dof.iter().copied()).collect();
+        let permute = |v: &[f64]| -> Vec<f64> { order.iter().map(|&i| v[i]).collect() };
+        let mut m_out = vec![0.0; ndofs * ndofs];
+        for (r, &ir) in order.iter().enumerate() {
+            for (c, &ic) in order.iter().enumerate() {
+                m_out[r * ndofs + c] = mass_matrix[ir * ndofs + ic];
+            }
+        }
+        let com = self.com_m();
+        Ok(Dynamics {
+            dt_s: self.dt_s,
+            mass_matrix: m_out,
+            bias: permute(&bias),
+            qdd: permute(&qdd),
+            damping: permute(&damping),
+            mass_kg: self.world.model.total_mass_kg,
+            com_m: com.to_array(),
+            com_acceleration_mps2: ((com_velocity_after - com_velocity_before) / self.dt_s)
+                .to_array(),
+        })
+    }
+
+    /// The robot's passive motion from `state` for `duration_s`: the simulator's steps with the
+    /// given constant joint torques and no control, one sample per step (the first at the start).
+    /// With `fixed_base` the torso is held where `state` puts it (`base_velocity` ignored).
+    pub fn motion(
+        &mut self,
+        state: &ProbeState,
+        duration_s: f64,
+        fixed_base: bool,
+    ) -> Result<Vec<MotionSample>, StateError> {
+        self.check(state)?;
+        let torso = self.world.model.bodies[self.world.model.torso].handle;
+        let body_type = if fixed_base {
+            RigidBodyType::Fixed
+        } else {
+            RigidBodyType::Dynamic
+        };
+        self.set_base_type(torso, body_type);
+        let result = self.run_motion(state, duration_s, fixed_base);
+        self.set_base_type(torso, RigidBodyType::Dynamic);
+        Ok(result)
+    }
+
+    /// Makes the torso (the multibody's root) fixed or dynamic; Rapier then gives the multibody
+    /// a fixed or a free root joint.
+    fn set_base_type(&mut self, torso: RigidBodyHandle, body_type: RigidBodyType) {
+        let PhysicsWorld {
+            bodies,
+            multibody_joints,
+            ..
+        } = &mut self.world.physics;
+        if let Some(rb) = bodies.get_mut(torso) {
+            rb.set_body_type(body_type, true);
+        }
+        if let Some(mb) = multibody_joints.get_multibody_mut(self.world.model.multibody) {
+            mb.forward_kinematics(bodies, true);
+        }
+    }
+
+    fn run_motion(
+        &mut self,
+        state: &ProbeState,
+        duration_s: f64,
+        fixed_base: bool,
+    ) -> Vec<MotionSample> {
+        self.set_state(state, !fixed_base);
+        let steps = (duration_s / self.dt_s).round().max(0.0) as usize;
+        let mut samples = Vec::with_capacity(steps + 1);
+        samples.push(self.sample(0.0));
+        for k in 1..=steps {
+            let World { physics, model } = &mut self.world;
+            for b in &model.bodies {
+                if let Some(rb) = physics.bodies.get_mut(b.handle) {
+                    rb.reset_forces(false);
+                    rb.reset_torques(false);
+                }
+            }
+            for (j, &tau) in self.joints.iter().zip(&state.tau_nm) {
+                apply_joint_torque(&mut physics.bodies, model, j, tau);
+            }
+            physics.step();
+            samples.push(self.sample(k as f64 * self.dt_s));
+        }
+        samples
+    }
+
+    /// Places the robot at `state` and sets its generalized velocity (the base's too when it
+    /// is free).
+    fn set_state(&mut self, state: &ProbeState, free_base: bool) {
+        let [roll, pitch, yaw] = state.base_rpy_rad;
+        let rotation = DQuat::from_euler(EulerRot::ZYX, yaw, pitch, roll);
+        let angles: Vec<(usize, f64)> = self
+            .joints
+            .iter()
+            .zip(&state.q_rad)
+            .map(|(j, &q)| (j.link_id, q))
+            .collect();
+        // `place` only fails on a missing multibody, which `new` has ruled out.
+        let placed = self
+            .world
+            .place(DVec3::from_array(state.base_position_m), rotation, &angles);
+        debug_assert!(placed.is_ok());
+        let World { physics, model } = &mut self.world;
+        if let Some(mb) = physics.multibody_joints.get_multibody_mut(model.multibody) {
+            let dofs: Vec<usize> = self
+                .joints
+                .iter()
+                .filter_map(|j| mb.link(j.link_id).map(|l| l.assembly_id()))
+                .collect();
+            let mut v = mb.generalized_velocity_mut();
+            if free_base {
+                for (x, &b) in v.iter_mut().zip(&state.base_velocity) {
+                    *x = b as Real;
+                }
+            }
+            for (&d, &qd) in dofs.iter().zip(&state.qd_radps) {
+                v[d] = qd as Real;
+            }
+        }
+    }
+
+    fn sample(&self, t_s: f64) -> MotionSample {
+        let physics = &self.world.physics;
+        let model = &self.world.model;
+        let mut q_rad = Vec::with_capacity(self.joints.len());
+        let mut qd_radps = Vec::with_capacity(self.joints.len());
+        if let Some(mb) = physics.multibody_joints.get_multibody(model.multibody) {
+            for j in &self.joints {
+                if let Some(link) = mb.link(j.link_id) {
+                    q_rad.push(f64::from(link.joint().coords()[3]));
+                    qd_radps.push(f64::from(mb.generalized_velocity()[link.assembly_id()]));
+                }
+            }
+        }
+        let g = -f64::from(physics.gravity.z);
+        let (mut kinetic_j, mut potential_j) = (0.0, 0.0);
+        if let Some(mb) = physics.multibody_joints.get_multibody(model.multibody) {
+            for_each_body_velocity(mb, model, &physics.bodies, |b, rb, v, w| {
+                let r = rapier3d::glamx::DMat3::from_quat(rb.position().rotation.as_dquat());
+                let inertia = r * b.inertia_local * r.transpose();
+                kinetic_j += 0.5 * b.mass_kg * v.length_squared() + 0.5 * w.dot(inertia * w);
+                potential_j += b.mass_kg * g * rb.center_of_mass().as_dvec3().z;
+            });
+        }
+        MotionSample {
+            t_s,
+            q_rad,
+            qd_radps,
+            kinetic_j,
+            potential_j,
+            com_m: self.com_m().to_array(),
+        }
+    }
+
+    /// The whole robot's centre of mass as placed now, world, m.
+    fn com_m(&self) -> DVec3 {
+        let model = &self.world.model;
+        let sum: DVec3 = model
+            .bodies
+            .iter()
+            .filter_map(|b| {
+                let rb = self.world.physics.bodies.get(b.handle)?;
+                Some(rb.center_of_mass().as_dvec3() * b.mass_kg)
+            })
+            .sum();
+        sum / model.total_mass_kg
+    }
+}
+
+/// Calls `f` with each body, its Rapier body, and its centre-of-mass velocity and angular
+/// velocity (world) from the multibody's generalized velocity through its body Jacobian (rows
+/// 0..3: the centre of mass's velocity, 3..6: the angular velocity). Reading the Jacobians, not
+/// the bodies' velocities, gives the velocity of the state just set, before any step.
+fn for_each_body_velocity(
+    mb: &Multibody,
+    model: &crate::world::SimRobot,
+    bodies: &RigidBodySet,
+    mut f: impl FnMut(&crate::world::Body, &RigidBody, DVec3, DVec3),
+) {
+    let nu = mb.generalized_velocity();
+    for b in &model.bodies {
+        let Some(rb) = bodies.get(b.handle) else {
+            continue;
+        };
+        let Some(link) = mb.links().find(|l| l.rigid_body_handle() == b.handle) else {
+            continue;
+        };
+        let j = mb.body_jacobian(link.link_id());
+        let v = j * nu;
+        let vec = |i: usize| DVec3::new(f64::from(v[i]), f64::from(v[i + 1]), f64::from(v[i + 2]));
+        f(b, rb, vec(0), vec(3));
+    }
+}
+
+/// The whole robot's centre-of-mass velocity, `Σ mᵢ vᵢ / m`.
+fn com_velocity(mb: &Multibody, model: &crate::world::SimRobot, bodies: &RigidBodySet) -> DVec3 {
+    let mut momentum = DVec3::ZERO;
+    for_each_body_velocity(mb, model, bodies, |b, _, v, _| momentum += v * b.mass_kg);
+    momentum / model.total_mass_kg
+}
