@@ -3,9 +3,12 @@
 //! Each joint runs a position loop with velocity and acceleration feed-forward and gravity
 //! compensation, as a servo drive with a model would:
 //!
-//! `tau = I (qdd_ref + 2 ζ ω (qd_ref - qd) + ω² (q_ref - q)) + tau_gravity`
+//! `tau = I (qdd_ref + 2 ζ ω (qd_ref - qd) + ω² (q_ref - q)) + tau_gravity + d qd`
 //!
-//! `I` is the joint's inertia with the joints beyond it locked and `tau_gravity` the torque that
+//! `d qd` compensates the joint's own viscous loss (`sim.joint_damping_nms`, known to the drive
+//! as its gearbox's): without it that damping, large against the wrist's inertias (3e-4 kg m²
+//! for J6), slowed J4's and J6's 12 Hz loops to a rise time of 78 and 116 ms instead of 45 ms
+//! (the step-response check of docs/physics.md). `I` is the joint's inertia with the joints beyond it locked and `tau_gravity` the torque that
 //! holds the links beyond it against gravity; both are computed every step from the Rapier
 //! bodies (the moving links' masses, centres of mass and inertias), so the configured bandwidth
 //! `ω = 2π f` holds whatever the posture. The result is saturated at the joint's torque limit.
@@ -55,6 +58,8 @@ pub struct Servo {
     pub omega_radps: f64,
     pub damping_ratio: f64,
     pub torque_max_nm: f64,
+    /// The joint's viscous damping the servo compensates, N m s/rad.
+    pub viscous_nms: f64,
 }
 
 impl Servo {
@@ -71,7 +76,8 @@ impl Servo {
         let acc = reference.qdd_radps2
             + 2.0 * self.damping_ratio * w * (reference.qd_radps - qd_radps)
             + w * w * (reference.q_rad - q_rad);
-        (inertia_kgm2 * acc + gravity_nm).clamp(-self.torque_max_nm, self.torque_max_nm)
+        (inertia_kgm2 * acc + gravity_nm + self.viscous_nms * qd_radps)
+            .clamp(-self.torque_max_nm, self.torque_max_nm)
     }
 }
 
@@ -101,6 +107,7 @@ mod tests {
             omega_radps: 50.0,
             damping_ratio: 1.0,
             torque_max_nm: 10.0,
+            viscous_nms: 0.5,
         };
         let r = JointRef {
             q_rad: 1.0,
@@ -110,5 +117,18 @@ mod tests {
         assert_eq!(s.torque(&r, 2.0, 0.0, 1.0, 0.0), -10.0);
         let t = s.torque(&r, 1.0, 0.0, 1.0, 3.0);
         assert!((t - 3.0).abs() < 1e-12);
+        // At the reference but moving: the PD brakes, the viscous loss is paid for.
+        let t = s.torque(
+            &JointRef {
+                q_rad: 1.0,
+                qd_radps: 0.1,
+                ..r
+            },
+            1.0,
+            0.1,
+            1.0,
+            0.0,
+        );
+        assert!((t - 0.05).abs() < 1e-12, "{t}");
     }
 }

@@ -230,6 +230,7 @@ impl Onboard {
                 omega_radps: omega(s.arm_bandwidth_hz[i]),
                 damping_ratio: s.arm_damping_ratio,
                 torque_max_nm: s.arm_torque_max_nm[i],
+                viscous_nms: s.joint_damping_nms,
             }),
             last: Diagnostics::default(),
         })

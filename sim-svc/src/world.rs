@@ -163,24 +163,7 @@ impl World {
             UrdfMultibodyOptions::DISABLE_SELF_CONTACTS,
         );
 
-        let ground_body =
-            physics
-                .bodies
-                .insert(RigidBodyBuilder::fixed().translation(Vector::new(
-                    0.0,
-                    0.0,
-                    -GROUND_HALF_THICKNESS_M,
-                )));
-        let ground_collider = physics.colliders.insert_with_parent(
-            ColliderBuilder::cuboid(
-                GROUND_HALF_EXTENT_M,
-                GROUND_HALF_EXTENT_M,
-                GROUND_HALF_THICKNESS_M,
-            )
-            .friction(friction),
-            ground_body,
-            &mut physics.bodies,
-        );
+        let ground_collider = insert_ground(&mut physics, friction);
 
         let find_link = |name: &str| -> Result<usize, SimError> {
             link_names
@@ -497,6 +480,27 @@ impl World {
         }
         Ok(())
     }
+}
+
+/// Inserts the ground: a fixed box whose top face is the plane z = 0, with Coulomb `friction`.
+pub fn insert_ground(physics: &mut PhysicsWorld, friction: f32) -> ColliderHandle {
+    let ground_body = physics
+        .bodies
+        .insert(RigidBodyBuilder::fixed().translation(Vector::new(
+            0.0,
+            0.0,
+            -GROUND_HALF_THICKNESS_M,
+        )));
+    physics.colliders.insert_with_parent(
+        ColliderBuilder::cuboid(
+            GROUND_HALF_EXTENT_M,
+            GROUND_HALF_EXTENT_M,
+            GROUND_HALF_THICKNESS_M,
+        )
+        .friction(friction),
+        ground_body,
+        &mut physics.bodies,
+    )
 }
 
 /// Applies `torque_nm` about `joint`'s axis: equal and opposite body torques on its child and
