@@ -508,27 +508,20 @@ impl Probe {
 }
 
 /// Calls `f` with each body, its Rapier body, and its centre-of-mass velocity and angular
-/// velocity (world) from the multibody's generalized velocity through its body Jacobian (rows
-/// 0..3: the centre of mass's velocity, 3..6: the angular velocity). Reading the Jacobians, not
-/// the bodies' velocities, gives the velocity of the state just set, before any step.
+/// velocity (world) from the multibody's generalized velocity ([`crate::world::link_velocity`]):
+/// the velocity of the state just set, before any step, or of the step just taken.
 fn for_each_body_velocity(
     mb: &Multibody,
     model: &crate::world::SimRobot,
     bodies: &RigidBodySet,
     mut f: impl FnMut(&crate::world::Body, &RigidBody, DVec3, DVec3),
 ) {
-    let nu = mb.generalized_velocity();
     for b in &model.bodies {
         let Some(rb) = bodies.get(b.handle) else {
             continue;
         };
-        let Some(link) = mb.links().find(|l| l.rigid_body_handle() == b.handle) else {
-            continue;
-        };
-        let j = mb.body_jacobian(link.link_id());
-        let v = j * nu;
-        let vec = |i: usize| DVec3::new(f64::from(v[i]), f64::from(v[i + 1]), f64::from(v[i + 2]));
-        f(b, rb, vec(0), vec(3));
+        let (v, w) = crate::world::link_velocity(mb, b.link_id);
+        f(b, rb, v, w);
     }
 }
 

@@ -8,6 +8,7 @@
 //! * validation, the watchdog and the base reference shaping come from the `robot-side` crate,
 //!   shared with every robot side; [`Simulator`] implements its `RobotSide` trait.
 //! * [`dynamics`]: the mass matrix, bias forces and accelerations Rapier computes at a state.
+//! * [`identify`]: least-squares identification of a discrete linear model, its eigenvalues.
 //! * [`balance`] and [`lqr`]: the wheeled-inverted-pendulum LQR with gains solved from the model.
 //! * [`legs`]: leg inverse kinematics and the virtual-leg force mapping.
 //! * [`arm`]: the PiPER joint servos.
@@ -39,6 +40,7 @@ pub mod arm;
 pub mod balance;
 pub mod dynamics;
 pub mod error;
+pub mod identify;
 pub mod legs;
 pub mod lqr;
 pub mod onboard;

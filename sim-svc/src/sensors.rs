@@ -10,7 +10,7 @@ use rapier3d::prelude::*;
 use shared_types::msg::{robot_flags, RobotState};
 use shared_types::{N_ARM, N_LEG};
 
-use crate::world::{SimRobot, World};
+use crate::world::{link_velocity, SimRobot, World};
 
 /// Gravity of the world, m/s² (Z up).
 pub const GRAVITY: DVec3 = DVec3::new(0.0, 0.0, -9.81);
@@ -79,6 +79,7 @@ impl Measurement {
         let phys = &world.physics;
         let mut mass_com = DVec3::ZERO;
         let mut momentum = DVec3::ZERO;
+        let mb = phys.multibody_joints.get_multibody(model.multibody);
         for (state, body) in self.bodies.iter_mut().zip(&model.bodies) {
             let Some(rb) = phys.bodies.get(body.handle) else {
                 continue;
@@ -86,12 +87,17 @@ impl Measurement {
             let pose = rb.position();
             let rotation = pose.rotation.as_dquat();
             let r = DMat3::from_quat(rotation);
+            // The velocities of the step just taken (the rigid bodies' own lag one step).
+            let (velocity, angular_velocity) = match mb {
+                Some(mb) => link_velocity(mb, body.link_id),
+                None => (rb.linvel().as_dvec3(), rb.angvel().as_dvec3()),
+            };
             *state = BodyState {
                 origin: pose.translation.as_dvec3(),
                 rotation,
                 com: rb.center_of_mass().as_dvec3(),
-                velocity: rb.linvel().as_dvec3(),
-                angular_velocity: rb.angvel().as_dvec3(),
+                velocity,
+                angular_velocity,
                 inertia: r * body.inertia_local * r.transpose(),
             };
             mass_com += state.com * body.mass_kg;

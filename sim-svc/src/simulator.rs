@@ -58,6 +58,9 @@ pub struct Simulator {
     prev_torso_velocity: DVec3,
     specific_force: DVec3,
     torques: Torques,
+    /// Added to the total wheel torque of the next step (system identification).
+    wheel_excitation_nm: f64,
+    wheel_torque_max_nm: f64,
 }
 
 fn config_error(key: &'static str, reason: impl Into<String>) -> SimError {
@@ -234,6 +237,8 @@ impl Simulator {
             prev_torso_velocity,
             specific_force: -GRAVITY,
             torques: Torques::default(),
+            wheel_excitation_nm: 0.0,
+            wheel_torque_max_nm: cfg.sim.wheel_torque_max_nm,
         })
     }
 
@@ -298,6 +303,15 @@ impl Simulator {
     pub fn apply_command(&mut self, cmd: &WholeBodyCommand) -> Result<(), CommandRejection> {
         let now_s = self.time_s();
         self.supervisor.offer(cmd, now_s)
+    }
+
+    /// Adds `torque_nm` to the total wheel torque of the next step, split equally between the
+    /// wheels on top of the onboard control and saturated like it: an input for identifying the
+    /// base's dynamics (the applied torques are in [`Self::torques`]).
+    pub fn excite_wheels(&mut self, torque_nm: f64) {
+        if torque_nm.is_finite() {
+            self.wheel_excitation_nm = torque_nm;
+        }
     }
 
     /// Pushes the torso's centre of mass with `world_force_n` for `duration_s` (from now).
@@ -386,6 +400,14 @@ impl Simulator {
         self.torques =
             self.onboard
                 .step(&self.world.model, &self.meas, &self.base_ref, &self.arm_ref);
+        if self.wheel_excitation_nm != 0.0 {
+            let max = self.wheel_torque_max_nm;
+            for w in [3, 7] {
+                let t = self.torques.leg_nm[w] + 0.5 * self.wheel_excitation_nm;
+                self.torques.leg_nm[w] = t.clamp(-max, max);
+            }
+            self.wheel_excitation_nm = 0.0;
+        }
         self.actuate();
         self.world.physics.step();
         self.steps += 1;

@@ -38,6 +38,8 @@ pub enum BodyGroup {
 #[derive(Debug, Clone)]
 pub struct Body {
     pub handle: RigidBodyHandle,
+    /// Its link in the robot's multibody.
+    pub link_id: usize,
     pub name: String,
     pub mass_kg: f64,
     /// Inertia about the centre of mass, in the body frame, kg m².
@@ -202,14 +204,26 @@ impl World {
         let bodies: Vec<Body> = link_names
             .iter()
             .enumerate()
-            .map(|(i, name)| Body {
-                handle: handles.links[i].body,
-                name: name.clone(),
-                mass_kg: masses[i].0,
-                inertia_local: masses[i].1,
-                group: group_of[i],
+            .map(|(i, name)| {
+                let handle = handles.links[i].body;
+                let link_id = physics
+                    .multibody_joints
+                    .rigid_body_link(handle)
+                    .filter(|l| l.multibody == multibody)
+                    .map(|l| l.id)
+                    .ok_or_else(|| {
+                        SimError::Model(format!("link `{name}` is not part of the robot"))
+                    })?;
+                Ok(Body {
+                    handle,
+                    link_id,
+                    name: name.clone(),
+                    mass_kg: masses[i].0,
+                    inertia_local: masses[i].1,
+                    group: group_of[i],
+                })
             })
-            .collect();
+            .collect::<Result<_, SimError>>()?;
         let total_mass_kg: f64 = bodies.iter().map(|b| b.mass_kg).sum();
         if !(total_mass_kg.is_finite() && total_mass_kg > 0.0) {
             return Err(SimError::Model("the robot has no mass".into()));
@@ -500,6 +514,26 @@ pub fn insert_ground(physics: &mut PhysicsWorld, friction: f32) -> ColliderHandl
         .friction(friction),
         ground_body,
         &mut physics.bodies,
+    )
+}
+
+/// The centre-of-mass velocity and the angular velocity (world) of the multibody's link
+/// `link_id` after the last step: its body Jacobian times the generalized velocity, without
+/// allocating. Rapier leaves a multibody's rigid bodies with the velocities its last step
+/// started from (it refreshes them only between substeps), one step behind their positions;
+/// these are the step's result.
+pub fn link_velocity(mb: &Multibody, link_id: usize) -> (DVec3, DVec3) {
+    let j = mb.body_jacobian(link_id);
+    let nu = mb.generalized_velocity();
+    let mut out = [0.0_f64; 6];
+    for (r, o) in out.iter_mut().enumerate() {
+        for c in 0..nu.len().min(j.ncols()) {
+            *o += f64::from(j[(r, c)]) * f64::from(nu[c]);
+        }
+    }
+    (
+        DVec3::new(out[0], out[1], out[2]),
+        DVec3::new(out[3], out[4], out[5]),
     )
 }
 

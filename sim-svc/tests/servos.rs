@@ -89,7 +89,7 @@ fn the_arm_servos_step_like_their_closed_form() {
             rise_err * 100.0,
             overshoot * 100.0
         );
-        // Measured +13.5, +17.1, +15.2, +4.0, +11.9, +2.2 % (overshoot at most 0.8 %): the
+        // Measured +13.2, +17.6, +15.2, +4.0, +11.9, +2.2 % (overshoot at most 0.8 %): the
         // wrist (J4, J6) within 4 % of the single-joint closed form, the others slower as the
         // joints are coupled through the arm's inertia (the six servos at once on the fixed
         // arm's mass matrix predict +0, +6.7, +9.8, +3.9, +8.7, +3.9 %) and the floating,
