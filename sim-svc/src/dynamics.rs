@@ -10,8 +10,8 @@
 //!
 //! The generalized velocity `ν` has `6 + n` entries, the floating base's first:
 //!
-//! * `ν[0..3]`: the linear velocity of the torso's **centre of mass**, world frame (Rapier's
-//!   free root joint: its Jacobian maps this velocity to the torso's centre of mass),
+//! * `ν[0..3]`: the linear velocity of the torso's origin, world frame (the multibody's root is
+//!   a massless frame there, [`crate::world::with_floating_base`]),
 //! * `ν[3..6]`: the torso's angular velocity, world frame,
 //! * then one rate per actuated joint, in [`Probe::joint_names`] order (the URDF's).
 //!
@@ -369,27 +369,27 @@ impl Probe {
         fixed_base: bool,
     ) -> Result<Vec<MotionSample>, StateError> {
         self.check(state)?;
-        let torso = self.world.model.bodies[self.world.model.torso].handle;
+        let root = self.world.model.floating_base;
         let body_type = if fixed_base {
             RigidBodyType::Fixed
         } else {
             RigidBodyType::Dynamic
         };
-        self.set_base_type(torso, body_type);
+        self.set_base_type(root, body_type);
         let result = self.run_motion(state, duration_s, fixed_base);
-        self.set_base_type(torso, RigidBodyType::Dynamic);
+        self.set_base_type(root, RigidBodyType::Dynamic);
         Ok(result)
     }
 
-    /// Makes the torso (the multibody's root) fixed or dynamic; Rapier then gives the multibody
+    /// Makes the multibody's root (fixed to the torso) fixed or dynamic; Rapier then gives it
     /// a fixed or a free root joint.
-    fn set_base_type(&mut self, torso: RigidBodyHandle, body_type: RigidBodyType) {
+    fn set_base_type(&mut self, root: RigidBodyHandle, body_type: RigidBodyType) {
         let PhysicsWorld {
             bodies,
             multibody_joints,
             ..
         } = &mut self.world.physics;
-        if let Some(rb) = bodies.get_mut(torso) {
+        if let Some(rb) = bodies.get_mut(root) {
             rb.set_body_type(body_type, true);
         }
         if let Some(mb) = multibody_joints.get_multibody_mut(self.world.model.multibody) {

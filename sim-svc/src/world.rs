@@ -18,6 +18,12 @@ use tita_model::{TCP_LINK, TORSO_LINK};
 
 use crate::error::SimError;
 
+/// The link the simulator adds as the multibody's root ([`with_floating_base`]).
+pub const FLOATING_BASE_LINK: &str = "sim_floating_base";
+/// Its mass, kg, and inertia, kg m²: negligible, but not zero (the loader drops empty links).
+const FLOATING_BASE_MASS_KG: f64 = 1e-9;
+const FLOATING_BASE_INERTIA_KGM2: f64 = 1e-12;
+
 /// Half thickness of the ground box, m: thick, so the wheels can never tunnel through it.
 const GROUND_HALF_THICKNESS_M: f32 = 0.5;
 /// Half extent of the ground box in x and y, m.
@@ -94,6 +100,8 @@ pub struct SimRobot {
     pub tcp_body: usize,
     pub tcp_offset: DVec3,
     pub multibody: MultibodyIndex,
+    /// The multibody's root: a massless frame at the torso's origin ([`with_floating_base`]).
+    pub floating_base: RigidBodyHandle,
     pub ground_collider: ColliderHandle,
     pub torso_collider: ColliderHandle,
     /// Left, right.
@@ -126,7 +134,8 @@ impl World {
             rigid_body_blueprint: RigidBodyBuilder::dynamic().can_sleep(false),
             ..UrdfLoaderOptions::default()
         };
-        let (urdf_robot, robot) = UrdfRobot::from_str(urdf_text, options, Path::new("."))
+        let text = with_floating_base(urdf_text)?;
+        let (urdf_robot, robot) = UrdfRobot::from_str(&text, options, Path::new("."))
             .map_err(|e| SimError::Urdf(e.to_string()))?;
 
         let link_names: Vec<String> = urdf_robot
@@ -175,6 +184,7 @@ impl World {
         };
         let torso = find_link(TORSO_LINK)?;
         let torso_handle = handles.links[torso].body;
+        let base_handle = handles.links[find_link(FLOATING_BASE_LINK)?].body;
         let multibody = physics
             .multibody_joints
             .rigid_body_link(torso_handle)
@@ -396,6 +406,7 @@ impl World {
             tcp_body,
             tcp_offset,
             multibody,
+            floating_base: base_handle,
             ground_collider,
             torso_collider,
             wheel_colliders,
@@ -461,10 +472,15 @@ impl World {
         torso_rotation: DQuat,
         angles: &[(usize, f64)],
     ) -> Result<(), SimError> {
-        let torso = self.model.bodies[self.model.torso].handle;
-        if let Some(rb) = self.physics.bodies.get_mut(torso) {
-            let pose = Pose::from_parts(torso_position.as_vec3(), torso_rotation.as_quat());
-            rb.set_position(pose, false);
+        // The root is fixed to the torso's origin: placing it places the torso.
+        let pose = Pose::from_parts(torso_position.as_vec3(), torso_rotation.as_quat());
+        for handle in [
+            self.model.floating_base,
+            self.model.bodies[self.model.torso].handle,
+        ] {
+            if let Some(rb) = self.physics.bodies.get_mut(handle) {
+                rb.set_position(pose, false);
+            }
         }
         let PhysicsWorld {
             bodies,
@@ -494,6 +510,34 @@ impl World {
         }
         Ok(())
     }
+}
+
+/// Roots the robot at a negligible-mass link fixed at the torso's origin.
+///
+/// Rapier's free root joint moves its body's *origin* with its linear velocity while the
+/// multibody's dynamics take that velocity as the body's *centre of mass*'s: for a root whose
+/// centre of mass is off its origin (the torso's is 2.8 cm off) a rotating robot then drifts
+/// by `ω × (R c)`, measured as a 1.3 mm departure from the free-fall parabola over 0.5 s at
+/// 3.5 rad/s whatever the step (docs/physics.md). A root whose centre of mass is its origin
+/// makes both the same point; the torso hangs from it by a fixed joint, whose offsets Rapier
+/// handles exactly.
+pub fn with_floating_base(urdf_text: &str) -> Result<String, SimError> {
+    if urdf_text.contains(&format!("\"{FLOATING_BASE_LINK}\"")) {
+        return Err(SimError::Urdf(format!(
+            "the link name {FLOATING_BASE_LINK} is the simulator's own root"
+        )));
+    }
+    let end = urdf_text
+        .rfind("</robot>")
+        .ok_or_else(|| SimError::Urdf("no closing </robot>".into()))?;
+    let (m, i) = (FLOATING_BASE_MASS_KG, FLOATING_BASE_INERTIA_KGM2);
+    let root = format!(
+        "  <link name=\"{FLOATING_BASE_LINK}\">\n    <inertial>\n      <mass value=\"{m:e}\"/>\n      \
+         <inertia ixx=\"{i:e}\" ixy=\"0\" ixz=\"0\" iyy=\"{i:e}\" iyz=\"0\" izz=\"{i:e}\"/>\n    \
+         </inertial>\n  </link>\n  <joint name=\"{FLOATING_BASE_LINK}_joint\" type=\"fixed\">\n    \
+         <parent link=\"{FLOATING_BASE_LINK}\"/>\n    <child link=\"{TORSO_LINK}\"/>\n  </joint>\n"
+    );
+    Ok(format!("{}{root}{}", &urdf_text[..end], &urdf_text[end..]))
 }
 
 /// Inserts the ground: a fixed box whose top face is the plane z = 0, with Coulomb `friction`.

@@ -106,17 +106,18 @@ fn the_robot_falling_free_moves_its_centre_of_mass_on_a_parabola() {
     // At rest: exactly (measured 0).
     let still = com_residual_m(1e-3, [0.0; 6]);
     assert!(still < 1e-6, "{still} m");
-    // Spinning at 3.5 rad/s, the path leaves the parabola by about 1.3 mm over 0.5 s whatever
-    // the step (1.30 mm at 1 ms and at 0.25 ms): Rapier's free root joint maps its linear
-    // velocity to the torso's centre of mass in the dynamics but moves the torso's origin
-    // with it, a systematic error of ω × (R c) (c: the torso's centre of mass in its frame,
-    // 2.8 cm). docs/physics.md says what it means for the runs. Regression bound 3 mm.
+    // Spinning at 3.5 rad/s: 0.0115 mm at 1 ms, 0.0028 mm at 0.25 ms, first order in the step.
+    // It was 1.30 mm at both steps while the multibody's root was the torso, whose centre of
+    // mass is 2.8 cm off its origin: Rapier's free root moves its origin with the velocity its
+    // dynamics give the centre of mass (`sim_svc::world::with_floating_base`). Regression
+    // bounds 3e-5 m and the ratio.
     let w = [0.0, 0.0, 0.0, 3.0, 1.5, 0.9];
     let coarse = com_residual_m(1e-3, w);
     let fine = com_residual_m(2.5e-4, w);
-    assert!(coarse < 3e-3, "{coarse} m");
+    assert!(coarse < 3e-5, "{coarse} m");
+    let ratio = fine / coarse;
     assert!(
-        (fine / coarse - 1.0).abs() < 0.1,
+        (0.15..0.4).contains(&ratio),
         "{coarse} m at 1 ms, {fine} m at 0.25 ms"
     );
 }

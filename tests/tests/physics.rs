@@ -41,27 +41,24 @@ fn the_simulators_dynamics_match_pinocchio() {
     // 200 random states at rest (random pose, joints inside their ranges, random torques).
     let z = &r["zero_velocity"];
     assert_eq!(num(z, &["states"]), 200.0);
-    assert!(
-        (num(z, &["mass_kg"]) - num(z, &["pin_mass_kg"])).abs() < 1e-9,
-        "{z}"
-    );
+    // The simulator's root frame weighs 1e-9 kg (sim_svc::world::with_floating_base).
+    let mass_error = (num(z, &["mass_kg"]) - num(z, &["pin_mass_kg"])).abs();
+    assert!(mass_error < 1e-8, "{z}");
     // The mass matrix: Rapier forms each entry in f32 (sums of products over ~20 bodies) and
-    // hands it over as an f32 LU factorisation; 8 ε of the largest entry covers both (measured
-    // 4.2e-8, regression bound 1.5e-7).
-    let mass_rel = num(z, &["mass_rel", "max"]);
-    assert!(mass_rel <= 1.5e-7, "{z}"); // the derived tolerance 8 ε_f32 = 9.5e-7
-                                        // The accelerations solve pinocchio's equation up to a backward-stable f32 solve of 20
-                                        // unknowns (n ε; measured 2.8e-9, bound 1e-8) ...
-    let backward = num(z, &["backward", "max"]);
-    assert!(backward <= 1e-8, "{z}"); // the derived tolerance 20 ε_f32 = 2.4e-6
-                                      // ... and agree with its accelerations to what the mass matrix's condition number
-                                      // (2.4e5: the 20-DOF tree with a 6th arm link of 1e-4 kg m²) leaves of that: measured
-                                      // 3.0e-6 relative to the largest, bound 1e-5.
+    // hands it over as an f32 LU factorisation; 8 ε of the largest entry (9.5e-7) covers both.
+    // Measured 3.3e-8, regression bound 1.5e-7.
+    assert!(num(z, &["mass_rel", "max"]) <= 1.5e-7, "{z}");
+    // The accelerations solve pinocchio's equation up to a backward-stable f32 solve of 20
+    // unknowns (n ε = 2.4e-6). Measured 2.4e-9, regression bound 1e-8.
+    assert!(num(z, &["backward", "max"]) <= 1e-8, "{z}");
+    // They agree with its accelerations to what the mass matrix's condition number (2.4e5: the
+    // 20-DOF tree with a 6th arm link of 1e-4 kg m²) leaves of that. Measured 3.5e-6 relative
+    // to the largest, regression bound 1e-5.
     assert!(num(z, &["qdd_rel", "max"]) <= 1e-5, "{z}");
 
     // The whole robot falling free, no joint torque: its centre of mass accelerates at g
-    // (at rest: measured 2e-6 m/s²; spinning at up to 1 rad/s per axis the step's change of
-    // momentum is rounded in f32 velocities, ε |v| / dt: measured 3.5e-4 m/s²).
+    // (at rest: measured 2.3e-6 m/s²; spinning at up to 1 rad/s per axis the step's change of
+    // momentum is rounded in f32 velocities, ε |v| / dt: measured 3.8e-4 m/s²).
     let f = &r["free_fall"];
     assert!(num(f, &["at_rest", "max"]) <= 1e-5, "{f}");
     for s in f["spinning"].as_array().expect("spinning") {

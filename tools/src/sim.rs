@@ -34,8 +34,8 @@ enum SimCommand {
 #[derive(Debug, Args)]
 pub struct DynamicsArgs {
     /// The state, a JSON object (or a list of them): `base_position_m` (3), `base_rpy_rad` (3),
-    /// `base_velocity` (6: the torso's centre-of-mass velocity, then its angular velocity, both
-    /// world frame), and maps by URDF joint name `q`, `qd`, `tau`; absent values are 0.
+    /// `base_velocity` (6: the torso origin's velocity, then its angular velocity, both world
+    /// frame), and maps by URDF joint name `q`, `qd`, `tau`; absent values are 0.
     #[arg(long, value_name = "FILE")]
     state: PathBuf,
     /// The step the accelerations are taken over, s (default: the configuration's
@@ -129,8 +129,8 @@ struct DynamicsOutput<'a> {
     com_acceleration_mps2: [f64; 3],
 }
 
-const BASE_CONVENTION: &str = "torso centre-of-mass linear velocity (world frame), then torso \
-                               angular velocity (world frame)";
+const BASE_CONVENTION: &str = "torso origin linear velocity (world frame), then torso angular \
+                               velocity (world frame)";
 const EQUATION: &str = "mass_matrix qdd + bias + damping (nu + dt_s qdd) = tau";
 
 pub fn run(args: &SimArgs, config: Option<&Path>) -> Result<()> {

@@ -3,11 +3,11 @@ pinocchio, an independent rigid-body engine, both reading the same URDF.
 
 usage: dynamics_pinocchio.py TITA URDF WORKDIR    prints one JSON object: the measured figures
 
-Coordinates. The simulator's base velocity is the torso's centre-of-mass velocity and its
-angular velocity, both in the world frame; pinocchio's free flyer has the torso origin's
-velocity and the angular velocity in the torso frame. With R the torso's rotation and c its
-centre of mass in the torso frame, nu_sim = T nu_pin, T = [[R, -R [c]x], [0, R]] (identity on
-the joints), so M_pin = T' M_sim T and qdd_sim = T qdd_pin + dT/dt nu_pin.
+Coordinates. The simulator's base velocity is the torso origin's velocity and its angular
+velocity, both in the world frame; pinocchio's free flyer has the same two in the torso frame.
+With R the torso's rotation, nu_sim = T nu_pin, T = [[R, 0], [0, R]] (identity on the joints),
+so M_pin = T' M_sim T and qdd_sim = T qdd_pin + dT/dt nu_pin. (BASE_POINT below is the point
+whose velocity the simulator's base velocity is, in the torso frame: its origin.)
 
 The simulator's step obeys M qdd + b + D (nu + dt qdd) = tau (implicit joint damping D), so
 pinocchio's prediction is qdd = (M + dt D)^-1 (tau - rnea(q, v, 0) - D v).
@@ -33,9 +33,7 @@ for j in ROOT.findall("joint"):
         LIMITS[j.get("name")] = (float(lim.get("lower")), float(lim.get("upper")))
     elif j.get("type") == "continuous":
         LIMITS[j.get("name")] = (-np.pi, np.pi)
-TORSO_COM = np.array(
-    [float(x) for x in ROOT.find("link[@name='base_link']/inertial/origin").get("xyz").split()]
-)
+BASE_POINT = np.zeros(3)
 
 FREE = pin.buildModelFromUrdf(URDF, pin.JointModelFreeFlyer())
 FREE_DATA = FREE.createData()
@@ -106,7 +104,7 @@ def compare(state, sim):
         p[i, k] = 1.0
     t = np.eye(6 + n)
     t[:3, :3] = rot
-    t[:3, 3:6] = -rot @ skew(TORSO_COM)
+    t[:3, 3:6] = -rot @ skew(BASE_POINT)
     t[3:6, 3:6] = rot
     tp = t @ p
     nu_sim = np.array(state["base_velocity"] + [state["qd"][k] for k in names])
@@ -114,7 +112,7 @@ def compare(state, sim):
     w = nu_pin[3:6]
     t_dot = np.zeros((6 + n, 6 + n))
     t_dot[:3, :3] = rot @ skew(w)
-    t_dot[:3, 3:6] = -rot @ skew(w) @ skew(TORSO_COM)
+    t_dot[:3, 3:6] = -rot @ skew(w) @ skew(BASE_POINT)
     t_dot[3:6, 3:6] = rot @ skew(w)
 
     m_pin = pin.crba(FREE, FREE_DATA, q)
