@@ -236,6 +236,11 @@ impl Onboard {
         })
     }
 
+    /// The PiPER joint servos J1..J6.
+    pub fn servos(&self) -> &[Servo; N_ARM] {
+        &self.servos
+    }
+
     /// The balance loop (gains, model).
     pub fn balance(&self) -> &Balance {
         &self.balance
@@ -395,17 +400,9 @@ impl Onboard {
         }
 
         // --- arm servos ----------------------------------------------------------------------
-        for (i, j) in model.arm.iter().enumerate() {
-            let child = m.bodies[j.child];
-            let axis = child.rotation * j.axis_child;
-            let links = model.arm_subtree[i].iter().map(|&k| LinkMass {
-                mass_kg: model.bodies[k].mass_kg,
-                com: m.bodies[k].com,
-                inertia: m.bodies[k].inertia,
-            });
-            let (inertia, g) = arm::joint_inertia_and_gravity(child.origin, axis, links, GRAVITY);
-            out.arm_nm[i] =
-                self.servos[i].torque(&arm_ref[i], m.arm_q_rad[i], m.arm_qd_radps[i], inertia, g);
+        for (i, (servo, reference)) in self.servos.iter().zip(arm_ref).enumerate() {
+            let (inertia, g) = arm_joint_load(model, m, i);
+            out.arm_nm[i] = servo.torque(reference, m.arm_q_rad[i], m.arm_qd_radps[i], inertia, g);
         }
 
         self.last = Diagnostics {
@@ -415,6 +412,21 @@ impl Onboard {
         };
         out
     }
+}
+
+/// The inertia about arm joint `i`'s axis of the links it moves (the joints beyond locked) and
+/// the torque that holds them against gravity, at the measured posture: what its servo's model
+/// knows.
+pub fn arm_joint_load(model: &SimRobot, m: &Measurement, i: usize) -> (f64, f64) {
+    let j = &model.arm[i];
+    let child = m.bodies[j.child];
+    let axis = child.rotation * j.axis_child;
+    let links = model.arm_subtree[i].iter().map(|&k| LinkMass {
+        mass_kg: model.bodies[k].mass_kg,
+        com: m.bodies[k].com,
+        inertia: m.bodies[k].inertia,
+    });
+    arm::joint_inertia_and_gravity(child.origin, axis, links, GRAVITY)
 }
 
 /// Whether body `i` is moved by the leg joint whose child is `start` (thigh, shank, abduction

@@ -52,6 +52,7 @@ fn the_lqr_model_matches_the_simulated_robot() {
     let (mut states, mut inputs) = (Vec::new(), Vec::new());
     let mut seed: u64 = 0x9e37_79b9_7f4a_7c15;
     let mut dither = 0.0;
+    let mut previous_torque = 0.0;
     for k in 0..6000u64 {
         if k % HOLD == 0 {
             seed ^= seed << 13;
@@ -62,11 +63,17 @@ fn the_lqr_model_matches_the_simulated_robot() {
         sim.excite_wheels(dither);
         step(&mut sim, &hold, 2000 + k);
         let t = sim.torques();
-        // The state this step's torque answered, and that torque.
+        // The state this step's torque answered, that torque and the previous step's.
+        let torque = t.leg_nm[3] + t.leg_nm[7];
         states.push(balance_state(&sim));
-        inputs.push(vec![t.leg_nm[3] + t.leg_nm[7]]);
+        inputs.push(vec![torque, previous_torque]);
+        previous_torque = torque;
     }
-    // states[k] was read before inputs[k] acted: x[k+1] = Φ x[k] + Γ u[k].
+    // states[k] was read before inputs[k] acted: x[k+1] = Φ x[k] + Γ₀ T[k] + Γ₁ T[k-1] + c.
+    // Γ₀ is the model's B (the torque's effect within its step); Γ₁ is what the model lacks:
+    // the other onboard loops (hips, knees) answering the wheels' reaction on the legs one step
+    // later, where the model has the torso held level at once. Without Γ₁ the fit explains
+    // 99.95 % of the speed's steps and puts B 4.5-5.3 % low; with it, 99.994 %.
     let fit = identify::fit(&states, &inputs).expect("identified");
     let (phi, gamma) = model_discrete(&sim, dt);
     // The model's rows for [v, s, ṡ] (indices 1..4 of its state).
@@ -85,9 +92,10 @@ fn the_lqr_model_matches_the_simulated_robot() {
             );
         }
         println!(
-            "Γ[{}]: identified {:+.6e}, model {:+.6e}",
+            "Γ[{}]: identified {:+.6e} (the loops one step later {:+.6e}), model {:+.6e}",
             names[i],
             fit.gamma[(i, 0)],
+            fit.gamma[(i, 1)],
             model_gamma[(i, 0)]
         );
     }
@@ -99,56 +107,88 @@ fn the_lqr_model_matches_the_simulated_robot() {
         );
         id / mo - 1.0
     };
-    // A: the lean's pull on the speed and on itself, and the lean's rate (measured +0.48 %,
-    // +0.51 %, +1.2 %): within 5 %, regression bound 3 %.
+    // A: the lean's pull on the speed and on itself, and the lean's rate (measured -1.8 %,
+    // -1.8 %, -0.32 %): within 5 %, regression bound 3.5 %.
     for (i, j) in [(0, 1), (2, 1), (1, 2)] {
         assert!(
-            rel(i, j).abs() < 0.03,
+            rel(i, j).abs() < 0.035,
             "(Φ - I)[{}, {}]: {:+.2} %",
             names[i],
             names[j],
             rel(i, j) * 100.0
         );
     }
-    // B: the torque's effect on the speed and on the lean's rate (measured -4.5 %, -5.3 %: the
-    // second just outside 5 %), regression bound 8 %.
+    // B: the torque's effect on the speed and on the lean's rate (measured -1.2 %, -1.4 %):
+    // within 5 %, regression bound 3.5 %.
     for i in [0, 2] {
         let r = fit.gamma[(i, 0)] / model_gamma[(i, 0)] - 1.0;
-        assert!(r.abs() < 0.08, "Γ[{}]: {:+.2} %", names[i], r * 100.0);
+        assert!(r.abs() < 0.035, "Γ[{}]: {:+.2} %", names[i], r * 100.0);
     }
 
-    // The closed loop the LQR's gains make of the identified robot, against the one they make
-    // of the model.
+    // The closed loop the LQR's gains make of the identified robot (its state extended by the
+    // previous torque, which Γ₁ acts on), against the one they make of the model.
     let k_gain = sim.onboard().balance().gain();
-    let closed = |phi3: &Mat<f64>, gamma3: &Mat<f64>| {
-        Mat::from_fn(4, 4, |i, j| {
-            if i == 0 {
-                [1.0, dt, 0.0, 0.0][j]
+    let model_closed = Mat::from_fn(4, 4, |i, j| {
+        if i == 0 {
+            [1.0, dt, 0.0, 0.0][j]
+        } else {
+            let p = if j == 0 {
+                0.0
             } else {
-                let p = if j == 0 { 0.0 } else { phi3[(i - 1, j - 1)] };
-                p - gamma3[(i - 1, 0)] * k_gain[j]
-            }
-        })
+                model_phi[(i - 1, j - 1)]
+            };
+            p - model_gamma[(i - 1, 0)] * k_gain[j]
+        }
+    });
+    let robot_closed = Mat::from_fn(5, 5, |i, j| match (i, j) {
+        (0, _) => [1.0, dt, 0.0, 0.0, 0.0][j],
+        (4, 4) => 0.0,
+        (4, _) => -k_gain[j],
+        (_, 4) => fit.gamma[(i - 1, 1)],
+        (_, _) => {
+            let p = if j == 0 { 0.0 } else { fit.phi[(i - 1, j - 1)] };
+            p - fit.gamma[(i - 1, 0)] * k_gain[j]
+        }
+    });
+    let poles = |m: &Mat<f64>| -> Vec<(f64, f64)> {
+        identify::eigenvalues(m)
+            .expect("converges")
+            .into_iter()
+            .filter(|mu| mu.0.hypot(mu.1) > 1e-6)
+            .map(|mu| continuous_pole(mu, dt))
+            .collect()
     };
-    let ev_id = identify::eigenvalues(&closed(&fit.phi, &fit.gamma)).expect("ev");
-    let ev_model = identify::eigenvalues(&closed(&model_phi, &model_gamma)).expect("ev");
-    let (pm, pi): (Vec<_>, Vec<_>) = ev_model
-        .iter()
-        .zip(&ev_id)
-        .map(|(m, i)| (continuous_pole(*m, dt), continuous_pole(*i, dt)))
-        .unzip();
-    for (m, i) in pm.iter().zip(&pi) {
-        println!("closed-loop pole: model {m:?}, identified robot {i:?} 1/s");
-    }
-    // Sorted by the discrete poles' magnitude: the fastest first. Measured: the fastest -99.2
-    // vs -96.2 (-3 %), the middle two -7.21 and -2.92 vs -4.99 ± 0.62j (their sum within
-    // 1.6 %), the slowest -0.503 vs -0.441 (-12 %). Regression bounds 10 %, 5 %, 25 %.
-    assert!((pi[0].0 / pm[0].0 - 1.0).abs() < 0.1, "{pm:?} vs {pi:?}");
+    let expected = poles(&model_closed);
+    let robot = poles(&robot_closed);
+    println!("closed-loop poles: model {expected:?}, identified robot {robot:?} 1/s");
+    // The robot's extra pole is the one-step delay's (|λ| in the thousands, at the Nyquist
+    // frequency); the other four against the model's, fastest first. Measured: -99.2 vs -94.6
+    // (-4.7 %); the middle two, 4.3 1/s apart and sensitive to what the model lacks, -7.21 and
+    // -2.92 vs -5.85 and -4.06 (sum -2.2 %, product +13 %); the slowest -0.503 vs -0.456
+    // (-9.4 %). Regression bounds 10 %, 5 % and 25 %, 20 %.
+    let mut robot: Vec<(f64, f64)> = robot.into_iter().filter(|p| p.0.hypot(p.1) < 1e3).collect();
+    robot.sort_by(|a, b| b.0.hypot(b.1).total_cmp(&a.0.hypot(a.1)));
+    let mut model = expected.clone();
+    model.sort_by(|a, b| b.0.hypot(b.1).total_cmp(&a.0.hypot(a.1)));
+    assert_eq!(robot.len(), 4, "{robot:?}");
+    assert!(robot.iter().all(|p| p.1.abs() < 1e-9), "complex: {robot:?}");
+    let rel = |a: f64, b: f64| a / b - 1.0;
     assert!(
-        ((pi[1].0 + pi[2].0) / (pm[1].0 + pm[2].0) - 1.0).abs() < 0.05,
-        "{pm:?} vs {pi:?}"
+        rel(robot[0].0, model[0].0).abs() < 0.1,
+        "{model:?} vs {robot:?}"
     );
-    assert!((pi[3].0 / pm[3].0 - 1.0).abs() < 0.25, "{pm:?} vs {pi:?}");
+    assert!(
+        rel(robot[1].0 + robot[2].0, model[1].0 + model[2].0).abs() < 0.05,
+        "{model:?} vs {robot:?}"
+    );
+    assert!(
+        rel(robot[1].0 * robot[2].0, model[1].0 * model[2].0).abs() < 0.25,
+        "{model:?} vs {robot:?}"
+    );
+    assert!(
+        rel(robot[3].0, model[3].0).abs() < 0.2,
+        "{model:?} vs {robot:?}"
+    );
 }
 
 #[test]
