@@ -207,12 +207,6 @@ impl Probe {
         &self.names
     }
 
-    /// Each actuated joint's range, rad (infinite for a continuous joint).
-    pub fn joint_range_rad(&self, index: usize) -> (f64, f64) {
-        let j = &self.joints[index];
-        (j.lower_rad, j.upper_rad)
-    }
-
     /// The step of [`Self::evaluate`], s.
     pub fn dt_s(&self) -> f64 {
         self.dt_s
@@ -291,17 +285,9 @@ impl Probe {
             com_velocity_before = DVec3::ZERO;
         }
 
-        for b in &model.bodies {
-            if let Some(rb) = physics.bodies.get_mut(b.handle) {
-                rb.reset_forces(false);
-                rb.reset_torques(false);
-            }
-        }
-        for (j, &tau) in self.joints.iter().zip(&state.tau_nm) {
-            apply_joint_torque(&mut physics.bodies, model, j, tau);
-        }
-        physics.step();
+        self.step_with_torques(&state.tau_nm);
 
+        let World { physics, model } = &self.world;
         let mut qdd = vec![0.0; ndofs];
         let mut com_velocity_after = DVec3::ZERO;
         if let Some(mb) = physics.multibody_joints.get_multibody(model.multibody) {
@@ -313,13 +299,6 @@ impl Probe {
                 *a = (f64::from(v1) - v0) / self.dt_s;
             }
             com_velocity_after = com_velocity(mb, model, &physics.bodies);
-        }
-        // Reset the applied torques: the world holds no state between evaluations.
-        for b in &model.bodies {
-            if let Some(rb) = physics.bodies.get_mut(b.handle) {
-                rb.reset_forces(false);
-                rb.reset_torques(false);
-            }
         }
 
         // b = τ - M qdd - D (ν + dt qdd)
@@ -408,20 +387,21 @@ impl Probe {
         let mut samples = Vec::with_capacity(steps + 1);
         samples.push(self.sample(0.0));
         for k in 1..=steps {
-            let World { physics, model } = &mut self.world;
-            for b in &model.bodies {
-                if let Some(rb) = physics.bodies.get_mut(b.handle) {
-                    rb.reset_forces(false);
-                    rb.reset_torques(false);
-                }
-            }
-            for (j, &tau) in self.joints.iter().zip(&state.tau_nm) {
-                apply_joint_torque(&mut physics.bodies, model, j, tau);
-            }
-            physics.step();
+            self.step_with_torques(&state.tau_nm);
             samples.push(self.sample(k as f64 * self.dt_s));
         }
         samples
+    }
+
+    /// One simulator step with the joint torques `tau_nm` (in [`Self::joint_names`] order) and
+    /// no other applied force: the world carries none over from a previous evaluation.
+    fn step_with_torques(&mut self, tau_nm: &[f64]) {
+        self.world.clear_forces();
+        let World { physics, model } = &mut self.world;
+        for (j, &tau) in self.joints.iter().zip(tau_nm) {
+            apply_joint_torque(&mut physics.bodies, model, j, tau);
+        }
+        physics.step();
     }
 
     /// Places the robot at `state` and sets its generalized velocity (the base's too when it

@@ -430,14 +430,9 @@ impl Simulator {
     /// Applies the joint torques (equal and opposite on child and parent about the joint axis)
     /// and the push. User forces persist in Rapier, so all are reset first.
     fn actuate(&mut self) {
+        self.world.clear_forces();
         let model = &self.world.model;
         let bodies = &mut self.world.physics.bodies;
-        for b in &model.bodies {
-            if let Some(rb) = bodies.get_mut(b.handle) {
-                rb.reset_forces(false);
-                rb.reset_torques(false);
-            }
-        }
         for (side, leg) in model.legs.iter().enumerate() {
             for (k, j) in [&leg.abduction, &leg.hip, &leg.knee, &leg.wheel]
                 .into_iter()

@@ -418,6 +418,17 @@ impl World {
         Ok(world)
     }
 
+    /// Clears the forces and torques applied to the robot's bodies (Rapier keeps user forces
+    /// from step to step).
+    pub fn clear_forces(&mut self) {
+        for b in &self.model.bodies {
+            if let Some(rb) = self.physics.bodies.get_mut(b.handle) {
+                rb.reset_forces(false);
+                rb.reset_torques(false);
+            }
+        }
+    }
+
     fn multibody_mut(&mut self) -> Result<&mut Multibody, SimError> {
         self.physics
             .multibody_joints

@@ -188,12 +188,7 @@ fn locked_step_response(j: usize, step_rad: f64) -> (f64, f64) {
             inertia,
             gravity,
         );
-        for b in &model.bodies {
-            if let Some(rb) = world.physics.bodies.get_mut(b.handle) {
-                rb.reset_forces(false);
-                rb.reset_torques(false);
-            }
-        }
+        world.clear_forces();
         apply_joint_torque(&mut world.physics.bodies, &model, &model.arm[j], tau);
         world.physics.step();
         meas.read(&world);

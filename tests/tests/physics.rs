@@ -151,7 +151,7 @@ fn bad_states_are_refused_with_the_problem_named() {
     let err = failing(&["sim", "dynamics", "--state", "/nonexistent/state.json"]);
     assert!(err.contains("reading the state file"), "{err}");
 
-    // The good state works, as text and as JSON (at rest, no torque: free fall at g).
+    // The good state works (at rest, no torque: free fall at g).
     let out = Command::new(tita())
         .args(["sim", "dynamics", "--state", &good, "--json"])
         .output()
