@@ -285,6 +285,8 @@ impl Probe {
             com_velocity_before = DVec3::ZERO;
         }
 
+        // The centre of mass of the state, before the step moves it.
+        let com = self.com_m();
         self.step_with_torques(&state.tau_nm);
 
         let World { physics, model } = &self.world;
@@ -324,7 +326,6 @@ impl Probe {
                 m_out[r * ndofs + c] = mass_matrix[ir * ndofs + ic];
             }
         }
-        let com = self.com_m();
         Ok(Dynamics {
             dt_s: self.dt_s,
             mass_matrix: m_out,
