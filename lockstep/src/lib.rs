@@ -12,7 +12,7 @@ use std::cell::Cell;
 use std::rc::Rc;
 use std::time::Duration;
 
-use planner_svc::node::{Answer, TaskRejection};
+use planner_svc::node::{Accepted, Answer, TaskRejection};
 use planner_svc::{PlannerError, PlannerNode};
 use robot_side::driver::PortError;
 use robot_side::{CommandPort, Driver, DriverError, Pace, Received, RobotSide, StatePort};
@@ -169,6 +169,12 @@ impl OneProcess {
             }
         }
         Ok(())
+    }
+
+    /// A task into the running loop, as one arriving over the task service between two
+    /// periods: it takes effect at the next.
+    pub fn send_task(&mut self, task: &Task) -> Result<Accepted, TaskRejection> {
+        self.planner.node.on_task(task)
     }
 
     /// The planner's last status.

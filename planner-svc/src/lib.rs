@@ -8,6 +8,8 @@
 //! * [`qp`]: the QP (eq. 6-13), its bounds, its solvers (dense active set, Clarabel as reference
 //!   and fallback), a KKT check, a serialisable instance record.
 //! * [`planner`]: one cycle from state to command, with modes and the braking fallback.
+//! * [`lifecycle`]: a task's life (accepted, active, arrived, settled, preempted, timed out,
+//!   rejected) and the queue of tasks behind the running one.
 //! * [`node`]: the planner node: tasks and robot states in, commands and statuses out.
 //! * [`plant`]: a kinematic plant that applies the planned accelerations exactly (benchmarks,
 //!   `tita jitter qp`, tests); the planner itself never calls it.
@@ -16,6 +18,7 @@
 //! * [`reference`]: integrated references and the measured-EE correction for a real robot side.
 //! * [`wake`]: when the service looks for the next robot state (predictive wake-up).
 
+pub mod lifecycle;
 pub mod node;
 pub mod planner;
 pub mod plant;

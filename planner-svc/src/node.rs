@@ -14,10 +14,17 @@
 use nalgebra::Vector3;
 use shared_types::config::{Config, EeTaskMode, PlanSource};
 use shared_types::contract::CommandLimits;
-use shared_types::msg::{PlannerStatus, RobotState, Task, TaskKind, TaskMode, WholeBodyCommand};
+use shared_types::msg::{
+    task_flags, task_options, PlannerStatus, RobotState, Task, TaskKind, TaskMode, TaskReason,
+    TaskState, WholeBodyCommand,
+};
 use shared_types::NQ;
 
-use crate::reference::{ArmCorrection, BasePoseFeedback, EeCorrection, ReferenceTracker};
+use crate::lifecycle::{SettleRule, TaskEvents, TaskLife, TaskQueue, TaskSpec, QUEUE_CAPACITY};
+
+use crate::reference::{
+    ArmCorrection, BasePoseFeedback, EeCorrection, LateralBleed, ReferenceTracker,
+};
 use shared_types::clock::MonotonicClock;
 
 use crate::{Planner, PlannerError, PlannerInput, TaskRequest};
@@ -83,6 +90,8 @@ pub enum TaskRejection {
     Kind(u32),
     #[error("unknown mode {0}")]
     Mode(u32),
+    #[error("{field} = {value} is not a finite, non-negative number")]
+    BadValue { field: &'static str, value: f64 },
     #[error(
         "target {target_m:?} is {distance_m:.3} m from the end effector, beyond \
          task.max_target_distance_m = {max_m} m"
@@ -92,8 +101,23 @@ pub enum TaskRejection {
         distance_m: f64,
         max_m: f64,
     },
+    #[error("the queue holds {QUEUE_CAPACITY} tasks already")]
+    QueueFull,
     #[error(transparent)]
     Planner(#[from] PlannerError),
+}
+
+impl TaskRejection {
+    /// The reason code the status carries.
+    pub fn reason(&self) -> TaskReason {
+        match self {
+            Self::Kind(_) => TaskReason::UnknownKind,
+            Self::Mode(_) => TaskReason::UnknownMode,
+            Self::TooFar { .. } => TaskReason::TooFar,
+            Self::QueueFull => TaskReason::QueueFull,
+            Self::BadValue { .. } | Self::Planner(_) => TaskReason::InvalidValue,
+        }
+    }
 }
 
 /// The wire task as the planner's request. The wire mode is explicit (`Auto` is a mode, not
@@ -112,6 +136,40 @@ pub fn task_request(t: &Task) -> Result<TaskRequest, TaskRejection> {
         duration_s: t.duration_s,
         mode: Some(mode),
     })
+}
+
+/// The wire task with its completion: tolerance (0: `default_tolerance_m`), timeout, hold.
+pub fn task_spec(t: &Task, default_tolerance_m: f64) -> Result<TaskSpec, TaskRejection> {
+    let request = task_request(t)?;
+    for (field, value) in [
+        ("tolerance_m", t.tolerance_m),
+        ("timeout_s", t.timeout_s),
+        ("hold_s", t.hold_s),
+    ] {
+        if !(value.is_finite() && value >= 0.0) {
+            return Err(TaskRejection::BadValue { field, value });
+        }
+    }
+    Ok(TaskSpec {
+        request,
+        start_state_seq: t.start_state_seq,
+        tolerance_m: if t.tolerance_m > 0.0 {
+            t.tolerance_m
+        } else {
+            default_tolerance_m
+        },
+        timeout_s: t.timeout_s,
+        hold_s: t.hold_s,
+    })
+}
+
+/// What [`PlannerNode::on_task`] did with an accepted task.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Accepted {
+    /// It waits for its start state (replacing any task waiting), or for the queue.
+    New,
+    /// A task of this id is running, waiting or queued already: ignored.
+    Repeat,
 }
 
 /// What [`PlannerNode::on_state`] did with a state.
@@ -146,8 +204,16 @@ pub struct PlannerNode {
     base_feedback: BasePoseFeedback,
     yaw: YawUnwrap,
     dt_s: f64,
-    /// The newest accepted task, waiting for its start state.
-    pending: Option<(TaskRequest, u64)>,
+    /// The newest accepted task that replaces the running one, waiting for its start state.
+    pending: Option<TaskSpec>,
+    /// Tasks queued behind the running one.
+    queue: TaskQueue,
+    /// The running task (`None` before the first).
+    life: Option<TaskLife>,
+    events: TaskEvents,
+    /// `task.tolerance_m`.
+    default_tolerance_m: f64,
+    settle: SettleRule,
     /// Desired EE position and trajectory progress of the previous cycle, and its task.
     last_desired: Option<([f64; 3], f64, u64)>,
     /// The last command sent (continuity bound of the next one).
@@ -170,7 +236,10 @@ impl PlannerNode {
             planner,
             limits,
             source: r.source,
-            reference: ReferenceTracker::new(r.max_divergence),
+            reference: ReferenceTracker::new(r.max_divergence).with_lateral_bleed(LateralBleed {
+                deadband_m: r.lateral_deadband_m,
+                step_m: r.lateral_bleed_mps * cfg.timing.dt_s,
+            }),
             correction: EeCorrection::new(r.ee_correction_gain, r.ee_correction_max_m),
             arm_correction: r.arm_correction.then_some(ArmCorrection {
                 max_rad: r.arm_correction_max_rad,
@@ -185,6 +254,14 @@ impl PlannerNode {
             yaw: YawUnwrap::default(),
             dt_s: cfg.timing.dt_s,
             pending: None,
+            queue: TaskQueue::default(),
+            life: None,
+            events: TaskEvents::default(),
+            default_tolerance_m: cfg.task.tolerance_m,
+            settle: SettleRule {
+                speed_mps: cfg.task.settle_speed_mps,
+                filter_s: cfg.task.settle_filter_s,
+            },
             last_desired: None,
             last_command: None,
             last_ee_m: None,
@@ -211,27 +288,85 @@ impl PlannerNode {
         self.reference.reseeds()
     }
 
-    /// A task: checked now, started at the first state whose sequence number reaches its
-    /// `start_state_seq` (a newer task replaces one still waiting).
-    pub fn on_task(&mut self, task: &Task) -> Result<(), TaskRejection> {
-        let checked = task_request(task).and_then(|r| {
-            self.planner.check_task(&r)?;
+    /// A task: checked now. Without `task_options::QUEUE` it starts at the first state whose
+    /// sequence number reaches its `start_state_seq`, replacing the running task (a newer task
+    /// replaces one still waiting, and the queue is cleared); with it, it is queued and starts
+    /// when the tasks before it have ended. Each outcome is a lifecycle event of the status.
+    pub fn on_task(&mut self, task: &Task) -> Result<Accepted, TaskRejection> {
+        let id = task.task_id;
+        if self.life.is_some_and(|l| l.id() == id)
+            || self.pending.is_some_and(|p| p.request.id == id)
+            || self.queue.contains(id)
+        {
+            return Ok(Accepted::Repeat);
+        }
+        let checked = task_spec(task, self.default_tolerance_m).and_then(|spec| {
+            self.planner.check_task(&spec.request)?;
             if let Some(ee) = self.last_ee_m {
-                self.check_distance(&r, ee)?;
+                self.check_distance(&spec.request, ee)?;
             }
-            Ok(r)
+            if task.flags & task_options::QUEUE != 0 {
+                self.queue
+                    .push(spec)
+                    .map_err(|_| TaskRejection::QueueFull)?;
+            } else {
+                let replaced = self.pending.replace(spec);
+                for old in replaced
+                    .into_iter()
+                    .chain(std::iter::from_fn(|| self.queue.pop()))
+                {
+                    self.events
+                        .push(old.request.id, TaskState::Preempted, TaskReason::Replaced);
+                }
+            }
+            Ok(())
         });
         match checked {
-            Ok(r) => {
+            Ok(()) => {
                 self.counters.tasks_accepted += 1;
-                self.pending = Some((r, task.start_state_seq));
-                Ok(())
+                self.events.push(id, TaskState::Accepted, TaskReason::None);
+                Ok(Accepted::New)
             }
             Err(e) => {
                 self.counters.tasks_rejected += 1;
+                self.events.push(id, TaskState::Rejected, e.reason());
                 Err(e)
             }
         }
+    }
+
+    /// The task to start at state `seq`: the one waiting for its start state, else the next
+    /// queued one once the running task has ended.
+    fn next_task(&mut self, seq: u64) -> Option<TaskSpec> {
+        match self.pending {
+            Some(p) if seq >= p.start_state_seq => self.pending.take(),
+            Some(_) => None,
+            None if self.life.is_none_or(|l| l.state.is_final()) => self.queue.pop(),
+            None => None,
+        }
+    }
+
+    /// Starts `spec` at `state` (the measured EE `ee_m`): the running task is preempted.
+    fn start(
+        &mut self,
+        spec: TaskSpec,
+        state: &RobotState,
+        ee_m: [f64; 3],
+    ) -> Result<(), PlannerError> {
+        let id = spec.request.id;
+        if let Err(e) = self.check_distance(&spec.request, ee_m) {
+            self.counters.tasks_rejected += 1;
+            self.events.push(id, TaskState::Rejected, e.reason());
+            return Ok(());
+        }
+        if let Some(l) = self.life.as_mut().filter(|l| !l.state.is_final()) {
+            l.preempt();
+            self.events.push(l.id(), l.state, l.reason);
+        }
+        self.planner.set_task(spec.request)?;
+        self.life = Some(TaskLife::start(spec, state.time_s));
+        self.events.push(id, TaskState::Active, TaskReason::None);
+        Ok(())
     }
 
     /// A reach's target within `task.max_target_distance_m` of the EE at `ee_m`.
@@ -276,26 +411,20 @@ impl PlannerNode {
         command: &mut WholeBodyCommand,
         status: &mut PlannerStatus,
     ) -> Result<Answer, PlannerError> {
-        if let Some((req, start_seq)) = self.pending {
-            if state.header.seq >= start_seq {
-                self.pending = None;
-                // A task that arrived before any state is checked against the first one.
-                let ee: [f64; 3] = self
-                    .planner
-                    .kinematics()
-                    .model()
-                    .tcp_in_world(
-                        &state.torso_position_m,
-                        &state.torso_rpy_rad,
-                        &state.arm_q_rad,
-                    )
-                    .into();
-                if self.check_distance(&req, ee).is_ok() {
-                    self.planner.set_task(req)?;
-                } else {
-                    self.counters.tasks_rejected += 1;
-                }
-            }
+        // The planner's own forward kinematics of what the robot side measured (the message
+        // contract): what a task's settling and the distance checks are taken against.
+        let ee_measured: [f64; 3] = self
+            .planner
+            .kinematics()
+            .model()
+            .tcp_in_world(
+                &state.torso_position_m,
+                &state.torso_rpy_rad,
+                &state.arm_q_rad,
+            )
+            .into();
+        if let Some(spec) = self.next_task(state.header.seq) {
+            self.start(spec, state, ee_measured)?;
         }
         let measured = planner_input(state, &mut self.yaw);
         let input = match self.source {
@@ -345,6 +474,26 @@ impl PlannerNode {
         self.last_command = Some(*command);
         self.counters.cycles += 1;
         self.last_ee_m = Some(out.ee_position_m);
+        let (target_m, goal_m) = self
+            .planner
+            .task_target_and_goal_m()
+            .unwrap_or((out.ee_desired_m, out.ee_desired_m));
+        let unreachable = self.planner.task_flags() & task_flags::TARGET_UNREACHABLE != 0;
+        if let Some(l) = self.life.as_mut() {
+            if unreachable && l.reason == TaskReason::None {
+                l.reason = TaskReason::Unreachable;
+            }
+            let entered = l.update(
+                state.time_s,
+                out.progress,
+                Vector3::from(ee_measured),
+                Vector3::from(goal_m),
+                &self.settle,
+            );
+            if let Some(s) = entered {
+                self.events.push(l.id(), s, l.reason);
+            }
+        }
 
         let c = self.planner.counters();
         *status = PlannerStatus {
@@ -369,6 +518,14 @@ impl PlannerNode {
             non_finite_states: self.counters.non_finite_states,
             tasks_rejected: self.counters.tasks_rejected,
             task_flags: self.planner.task_flags(),
+            task_state: self.life.map_or(TaskState::None, |l| l.state) as u32,
+            task_reason: self.life.map_or(TaskReason::None, |l| l.reason) as u32,
+            tasks_waiting: (self.queue.len() + usize::from(self.pending.is_some())) as u32,
+            task_target_m: target_m,
+            task_goal_m: goal_m,
+            task_error_m: norm_between(goal_m, ee_measured),
+            task_events: self.events.count,
+            recent_events: self.events.recent,
             ..PlannerStatus::default()
         };
         Ok(Answer::Answered)
@@ -396,6 +553,10 @@ impl PlannerNode {
             self.planner.set_ee_offset(self.correction.offset_m());
         }
     }
+}
+
+fn norm_between(a: [f64; 3], b: [f64; 3]) -> f64 {
+    (Vector3::from(a) - Vector3::from(b)).norm()
 }
 
 #[cfg(test)]

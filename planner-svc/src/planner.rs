@@ -109,6 +109,8 @@ pub struct CycleCounters {
 struct ActiveTask {
     id: u64,
     trajectory: MinimumJerk,
+    /// What the task asked for (a stand: where it holds), m.
+    target_m: Vector3<f64>,
     start_time_s: f64,
     mode: EeTaskMode,
     /// [`task_flags`] bits.
@@ -132,7 +134,14 @@ pub struct PlannerParams {
     /// Plan an unreachable target's closest reachable point (else the target as given).
     pub closest_reachable: bool,
     pub hold_j456_rad: [f64; 3],
+    /// `task.max_ee_jerk_mps3`.
+    pub max_ee_jerk_mps3: f64,
 }
+
+/// How often, and by how much, the duration of a trajectory from a moving reference is
+/// lengthened to bring its jerk within bounds (1.2^40: any start the limits allow).
+const MAX_LENGTHENINGS: usize = 40;
+const LENGTHENING: f64 = 1.2;
 
 impl PlannerParams {
     /// From the configuration; joint ranges from the model (URDF).
@@ -202,6 +211,7 @@ impl PlannerParams {
             min_ee_height_m: p.trajectory.min_ee_height_m,
             closest_reachable: p.trajectory.closest_reachable,
             hold_j456_rad: r.arm_hold_j456_rad,
+            max_ee_jerk_mps3: cfg.task.max_ee_jerk_mps3,
         }
     }
 }
@@ -313,6 +323,18 @@ impl Planner {
         self.task.map_or(0, |t| t.flags)
     }
 
+    /// The target the running task asked for and the goal its trajectory drives to (the
+    /// target's closest reachable point), m.
+    pub fn task_target_and_goal_m(&self) -> Option<([f64; 3], [f64; 3])> {
+        self.task
+            .map(|t| (t.target_m.into(), t.trajectory.goal_m().into()))
+    }
+
+    /// Duration of the running task's trajectory, s.
+    pub fn task_duration_s(&self) -> f64 {
+        self.task.map_or(0.0, |t| t.trajectory.duration_s())
+    }
+
     /// The EE heights the robot can reach.
     pub fn reachable_heights(&self) -> &ReachableHeights {
         &self.reach
@@ -390,10 +412,31 @@ impl Planner {
         Ok(())
     }
 
+    /// Starts `req` at `time_s`. From rest (the first task) its trajectory starts at the
+    /// measured EE `ee_m`; a task that replaces a running one starts from that one's reference
+    /// (position, velocity and acceleration), so the reference stays continuous, and its
+    /// duration is lengthened until its jerk is within `task.max_ee_jerk_mps3`.
     fn start_task(&mut self, req: TaskRequest, ee_m: Vector3<f64>, time_s: f64) {
         let mut flags = 0;
-        let trajectory = match req.kind {
-            TaskKind::Stand => MinimumJerk::hold(ee_m),
+        let from = match &self.task {
+            Some(t) => t.trajectory.sample(time_s - t.start_time_s),
+            None => EeSample {
+                position_m: ee_m,
+                velocity_mps: Vector3::zeros(),
+                accel_mps2: Vector3::zeros(),
+                progress: 0.0,
+            },
+        };
+        let moving = from.velocity_mps != Vector3::zeros() || from.accel_mps2 != Vector3::zeros();
+        let traj = &self.params.trajectory;
+        let (target, goal, duration) = match req.kind {
+            // A stand from a moving reference comes to rest about where a uniform deceleration
+            // over the shortest reach would stop it.
+            TaskKind::Stand if moving => {
+                let goal = from.position_m + from.velocity_mps * (traj.min_duration_s / 2.0);
+                (from.position_m, goal, traj.min_duration_s)
+            }
+            TaskKind::Stand => (from.position_m, from.position_m, 0.0),
             TaskKind::Reach => {
                 let requested = Vector3::from(req.target_m);
                 let projected = self.reach.project(requested);
@@ -408,16 +451,36 @@ impl Planner {
                 let duration = if req.duration_s > 0.0 {
                     req.duration_s
                 } else {
-                    self.params
-                        .trajectory
-                        .reach_duration_s((goal - ee_m).norm())
+                    traj.reach_duration_s((goal - from.position_m).norm())
                 };
-                MinimumJerk::new(ee_m, goal, duration)
+                (requested, goal, duration)
             }
         };
+        let mut trajectory = MinimumJerk::from_moving(
+            from.position_m,
+            from.velocity_mps,
+            from.accel_mps2,
+            goal,
+            duration,
+        );
+        let mut d = duration;
+        for _ in 0..MAX_LENGTHENINGS {
+            if !moving || trajectory.max_jerk_mps3() <= self.params.max_ee_jerk_mps3 {
+                break;
+            }
+            d *= LENGTHENING;
+            trajectory = MinimumJerk::from_moving(
+                from.position_m,
+                from.velocity_mps,
+                from.accel_mps2,
+                goal,
+                d,
+            );
+        }
         self.task = Some(ActiveTask {
             id: req.id,
             trajectory,
+            target_m: target,
             start_time_s: time_s,
             mode: req.mode.unwrap_or(self.params.default_mode),
             flags,

@@ -26,6 +26,31 @@ pub struct ReferenceTracker {
     reference: Option<([f64; NQ], [f64; NQ])>,
     max_divergence: [f64; NQ],
     reseeds: u64,
+    bleed: LateralBleed,
+    /// Since when the base reference has been at rest (robot time), s.
+    rest_since_s: Option<f64>,
+}
+
+/// The base reference is at rest below this speed: only then is its lateral error bled off,
+/// m/s.
+const BLEED_REST_SPEED_MPS: f64 = 0.01;
+/// ... and only after it has rested this long, s.
+const BLEED_AFTER_REST_S: f64 = 1.0;
+
+/// How the base reference's lateral error is bled off (`planner.reference.lateral_*`).
+///
+/// Beyond the paper: its one reach drives straight ahead. The base cannot move sideways, and
+/// [`BasePoseFeedback`] corrects the forward and heading errors only, so over tasks that turn
+/// the base its lateral error against the reference grows until the arm correction saturates.
+/// Moving the reference sideways toward the measurement, slowly and with the base at rest,
+/// leaves the EE task to absorb the shift as a slowly growing EE error; position, velocity and
+/// acceleration stay continuous.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LateralBleed {
+    /// Lateral errors up to this are left alone, m.
+    pub deadband_m: f64,
+    /// Largest lateral shift of the reference per cycle, m.
+    pub step_m: f64,
 }
 
 impl ReferenceTracker {
@@ -36,7 +61,15 @@ impl ReferenceTracker {
             reference: None,
             max_divergence,
             reseeds: 0,
+            bleed: LateralBleed::default(),
+            rest_since_s: None,
         }
+    }
+
+    /// The same, bleeding the base's lateral error off as `bleed` says.
+    pub fn with_lateral_bleed(mut self, bleed: LateralBleed) -> Self {
+        self.bleed = bleed;
+        self
     }
 
     /// Forgets the references: the next cycle seeds them from the measurement.
@@ -75,7 +108,29 @@ impl ReferenceTracker {
             self.reseeds += 1;
             return (*measured, true);
         }
-        let (q, qd) = self.reference.unwrap_or((measured.q, measured.qd));
+        let (mut q, qd) = self.reference.unwrap_or((measured.q, measured.qd));
+        let b = self.bleed;
+        // Only once the base reference has rested for `BLEED_AFTER_REST_S`: while the base
+        // turns, its lag shows as a lateral error that recovers by itself (bled off then too, at
+        // 0.02 m/s the tracking error of a reach beside the robot rose from 0.4 to 1.8 mm).
+        if qd[coord::X].hypot(qd[coord::Y]) >= BLEED_REST_SPEED_MPS {
+            self.rest_since_s = None;
+        }
+        let rest_s = measured.time_s - *self.rest_since_s.get_or_insert(measured.time_s);
+        if b.step_m > 0.0 && rest_s >= BLEED_AFTER_REST_S {
+            let (s, c) = measured.q[coord::YAW].sin_cos();
+            let lateral = -s * (q[coord::X] - measured.q[coord::X])
+                + c * (q[coord::Y] - measured.q[coord::Y]);
+            let excess = lateral.abs() - b.deadband_m;
+            if excess > 0.0 {
+                let shift = excess.min(b.step_m) * lateral.signum();
+                q[coord::X] += s * shift;
+                q[coord::Y] -= c * shift;
+                if let Some(r) = self.reference.as_mut() {
+                    r.0 = q;
+                }
+            }
+        }
         (
             PlannerInput {
                 time_s: measured.time_s,
@@ -254,6 +309,40 @@ mod tests {
             q: [q0; NQ],
             qd: [0.0; NQ],
         }
+    }
+
+    /// The reference's lateral error is bled off only after the base reference has rested for
+    /// a second, at most one step per cycle, down to the deadband; the forward error is left to
+    /// the base's pose feedback.
+    #[test]
+    fn the_lateral_error_is_bled_off_at_rest_down_to_the_deadband() {
+        let bleed = LateralBleed {
+            deadband_m: 0.002,
+            step_m: 1e-4,
+        };
+        let mut r = ReferenceTracker::new([1.0; NQ]).with_lateral_bleed(bleed);
+        let mut m = input(0.0);
+        m.q[coord::YAW] = 0.0;
+        r.input(&m);
+        // The reference 10 mm to the left of the measured base (lateral at yaw 0: +y) and 5 mm
+        // ahead.
+        let mut q = m.q;
+        q[coord::X] += 0.005;
+        q[coord::Y] += 0.010;
+        r.reference = Some((q, [0.0; NQ]));
+        let mut last = q;
+        for k in 0..3000 {
+            m.time_s = k as f64 * 1e-3;
+            let (i, _) = r.input(&m);
+            let moved = i.q[coord::Y] - last[coord::Y];
+            if m.time_s < BLEED_AFTER_REST_S {
+                assert_eq!(moved, 0.0, "bled at {} s", m.time_s);
+            }
+            assert!((-1e-4 - 1e-15..=0.0).contains(&moved));
+            assert_eq!(i.q[coord::X], q[coord::X]);
+            last = i.q;
+        }
+        assert!((last[coord::Y] - 0.002).abs() < 1e-12, "{}", last[coord::Y]);
     }
 
     #[test]

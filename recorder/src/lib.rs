@@ -14,6 +14,7 @@
 //! * [`reader`]: [`RecordingReader`], a recording as a stream of decoded messages in flat
 //!   memory; [`Recording`], a short one in memory (tests).
 //! * [`join`]: [`join::CycleJoin`], states, commands and statuses joined into cycles.
+//! * [`tasks`]: [`tasks::TaskTimeline`], every task's lifecycle from the statuses.
 //!
 //! Nothing here sits in a control loop: the samples come from recorder inboxes of other
 //! processes' services (iceoryx2 never makes a publisher wait for a subscriber).
@@ -29,6 +30,7 @@ pub mod reader;
 pub mod recover;
 pub mod scene;
 pub mod sequence;
+pub mod tasks;
 pub mod topics;
 pub mod writer;
 

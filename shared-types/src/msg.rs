@@ -97,7 +97,7 @@ pub mod feedback_stream {
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[repr(C)]
-#[type_name("tita::RobotState.v3")]
+#[type_name("tita::RobotState.v4")]
 pub struct RobotState {
     /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
@@ -234,7 +234,7 @@ impl TaskMode {
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[repr(C)]
-#[type_name("tita::WholeBodyCommand.v3")]
+#[type_name("tita::WholeBodyCommand.v4")]
 pub struct WholeBodyCommand {
     /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
@@ -275,7 +275,7 @@ pub struct WholeBodyCommand {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[repr(u32)]
 pub enum TaskKind {
-    /// Hold the current pose.
+    /// Hold the end effector where it is (for `Task::hold_s`, or until the next task).
     #[default]
     Stand = 0,
     /// Drive the end effector to `target_m`.
@@ -293,16 +293,25 @@ impl TaskKind {
     }
 }
 
+/// Bits of [`Task::flags`].
+pub mod task_options {
+    /// Queue the task behind the running one (and those queued before it): it starts when they
+    /// have ended (settled, held their time, timed out). Without it a task replaces the running
+    /// one at once and clears the queue (the replaced tasks are preempted).
+    pub const QUEUE: u32 = 1 << 0;
+}
+
 /// An operator's order to the planner.
 #[derive(
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[repr(C)]
-#[type_name("tita::Task.v3")]
+#[type_name("tita::Task.v4")]
 pub struct Task {
     /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
-    /// Caller-chosen id, echoed in `PlannerStatus::task_id`, dimensionless.
+    /// Caller-chosen id, echoed in `PlannerStatus::task_id` and `event_task_id`; a task whose id
+    /// is already running, waiting or queued is a repeat and ignored, dimensionless.
     pub task_id: u64,
     /// End-effector (tool centre point) target in the world, m.
     pub target_m: [f64; 3],
@@ -316,6 +325,144 @@ pub struct Task {
     /// (0: at the next state). Makes a run reproducible: the task starts at a defined state,
     /// not whenever it happens to arrive, count.
     pub start_state_seq: u64,
+    /// The task has settled once the EE is within this of its goal and at rest (0: the
+    /// configured `task.tolerance_m`), m.
+    pub tolerance_m: f64,
+    /// The task has timed out when it has not settled this long after it became active (0: no
+    /// limit), s.
+    pub timeout_s: f64,
+    /// A stand holds for this long, then has settled (0: until the next task), s.
+    pub hold_s: f64,
+    /// `task_options` bits: 1 queue behind the running task, bit set.
+    pub flags: u32,
+    /// Reserved, zero, dimensionless.
+    pub reserved: u32,
+}
+
+/// Where a task is in its life. Stored as `u32` in [`PlannerStatus::task_state`] and
+/// [`PlannerStatus::event_state`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+#[repr(u32)]
+pub enum TaskState {
+    /// No task.
+    #[default]
+    None = 0,
+    /// Accepted; waiting for its start state or queued behind the running task.
+    Accepted = 1,
+    /// Running: its EE trajectory is under way.
+    Active = 2,
+    /// The planned trajectory is at its end (the EE may still be settling).
+    Arrived = 3,
+    /// The EE is within the task's tolerance of its goal and at rest (a stand: has held its
+    /// time). Final, the EE is held there until the next task.
+    Settled = 4,
+    /// Replaced by a newer task before it settled. Final.
+    Preempted = 5,
+    /// Not settled within its `timeout_s`. Final: the queue moves on, the EE is held on its
+    /// trajectory's goal until the next task.
+    TimedOut = 6,
+    /// Refused; `reason` says why. Final, the robot never saw it.
+    Rejected = 7,
+}
+
+impl TaskState {
+    /// Decodes the `u32` wire value; unknown values are `None`.
+    pub fn from_u32(v: u32) -> Option<Self> {
+        Some(match v {
+            0 => Self::None,
+            1 => Self::Accepted,
+            2 => Self::Active,
+            3 => Self::Arrived,
+            4 => Self::Settled,
+            5 => Self::Preempted,
+            6 => Self::TimedOut,
+            7 => Self::Rejected,
+            _ => return None,
+        })
+    }
+
+    /// A state a task never leaves.
+    pub fn is_final(self) -> bool {
+        matches!(
+            self,
+            Self::Settled | Self::Preempted | Self::TimedOut | Self::Rejected
+        )
+    }
+
+    /// The state's name, as `tita` prints it and `result.json` holds it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Accepted => "accepted",
+            Self::Active => "active",
+            Self::Arrived => "arrived",
+            Self::Settled => "settled",
+            Self::Preempted => "preempted",
+            Self::TimedOut => "timed_out",
+            Self::Rejected => "rejected",
+        }
+    }
+}
+
+/// Why a task is in its state. Stored as `u32` in [`PlannerStatus::task_reason`] and
+/// [`PlannerStatus::event_reason`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(u32)]
+pub enum TaskReason {
+    /// Nothing to add.
+    #[default]
+    None = 0,
+    /// Unknown `kind`.
+    UnknownKind = 1,
+    /// Unknown `mode`.
+    UnknownMode = 2,
+    /// A target, duration, tolerance, timeout or hold time is not finite or out of range.
+    InvalidValue = 3,
+    /// The target is farther from the EE than `task.max_target_distance_m`.
+    TooFar = 4,
+    /// The target is out of reach: the planner drives to the closest reachable goal
+    /// (`task_goal_m`) instead. Not a refusal.
+    Unreachable = 5,
+    /// The target's frame is not one the planner plans in (a gateway's refusal).
+    UnknownFrame = 6,
+    /// The queue is full (`planner_svc`'s queue capacity).
+    QueueFull = 7,
+    /// A newer task replaced it.
+    Replaced = 8,
+}
+
+impl TaskReason {
+    /// Decodes the `u32` wire value; unknown values are `None`.
+    pub fn from_u32(v: u32) -> Option<Self> {
+        Some(match v {
+            0 => Self::None,
+            1 => Self::UnknownKind,
+            2 => Self::UnknownMode,
+            3 => Self::InvalidValue,
+            4 => Self::TooFar,
+            5 => Self::Unreachable,
+            6 => Self::UnknownFrame,
+            7 => Self::QueueFull,
+            8 => Self::Replaced,
+            _ => return None,
+        })
+    }
+
+    /// The reason in words.
+    pub fn text(self) -> &'static str {
+        match self {
+            Self::None => "",
+            Self::UnknownKind => "unknown kind",
+            Self::UnknownMode => "unknown mode",
+            Self::InvalidValue => "a value is not finite or out of range",
+            Self::TooFar => "target beyond task.max_target_distance_m",
+            Self::Unreachable => "target out of reach: driving to the closest reachable goal",
+            Self::UnknownFrame => "unknown frame",
+            Self::QueueFull => "task queue full",
+            Self::Replaced => "replaced by a newer task",
+        }
+    }
 }
 
 /// Solver outcome of a cycle. Stored as `u32` in [`PlannerStatus::solver_status`].
@@ -378,7 +525,7 @@ pub mod bound_bits {
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[repr(C)]
-#[type_name("tita::PlannerStatus.v3")]
+#[type_name("tita::PlannerStatus.v4")]
 pub struct PlannerStatus {
     /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
@@ -430,8 +577,46 @@ pub struct PlannerStatus {
     pub tasks_rejected: u64,
     /// `task_flags` bits of the current task: 1 target unreachable, bit set.
     pub task_flags: u32,
-    /// Reserved, zero, dimensionless.
-    pub reserved: u32,
+    /// `TaskState` of `task_id`: 0 none, 1 accepted, 2 active, 3 arrived, 4 settled,
+    /// 5 preempted, 6 timed out, 7 rejected, enum.
+    pub task_state: u32,
+    /// `TaskReason` of `task_state`: 0 none, 1 unknown kind, 2 unknown mode, 3 invalid value,
+    /// 4 too far, 5 unreachable, 6 unknown frame, 7 queue full, 8 replaced, enum.
+    pub task_reason: u32,
+    /// Tasks accepted and waiting behind `task_id` (start state or queue), count.
+    pub tasks_waiting: u32,
+    /// The target `task_id` asked for (a stand: the EE where it started), m.
+    pub task_target_m: [f64; 3],
+    /// The goal the planner drives to: the target, or its closest reachable point, m.
+    pub task_goal_m: [f64; 3],
+    /// Distance of the measured EE from `task_goal_m`, m.
+    pub task_error_m: f64,
+    /// Lifecycle transitions of any task since start (acceptances, rejections, preemptions,
+    /// the running task's own), count.
+    pub task_events: u64,
+    /// The newest transitions, newest first: entry k is transition number `task_events - k`
+    /// (unused entries zero). A reader that saw `task_events` = c before reads the
+    /// `task_events - c` newest; beyond `TASK_EVENTS_KEPT` per cycle some are lost (and that
+    /// count says how many), see `TaskEvent`, dimensionless.
+    pub recent_events: [TaskEvent; TASK_EVENTS_KEPT],
+}
+
+/// Transitions a [`PlannerStatus`] carries: more than one can happen in a cycle (a task accepted
+/// and started, the running one preempted).
+pub const TASK_EVENTS_KEPT: usize = 4;
+
+/// One transition of a task's lifecycle.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
+#[repr(C)]
+pub struct TaskEvent {
+    /// The task, `Task::task_id`, dimensionless.
+    pub task_id: u64,
+    /// `TaskState` it entered, enum.
+    pub state: u32,
+    /// `TaskReason` of the transition, enum.
+    pub reason: u32,
 }
 
 /// Bits of [`PlannerStatus::task_flags`].
@@ -450,7 +635,7 @@ mod tests {
     /// `PROTOCOL_VERSION` and the type names.
     #[test]
     fn layouts_are_pinned() {
-        assert_eq!(PROTOCOL_VERSION, 3);
+        assert_eq!(PROTOCOL_VERSION, 4);
         assert_eq!((size_of::<Header>(), align_of::<Header>()), (24, 8));
         assert_eq!(
             (size_of::<RobotState>(), align_of::<RobotState>()),
@@ -463,10 +648,10 @@ mod tests {
             ),
             (400, 8)
         );
-        assert_eq!((size_of::<Task>(), align_of::<Task>()), (80, 8));
+        assert_eq!((size_of::<Task>(), align_of::<Task>()), (112, 8));
         assert_eq!(
             (size_of::<PlannerStatus>(), align_of::<PlannerStatus>()),
-            (200, 8)
+            (336, 8)
         );
     }
 
@@ -489,6 +674,15 @@ mod tests {
         for k in [TaskKind::Stand, TaskKind::Reach] {
             assert_eq!(TaskKind::from_u32(k as u32), Some(k));
         }
+        for v in 0..8 {
+            let state = TaskState::from_u32(v).map(|s| s as u32);
+            assert_eq!(state, Some(v));
+        }
+        assert_eq!(TaskState::from_u32(8), None);
+        for v in 0..9 {
+            assert_eq!(TaskReason::from_u32(v).map(|r| r as u32), Some(v));
+        }
+        assert_eq!(TaskReason::from_u32(9), None);
         for s in 0..8 {
             assert_eq!(SolverOutcome::from_u32(s).map(|o| o as u32), Some(s));
         }

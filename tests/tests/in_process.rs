@@ -213,3 +213,95 @@ fn limits_sweep() {
         }
     }
 }
+
+/// Retargeting mid-reach on the simulated robot, as `tita task send` does into a running
+/// domain: 20 targets, one a second, each replacing the last while it is under way. The
+/// reference is re-planned from where it is (continuous position, velocity, acceleration): no
+/// command is rejected or discontinuous, nothing falls back, the EE settles on the last target.
+#[test]
+fn retargeting_every_second_on_the_simulated_robot() {
+    // With the base's lateral error bled off at rest (off by default, docs/tasks.md); without
+    // it the EE ends 3.7 mm off the last target, the arm correction at its clip.
+    let cfg =
+        Config::from_toml_str("[planner.reference]\nlateral_bleed_mps = 0.02\n").expect("overlay");
+    let start = Task {
+        task_id: 1,
+        kind: TaskKind::Stand as u32,
+        start_state_seq: 1,
+        ..Task::default()
+    };
+    let mut one = OneProcess::new(&cfg, BUILTIN_URDF, &start).expect("loop");
+    one.run(0.5, |_| {}).expect("stand");
+    let ee0 = one.status().ee_position_m;
+    let mut desired: Vec<[f64; 3]> = Vec::new();
+    let mut last_target = ee0;
+    for k in 0..20u64 {
+        // Ahead, to both sides, up and down: every retarget turns the base.
+        let a = k as f64 * 2.3;
+        last_target = [
+            ee0[0] + 0.25 + 0.3 * a.cos(),
+            ee0[1] + 0.3 * a.sin(),
+            ee0[2] + 0.08 * (1.7 * a).sin(),
+        ];
+        one.send_task(&Task {
+            task_id: 10 + k,
+            target_m: last_target,
+            kind: TaskKind::Reach as u32,
+            mode: TaskMode::from(cfg.planner.mode) as u32,
+            ..Task::default()
+        })
+        .expect("accepted");
+        one.run(1.0, |s| desired.push(s.status.ee_desired_m))
+            .expect("retarget");
+    }
+    // The last 2 s of 14 (the lateral error the turns left is bled off at
+    // `planner.reference.lateral_bleed_mps` once the base is at rest): the planner's own measure (its kinematics of the measured state) and
+    // the simulator's ground truth of the tool point.
+    let (mut steady_fk, mut steady_truth) = (0.0f64, 0.0f64);
+    let mut t = 0.0;
+    let dist = |a: [f64; 3], b: [f64; 3]| (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt();
+    one.run(14.0, |s| {
+        desired.push(s.status.ee_desired_m);
+        t += cfg.timing.dt_s;
+        if t > 12.0 {
+            steady_fk = steady_fk.max(s.status.task_error_m);
+            steady_truth = steady_truth.max(dist(s.state.tcp_position_m, last_target));
+        }
+    })
+    .expect("settle");
+    let dt = cfg.timing.dt_s;
+    let jerk_max = desired
+        .windows(4)
+        .map(|w| {
+            (0..3)
+                .map(|i| ((w[3][i] - 3.0 * w[2][i] + 3.0 * w[1][i] - w[0][i]) / dt.powi(3)).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .fold(0.0, f64::max);
+    let s = one.robot_state();
+    let status = *one.status();
+    println!(
+        "retargeting 20x: rejected {}, discontinuous {}, failed cycles {}, relaxed {}, EE \
+         reference jerk max {jerk_max:.2} m/s^3; steady error at the last target {:.4} mm (the \
+         planner's kinematics of the measured state), {:.4} mm (the simulator's tool point)",
+        s.commands_rejected,
+        s.commands_discontinuous,
+        status.failed_cycles,
+        status.relaxed_cycles,
+        steady_fk * 1e3,
+        steady_truth * 1e3
+    );
+    assert_eq!((s.commands_rejected, s.commands_discontinuous), (0, 0));
+    assert_eq!(s.flags & robot_flags::FALLEN, 0);
+    assert_eq!(status.failed_cycles, 0);
+    assert_eq!(
+        (status.task_id, status.task_state),
+        (29, shared_types::msg::TaskState::Settled as u32)
+    );
+    assert!(jerk_max <= cfg.task.max_ee_jerk_mps3 * 1.01, "{jerk_max}");
+    // The bound the tasks issue sets on the last target's steady error, and a regression bound
+    // at about 2.5x the ground truth's 0.18 mm measured (docs/tasks.md).
+    assert!(steady_fk <= 1e-4, "{} mm", steady_fk * 1e3);
+    assert!(steady_truth <= 5e-4, "{} mm", steady_truth * 1e3);
+}

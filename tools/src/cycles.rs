@@ -23,6 +23,9 @@ pub struct CycleRecord {
     pub answered: bool,
     /// Desired EE position of the planner's trajectory, m.
     pub ee_desired_m: [f64; 3],
+    /// The target of the task the planner ran (NaN when unanswered): what the EE is judged
+    /// against, whichever task it was (live tasks, a scenario's steps), m.
+    pub task_target_m: [f64; 3],
     /// Measured tool centre point, m.
     pub ee_actual_m: [f64; 3],
     /// Torso position in the world, m.
@@ -57,6 +60,7 @@ impl CycleRecord {
             time_s: 0.0,
             answered: false,
             ee_desired_m: [f64::NAN; 3],
+            task_target_m: [f64::NAN; 3],
             ee_actual_m: [f64::NAN; 3],
             torso_position_m: [f64::NAN; 3],
             forward_speed_planned_mps: f64::NAN,
@@ -98,6 +102,7 @@ pub fn record(
         time_s: state.time_s,
         answered: status.is_some(),
         ee_desired_m: status.map_or([f64::NAN; 3], |s| s.ee_desired_m),
+        task_target_m: status.map_or([f64::NAN; 3], |s| s.task_target_m),
         ee_actual_m: state.tcp_position_m,
         torso_position_m: state.torso_position_m,
         forward_speed_planned_mps,
@@ -172,6 +177,7 @@ pub(crate) mod tests {
             time_s: t,
             answered: true,
             ee_desired_m: des,
+            task_target_m: [f64::NAN; 3],
             ee_actual_m: ee,
             torso_position_m: [t * 0.1, 0.0, 0.37],
             forward_speed_planned_mps: 0.1,

@@ -13,6 +13,7 @@
 //!   (`tita plot`).
 //! * [`sweep`]: `tita sweep`, the reachability and accuracy map over many targets, in worker
 //!   processes and shards.
+//! * [`task`]: `tita task send`, a task into a running domain, followed through its lifecycle.
 //! * [`sim`]: `tita sim dynamics`, the simulator's dynamics at a state.
 //! * [`replay`]: a recording streamed through the planner node, each answer compared with the
 //!   recorded command.
@@ -27,3 +28,4 @@ pub mod replay;
 pub mod run;
 pub mod sim;
 pub mod sweep;
+pub mod task;

@@ -9,9 +9,10 @@
 //! * `tita plot`: the run figure from a recording.
 //! * `tita sweep`: the reachability and accuracy map over a grid of targets, in parallel and
 //!   sharded across a cluster.
+//! * `tita task send`: a task into a running domain, followed until it settles or fails.
 //! * `tita sim dynamics`: the simulator's mass matrix, bias forces and accelerations at a state.
 
-use tools::{can, jitter, kin, record, run, sim, sweep};
+use tools::{can, jitter, kin, record, run, sim, sweep, task};
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -50,6 +51,8 @@ enum Command {
     Sweep(sweep::SweepArgs),
     /// The simulator's model on its own: its dynamics at a state.
     Sim(sim::SimArgs),
+    /// Tasks into a running domain: send one and follow its lifecycle.
+    Task(task::TaskArgs),
     /// Make a complete recording of one whose recorder was killed (what it holds, up to the
     /// first damaged piece).
     Recover(record::RecoverArgs),
@@ -69,6 +72,7 @@ fn main() -> ExitCode {
         Command::Recover(args) => record::recover(args),
         Command::Sweep(args) => sweep::run(args, cli.config.as_deref()),
         Command::Sim(args) => sim::run(args, cli.config.as_deref()),
+        Command::Task(args) => task::run(args, cli.config.as_deref()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -77,6 +81,10 @@ fn main() -> ExitCode {
             Some(v) => {
                 eprintln!("tita: {v}");
                 ExitCode::from(v.exit_code())
+            }
+            None if e.downcast_ref::<task::TaskEnd>().is_some() => {
+                eprintln!("tita: {e}");
+                ExitCode::from(e.downcast_ref::<task::TaskEnd>().map_or(1, |t| t.code))
             }
             None => {
                 eprintln!("tita: error: {e:#}");

@@ -63,6 +63,15 @@ pub struct Config {
 pub struct TaskConfig {
     /// Farthest a reach's target may be from the end effector when the task arrives, m.
     pub max_target_distance_m: f64,
+    /// A task whose `tolerance_m` is 0 has settled within this of its goal, m.
+    pub tolerance_m: f64,
+    /// ... and with the EE slower than this (low-passed over `settle_filter_s`), m/s.
+    pub settle_speed_mps: f64,
+    /// Time constant of the EE speed filter of the settling check, s.
+    pub settle_filter_s: f64,
+    /// Largest jerk of an EE trajectory that starts from a moving reference (a new task while
+    /// one runs): its duration is lengthened until it holds, m/s³.
+    pub max_ee_jerk_mps3: f64,
 }
 
 /// `[contract]`: the validation tolerance and continuity margins of commands (see
@@ -186,6 +195,12 @@ pub struct ReferenceConfig {
     pub base_yaw_gain: f64,
     pub base_speed_correction_max_mps: f64,
     pub base_yaw_rate_correction_max_radps: f64,
+    /// A lateral error of the base reference against the measured base beyond this is bled
+    /// off (see `lateral_bleed_mps`), m.
+    pub lateral_deadband_m: f64,
+    /// Speed at which the base reference moves sideways toward the measured base beyond the
+    /// deadband, m/s.
+    pub lateral_bleed_mps: f64,
 }
 
 /// `[planner.trajectory]`.
@@ -313,10 +328,12 @@ impl Config {
         self.sim.validate(dt_s)?;
         self.bridge.validate()?;
         self.emulator.validate()?;
-        positive(
-            "task.max_target_distance_m",
-            self.task.max_target_distance_m,
-        )?;
+        let t = &self.task;
+        positive("task.max_target_distance_m", t.max_target_distance_m)?;
+        positive("task.tolerance_m", t.tolerance_m)?;
+        positive("task.settle_speed_mps", t.settle_speed_mps)?;
+        positive("task.settle_filter_s", t.settle_filter_s)?;
+        positive("task.max_ee_jerk_mps3", t.max_ee_jerk_mps3)?;
         non_negative(
             "verdict.bad_traffic_per_s_max",
             self.verdict.bad_traffic_per_s_max,
@@ -568,6 +585,14 @@ impl ReferenceConfig {
         non_negative(
             "planner.reference.base_yaw_rate_correction_max_radps",
             self.base_yaw_rate_correction_max_radps,
+        )?;
+        non_negative(
+            "planner.reference.lateral_deadband_m",
+            self.lateral_deadband_m,
+        )?;
+        non_negative(
+            "planner.reference.lateral_bleed_mps",
+            self.lateral_bleed_mps,
         )
     }
 }

@@ -292,6 +292,7 @@ pub fn run(args: &E2eArgs, config: Option<&Path>) -> Result<()> {
         mut states,
         mut commands,
         mut statuses,
+        ..
     } = ports;
     let log_dir = args
         .log_dir

@@ -35,6 +35,9 @@ pub struct Session {
 /// services' largest buffers; the publishers never wait for them).
 pub struct Ports {
     pub tasks: Outbox<Task>,
+    /// Every task sent in the domain: the launcher's own and those of other senders
+    /// (`tita task send`), for the recording.
+    pub sent_tasks: Inbox<Task>,
     pub states: Inbox<RobotState>,
     pub commands: Inbox<WholeBodyCommand>,
     pub statuses: Inbox<PlannerStatus>,
@@ -68,6 +71,7 @@ impl Session {
         Ok(Self {
             ports: Ports {
                 tasks: d.outbox()?,
+                sent_tasks: d.recorder()?,
                 states: d.recorder()?,
                 commands: d.recorder()?,
                 statuses: d.recorder()?,
@@ -167,7 +171,7 @@ pub fn service_args(domain: &str, config: Option<&Path>) -> Vec<String> {
 }
 
 /// Hands `task` to the planner before the robot side starts: sends it until the planner's task
-/// inbox has received it (a subscriber counted it). With `task.start_state_seq = 1` the task
+/// inbox has received it (a subscriber besides the launcher's `Ports::sent_tasks` counted it). With `task.start_state_seq = 1` the task
 /// then takes effect at the robot side's first state, so a lockstep run is reproducible.
 /// `sent` gets every copy sent, with its header (a recording holds them all).
 pub fn deliver_task(
@@ -191,7 +195,9 @@ pub fn deliver_task(
         }
         let header = tasks.send(task)?;
         sent(Task { header, ..*task });
-        if tasks.stats().last_recipients > 0 {
+        // The launcher's own recorder of the task service is one recipient; the planner's
+        // inbox makes it two.
+        if tasks.stats().last_recipients > 1 {
             return Ok(());
         }
         if t0.elapsed() > timeout {

@@ -7,9 +7,12 @@ use std::collections::VecDeque;
 
 use anyhow::Result;
 use hdrhistogram::Histogram;
+use recorder::tasks::TaskRecord;
 use serde::Serialize;
 use shared_types::config::{Config, VerdictConfig};
-use shared_types::msg::{robot_flags, task_flags, CycleMode, PlannerStatus, RobotState};
+
+use super::steps::StepReport;
+use shared_types::msg::{robot_flags, task_flags, CycleMode, PlannerStatus, RobotState, TaskState};
 
 use crate::cycles::CycleRecord;
 
@@ -145,6 +148,10 @@ pub struct RunEnd {
     pub robot_side: RobotSideSummary,
     /// The MCAP recording, unless `--no-record`.
     pub recording: Option<RecordingArtifact>,
+    /// Every task the planner reported on, times from the run's first state.
+    pub tasks: Vec<TaskRecord>,
+    /// The run's steps and what became of them.
+    pub steps: Vec<StepReport>,
 }
 
 /// What the run's MCAP recording holds.
@@ -269,7 +276,51 @@ pub struct RunSummary {
     pub problems: Vec<String>,
     /// The problems that fail the run.
     pub failures: Vec<String>,
+    /// Every task's lifecycle: the run's own and those sent into its domain (`tita task
+    /// send`), times in s from the first state.
+    pub tasks: Vec<TaskRecord>,
+    /// The run's steps (one for a reach or a stand): each one's start, arrival, settling,
+    /// final error, verdict and reason.
+    pub steps: Vec<StepReport>,
     pub artifacts: Artifacts,
+}
+
+/// What became of the tasks: a rejected or timed-out task fails the run; a preempted one (the
+/// sender replaced it) and one still under way at the end (the steady-state rule judges the
+/// last) are reported.
+fn task_problems(tasks: &[TaskRecord]) -> Vec<Problem> {
+    let mut p = Vec::new();
+    let at = |t: Option<f64>| t.map_or(String::new(), |t| format!(" at {t:.3} s"));
+    let why = |r: &TaskRecord| {
+        if r.reason.is_empty() {
+            String::new()
+        } else {
+            format!(": {}", r.reason)
+        }
+    };
+    for (i, r) in tasks.iter().enumerate() {
+        let last = i + 1 == tasks.len();
+        match r.state {
+            TaskState::Rejected | TaskState::TimedOut => p.push(Problem::failing(format!(
+                "task {} {}{}{}",
+                r.task_id,
+                r.state.name().replace('_', " "),
+                at(r.ended_s),
+                why(r)
+            ))),
+            TaskState::Preempted => p.push(Problem::reported(
+                format!("task {} preempted{}", r.task_id, at(r.ended_s)),
+                false,
+            )),
+            TaskState::Settled => {}
+            _ if last => {}
+            other => p.push(Problem::reported(
+                format!("task {} ended the run {}", r.task_id, other.name()),
+                false,
+            )),
+        }
+    }
+    p
 }
 
 /// The planned EE within this of the target has arrived, m (a minimum-jerk trajectory covers
@@ -409,6 +460,7 @@ fn problems(s: &RunSummary, ctx: &RunContext) -> (Vec<Problem>, bool) {
             also.unreachable_target_fails,
         ));
     }
+    p.extend(task_problems(&s.tasks));
     let f = &s.faults;
     let from = f
         .first_fault_s
@@ -584,6 +636,11 @@ impl RunStats {
             self.pitch_max = self.pitch_max.max(r.pitch_rad.abs());
             self.roll_max = self.roll_max.max(r.roll_rad.abs());
         }
+        // The EE is judged against the task the planner ran (a live task, a scenario's step);
+        // before any answer, against the context's target.
+        if r.answered && r.task_target_m.iter().all(|v| v.is_finite()) {
+            self.target_m = r.task_target_m;
+        }
         let d = sub3(self.target_m, r.ee_actual_m);
         while self
             .steady
@@ -740,6 +797,8 @@ impl RunStats {
             verdict: String::new(),
             problems: Vec::new(),
             failures: Vec::new(),
+            tasks: end.tasks.clone(),
+            steps: end.steps.clone(),
             artifacts: Artifacts {
                 plot: ctx.plot_path.clone(),
                 csv: ctx.csv_path.clone(),
@@ -747,7 +806,20 @@ impl RunStats {
                 recording: end.recording.clone(),
             },
         };
-        let (mut found, incomplete) = problems(&summary, ctx);
+        let (mut found, mut incomplete) = problems(&summary, ctx);
+        // A step the run ended before (a failed one has failed the run by its task already).
+        if let Some(step) = summary.steps.iter().find(|s| s.verdict == "incomplete") {
+            if !incomplete {
+                found.push(Problem::reported(
+                    format!(
+                        "incomplete: the run ended at {:.3} s before step {} ({}) settled",
+                        summary.sim_time_s, step.index, step.kind
+                    ),
+                    false,
+                ));
+            }
+            incomplete = true;
+        }
         if self.cycles == 0 {
             found.insert(0, Problem::failing("the run recorded no cycle"));
         }

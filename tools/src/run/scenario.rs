@@ -18,14 +18,16 @@ use tita_model::JointRange;
 use super::launch::{deliver_task, Ports, Session};
 use super::report::{
     Ending, PlannerCounters, Problem, QpDumpSummary, RecordingArtifact, RobotSideSummary,
-    RobotSummary, RunContext, RunEnd, RunStats, RunSummary,
+    RobotSummary, RunContext, RunEnd, RunStats, RunSummary, STEADY_WINDOW_S,
 };
 use super::robot::RobotKind;
+use super::steps::{self, Step};
 use super::trace::TraceWriter;
 use crate::cycles::{record, CycleRecord, Decimated, PLOT_POINTS};
 use crate::figure::write_plot;
 use crate::record::{view_options, ViewThread, WriterThread};
 use recorder::join::{Cycle, CycleJoin};
+use recorder::tasks::{TaskTimeline, Transition};
 use recorder::{RecordOptions, Sample};
 
 /// What to run.
@@ -35,6 +37,20 @@ pub enum Scenario {
     Reach,
     /// No task: the robot stands.
     Stand,
+    /// The steps of a scenario file (`tita run scenario FILE.toml`; see `scenarios/`).
+    #[value(name = "scenario")]
+    File,
+}
+
+impl Scenario {
+    /// As on the command line (and in `result.json`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Reach => "reach",
+            Self::Stand => "stand",
+            Self::File => "scenario",
+        }
+    }
 }
 
 /// Pacing of the robot side.
@@ -59,12 +75,18 @@ pub struct RunArgs {
     /// The scenario.
     #[arg(value_enum, default_value_t = Scenario::Reach)]
     scenario: Scenario,
+    /// The scenario file (with `scenario`): `[[step]]` tables of `reach`, `hold`, `home`,
+    /// `waypoints`.
+    #[arg(value_name = "FILE.toml")]
+    file: Option<PathBuf>,
     /// EE target in the world, m (reach only; default x = 2.0, z = 0.8, y of the start).
     #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
     target: Option<String>,
-    /// Simulated duration after the task starts, s.
-    #[arg(long, default_value_t = 12.0, allow_negative_numbers = true)]
-    duration: f64,
+    /// Simulated duration after the task starts, s (default 12; a scenario ends once its last
+    /// step has settled and held for the steady-state window, at most after this, default
+    /// 600).
+    #[arg(long, allow_negative_numbers = true)]
+    duration: Option<f64>,
     /// Pacing of the robot side (default: lockstep with `--robot sim`, real time with
     /// `--robot bridge`, which has no lockstep).
     #[arg(long, value_enum)]
@@ -120,7 +142,8 @@ pub struct RunArgs {
     live_port: u16,
 }
 
-fn parse_target(text: &str) -> Result<[f64; 3]> {
+/// `X,Y,Z` as three finite numbers.
+pub fn parse_target(text: &str) -> Result<[f64; 3]> {
     let parts: Vec<&str> = text.split(',').map(str::trim).collect();
     if parts.len() != 3 {
         bail!(
@@ -153,6 +176,8 @@ const MAX_DURATION_S: f64 = 86_400.0;
 /// States waiting for their answer, and recent commands and statuses (4 s at 1 kHz). A state
 /// left unanswered this long is recorded as unanswered.
 const PENDING_STATES: usize = 4096;
+/// Longest a scenario runs without `--duration`, s.
+const SCENARIO_MAX_DURATION_S: f64 = 600.0;
 
 /// The run's folder, refused if it holds a run already (unless `--force`); created later, once
 /// every check has passed.
@@ -166,7 +191,7 @@ fn out_dir(args: &RunArgs) -> Result<PathBuf> {
                 .unwrap_or(0);
             PathBuf::from("runs").join(format!(
                 "{}-{secs}-{}",
-                format!("{:?}", args.scenario).to_lowercase(),
+                args.scenario.name(),
                 std::process::id()
             ))
         }
@@ -187,20 +212,29 @@ fn out_dir(args: &RunArgs) -> Result<PathBuf> {
 }
 
 pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
-    if !(args.duration.is_finite() && args.duration > 0.0) {
-        bail!(
-            "--duration must be a positive number of seconds, got {}",
-            args.duration
-        );
+    let duration = args.duration.unwrap_or(match args.scenario {
+        Scenario::File => SCENARIO_MAX_DURATION_S,
+        _ => 12.0,
+    });
+    if !(duration.is_finite() && duration > 0.0) {
+        bail!("--duration must be a positive number of seconds, got {duration}");
     }
     // The trace is streamed to disk (about 190 B per cycle).
-    if args.duration > MAX_DURATION_S {
+    if duration > MAX_DURATION_S {
         bail!(
-            "--duration {} s is longer than a run records ({MAX_DURATION_S} s, about 16 GB of \
-             trace at 1 kHz); for longer soak tests run the services directly (planner-svc, \
-             sim-svc) and watch them with `tita jitter e2e`",
-            args.duration
+            "--duration {duration} s is longer than a run records ({MAX_DURATION_S} s, about 16 \
+             GB of trace at 1 kHz); for longer soak tests run the services directly \
+             (planner-svc, sim-svc) and watch them with `tita jitter e2e`"
         );
+    }
+    match (args.scenario, &args.file) {
+        (Scenario::File, None) => bail!("`tita run scenario` needs the scenario file: FILE.toml"),
+        (Scenario::File, Some(_)) | (_, None) => {}
+        (_, Some(f)) => bail!(
+            "{} given to the {} scenario: a file goes with `tita run scenario FILE.toml`",
+            f.display(),
+            args.scenario.name()
+        ),
     }
     let dir = out_dir(args)?;
     // Refuse an unwritable --json before anything starts.
@@ -229,7 +263,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         bail!("--inject needs --robot bridge (the emulated robot injects the faults)");
     }
     let target_arg = args.target.as_deref().map(parse_target).transpose()?;
-    if args.scenario == Scenario::Stand && target_arg.is_some() {
+    if args.scenario != Scenario::Reach && target_arg.is_some() {
         bail!("--target applies to the reach scenario only");
     }
     let cfg = Config::load(config)?;
@@ -239,29 +273,48 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     // The postures the planner and the robot side check against the URDF, before either starts.
     tita_model::RobotModel::from_urdf_str(&urdf)?.check_postures(&cfg.robot)?;
     let home_tcp = home_tcp_m(&cfg, &urdf)?;
-    let target_m = match args.scenario {
-        Scenario::Reach => target_arg.unwrap_or_else(|| paper_reach_target(home_tcp)),
-        Scenario::Stand => home_tcp,
-    };
-    // The workspace a task may ask for: refused before anything starts (the planner would
-    // refuse it too).
-    check_target_distance(&cfg, home_tcp, target_m).context("--target")?;
     let mode = match args.mode {
         Some(ModeArg::Auto) => TaskMode::Auto,
         Some(ModeArg::Hard) => TaskMode::Hard,
         Some(ModeArg::Soft) => TaskMode::Soft,
         None => TaskMode::from(cfg.planner.mode),
     };
-    let task_id = 1;
-    let task = reach_task(
-        task_id,
-        match args.scenario {
-            Scenario::Reach => TaskKind::Reach,
-            Scenario::Stand => TaskKind::Stand,
-        },
-        target_m,
-        mode,
-    );
+    // The run's steps: a reach or a stand is one; a scenario file's are checked before
+    // anything starts.
+    let mut steps = match (args.scenario, &args.file) {
+        (Scenario::File, Some(file)) => steps::load(
+            file,
+            &steps::StepLimits {
+                home_m: home_tcp,
+                max_target_distance_m: cfg.task.max_target_distance_m,
+                mode,
+            },
+        )?,
+        _ => {
+            let (kind, target_m) = match args.scenario {
+                Scenario::Stand => (TaskKind::Stand, home_tcp),
+                _ => (
+                    TaskKind::Reach,
+                    target_arg.unwrap_or_else(|| paper_reach_target(home_tcp)),
+                ),
+            };
+            // The workspace a task may ask for: refused before anything starts (the planner
+            // would refuse it too).
+            check_target_distance(&cfg, home_tcp, target_m).context("--target")?;
+            vec![Step {
+                kind: if kind == TaskKind::Reach {
+                    "reach"
+                } else {
+                    "stand"
+                },
+                tasks: vec![reach_task(0, kind, target_m, mode)],
+            }]
+        }
+    };
+    steps::assign_tasks(&mut steps, 1);
+    let step_tasks: Vec<Task> = steps.iter().flat_map(|s| s.tasks.clone()).collect();
+    let task = step_tasks[0];
+    let target_m = task.target_m;
 
     let domain_name = args
         .domain
@@ -276,6 +329,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     } = Session::open(&domain_name, config, &cfg, args.robot)?;
     let Ports {
         mut tasks,
+        mut sent_tasks,
         mut states,
         mut commands,
         mut statuses,
@@ -325,15 +379,20 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         planner_args.push(args.dump_qp_every.to_string());
     }
     let mut planner = launcher.start_planner(&planner_args, &dir)?;
-    // Every copy sent (until the planner took one) is recorded, as sent.
+    // Every copy sent (until the planner took one) is recorded, as sent, from the domain's
+    // task service (with the tasks of other senders).
     deliver_task(
         &mut tasks,
         &task,
         &mut planner,
         &stop,
         STARTUP_TIMEOUT,
-        |t| forward(Sample::Task(t)),
+        |_| {},
     )?;
+    // The later steps queued behind the first, before the robot side starts.
+    for t in &step_tasks[1..] {
+        tasks.send(t)?;
+    }
     let mut robot_side = launcher.start_robot(pace == PaceArg::Lockstep, &args.inject, &dir)?;
     println!(
         "tita run: domain {domain_name}: planner-svc (pid {}), {}",
@@ -342,14 +401,14 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     );
 
     let progress = std::io::stdout().is_terminal().then(|| {
-        let bar = indicatif::ProgressBar::new((args.duration * 1000.0) as u64);
+        let bar = indicatif::ProgressBar::new((duration * 1000.0) as u64);
         bar.set_style(
             indicatif::ProgressStyle::with_template(
                 "{spinner} {msg} [{bar:40}] {pos}/{len} ms sim time",
             )
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
-        bar.set_message(format!("{:?}", args.scenario).to_lowercase());
+        bar.set_message(args.scenario.name());
         bar
     });
 
@@ -357,11 +416,11 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     let plot_path = dir.join("run.png");
     let mut ctx = RunContext::new(
         &cfg,
-        &format!("{:?}", args.scenario).to_lowercase(),
+        args.scenario.name(),
         &format!("{pace:?}").to_lowercase(),
         &format!("{mode:?}").to_lowercase(),
         // A stand holds the EE where it is at the first cycle.
-        (args.scenario == Scenario::Reach).then_some(target_m),
+        (task.kind == TaskKind::Reach as u32).then_some(target_m),
         // The watchdog of the robot side that runs: the simulator's or the bridge's.
         match args.robot {
             RobotKind::Sim => cfg.sim.watchdog_timeout_s,
@@ -374,6 +433,8 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         trace: TraceWriter::create(&csv_path, &dir.join("timing.csv"))?,
         stats: RunStats::new(&ctx)?,
         plot: Decimated::new(PLOT_POINTS),
+        tasks: TaskTimeline::new(),
+        transitions: Vec::new(),
     };
 
     // Record: every robot state is a cycle, joined with the command and status answering it
@@ -383,7 +444,9 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     let mut last_state: Option<RobotState> = None;
     let mut last_status: Option<PlannerStatus> = None;
     // The task's first cycle, then one per period for the duration.
-    let cycles_wanted = (args.duration / cfg.timing.dt_s).round() as u64 + 1;
+    let cycles_wanted = (duration / cfg.timing.dt_s).round() as u64 + 1;
+    // A scenario ends this long after its last step ended (the steady-state window).
+    let mut steps_done_at: Option<f64> = None;
     let mut last_progress = Instant::now();
     let mut last_state_wall = Instant::now();
     let run_wall = Instant::now();
@@ -428,12 +491,11 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
             died = Some(name);
             break;
         }
+        sent_tasks.drain(|t| forward(Sample::Task(t)))?;
         statuses.drain(|s| {
             forward(Sample::Status(s));
-            if s.task_id == task_id {
-                last_status = Some(s);
-                join.status(s);
-            }
+            last_status = Some(s);
+            join.status(s);
         })?;
         let got = states.drain(|s| {
             forward(Sample::State(s));
@@ -453,6 +515,36 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         });
         if let Some(e) = sink_error.take() {
             return Err(e);
+        }
+        if args.scenario == Scenario::File {
+            let done = step_tasks.iter().all(|t| {
+                sink.tasks
+                    .task(t.task_id)
+                    .is_some_and(|r| r.state.is_final())
+            });
+            let now = last_state.map_or(0.0, |s| s.time_s);
+            match steps_done_at {
+                None if done => steps_done_at = Some(now),
+                Some(t) if now - t >= STEADY_WINDOW_S => break,
+                _ => {}
+            }
+        }
+        for tr in sink.transitions.drain(..) {
+            let line = format!(
+                "  task {}: {} at {:.3} s{}",
+                tr.task_id,
+                tr.state.name(),
+                tr.time_s - first_state.map_or(0.0, |f| f.time_s),
+                if tr.reason.is_empty() {
+                    String::new()
+                } else {
+                    format!(" ({})", tr.reason)
+                }
+            );
+            match &progress {
+                Some(bar) => bar.println(line),
+                None => println!("{line}"),
+            }
         }
         if got > 0 {
             last_state_wall = Instant::now();
@@ -507,6 +599,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     let mut exits = vec![(planner.name().to_owned(), planner_exit)];
     exits.extend(robot_side.stop(Duration::from_secs(3))?);
     // What the services published before they stopped goes into the recording too.
+    sent_tasks.drain(|t| forward(Sample::Task(t)))?;
     statuses.drain(|s| forward(Sample::Status(s)))?;
     states.drain(|s| forward(Sample::State(s)))?;
     commands.drain(|c| forward(Sample::Command(c)))?;
@@ -568,7 +661,27 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     let qp_dump = dump_path
         .map(|p| qp_dump_summary(&p, args.dump_qp_every))
         .transpose()?;
-    let Sink { trace, stats, plot } = sink;
+    if sink.tasks.lost() > 0 {
+        found.push(Problem::reported(
+            format!(
+                "{} task lifecycle events not carried by the statuses (more than {} in one \
+                 cycle); the tasks' records hold what the statuses showed",
+                sink.tasks.lost(),
+                shared_types::msg::TASK_EVENTS_KEPT
+            ),
+            false,
+        ));
+    }
+    let t0 = first_state.map_or(0.0, |f| f.time_s);
+    let tasks_seen: Vec<_> = sink
+        .tasks
+        .tasks()
+        .iter()
+        .map(|r| r.relative_to(t0))
+        .collect();
+    let Sink {
+        trace, stats, plot, ..
+    } = sink;
     trace.finish()?;
     write_plot(plot.points(), ctx.target_m, &plot_path)?;
     let summary = stats.finish(&RunEnd {
@@ -580,6 +693,8 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         qp_dump,
         robot_side: robot_side_summary,
         recording,
+        steps: steps::report(&steps, &tasks_seen),
+        tasks: tasks_seen,
     })?;
     let text = serde_json::to_string_pretty(&summary)?;
     std::fs::write(dir.join("result.json"), &text)?;
@@ -730,6 +845,10 @@ struct Sink {
     trace: TraceWriter,
     stats: RunStats,
     plot: Decimated,
+    /// Every task's lifecycle, from the statuses of the joined cycles (robot time).
+    tasks: TaskTimeline,
+    /// Transitions not printed yet.
+    transitions: Vec<Transition>,
 }
 
 impl Sink {
@@ -750,6 +869,10 @@ impl Sink {
         error: &mut Option<anyhow::Error>,
     ) {
         let v_plan = c.command.map_or(f64::NAN, |c| c.forward_speed_mps);
+        if let Some(s) = &c.status {
+            let seen = self.tasks.observe(s, c.state.time_s);
+            self.transitions.extend(seen);
+        }
         let r = record(&c.state, c.status.as_ref(), v_plan, leg_ranges, arm_ranges);
         if let Err(e) = self.add(&r) {
             error.get_or_insert(e);

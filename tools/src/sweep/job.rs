@@ -111,6 +111,8 @@ impl Bench {
                 bridge: None,
             },
             recording: None,
+            tasks: Vec::new(),
+            steps: Vec::new(),
         })?;
         Ok(Row::from_summary(job, &summary))
     }

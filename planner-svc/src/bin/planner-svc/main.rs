@@ -16,10 +16,10 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use cli::Cli;
-use planner_svc::node::Answer;
+use planner_svc::node::{Accepted, Answer};
 use planner_svc::PlannerNode;
 use shared_types::config::Config;
-use shared_types::msg::{PlannerStatus, RobotState, Task, WholeBodyCommand};
+use shared_types::msg::{task_options, PlannerStatus, RobotState, Task, WholeBodyCommand};
 use tita_ipc::{monotonic_ns, Domain, Role, SystemClock, WaitOutcome};
 use tracing::{info, warn};
 
@@ -91,9 +91,11 @@ fn run(cli: &Cli) -> Result<()> {
                     }
                 }
                 tasks.drain(|t| match node.on_task(&t) {
-                    Ok(()) => info!(task_id = t.task_id, kind = t.kind, mode = t.mode,
+                    Ok(Accepted::New) => info!(task_id = t.task_id, kind = t.kind, mode = t.mode,
                                     target_m = ?t.target_m, start_state_seq = t.start_state_seq,
+                                    queued = t.flags & task_options::QUEUE != 0,
                                     "task accepted"),
+                    Ok(Accepted::Repeat) => {}
                     Err(e) => warn!(task_id = t.task_id, "task rejected: {e}"),
                 })?;
                 match node

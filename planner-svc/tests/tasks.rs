@@ -1,0 +1,305 @@
+//! Tasks into a running planner: the lifecycle each one goes through, the queue, and
+//! retargeting mid-reach (the reference stays continuous: no command the robot side rejects,
+//! the EE reference's jerk within its bound). The planner node drives the kinematic robot,
+//! which validates every command as the simulator and the bridge do.
+
+use planner_svc::node::{Accepted as Taken, Answer};
+use planner_svc::PlannerNode;
+use robot_side::{KinematicRobot, RobotSide};
+use shared_types::clock::NoClock;
+use shared_types::config::Config;
+use shared_types::msg::{
+    task_options, PlannerStatus, RobotState, Task, TaskKind, TaskReason, TaskState,
+    WholeBodyCommand, TASK_EVENTS_KEPT,
+};
+use tita_model::{home_configuration, BUILTIN_URDF};
+
+/// The planner node closed over the kinematic robot; every status kept.
+struct Loop {
+    node: PlannerNode,
+    robot: KinematicRobot,
+    seq: u64,
+    state: RobotState,
+    statuses: Vec<PlannerStatus>,
+}
+
+impl Loop {
+    fn new(cfg: &Config) -> Self {
+        let node = PlannerNode::new(cfg, BUILTIN_URDF).expect("planner");
+        let wheel = node.planner().kinematics().model().wheel_radius_m;
+        let robot = KinematicRobot::new(
+            node.limits().clone(),
+            cfg.sim.watchdog_timeout_s,
+            home_configuration(&cfg.robot),
+            cfg.robot.arm_hold_j456_rad,
+            wheel,
+            cfg.timing.dt_s,
+        );
+        Self {
+            node,
+            robot,
+            seq: 0,
+            state: RobotState::default(),
+            statuses: Vec::new(),
+        }
+    }
+
+    fn cycle(&mut self) -> PlannerStatus {
+        let (mut cmd, mut status) = (WholeBodyCommand::default(), PlannerStatus::default());
+        self.seq += 1;
+        self.robot.fill_state(&mut self.state);
+        self.state.header.seq = self.seq;
+        let answer = self
+            .node
+            .on_state(&self.state, 0, &NoClock, &mut cmd, &mut status)
+            .expect("cycle");
+        assert_eq!(answer, Answer::Answered);
+        cmd.header.seq = self.seq;
+        // A rejection is counted by the robot side; the counts are checked below.
+        let _ = self.robot.offer(&cmd);
+        self.robot.advance().expect("advance");
+        self.statuses.push(status);
+        status
+    }
+
+    fn run(&mut self, cycles: usize) {
+        for _ in 0..cycles {
+            self.cycle();
+        }
+    }
+
+    /// The transitions of `task_id` seen in the statuses, with the cycle they showed in.
+    fn transitions(&self, task_id: u64) -> Vec<(TaskState, TaskReason)> {
+        let mut out: Vec<(TaskState, TaskReason)> = Vec::new();
+        let mut events = 0;
+        for s in &self.statuses {
+            let mut seen = Vec::new();
+            let new = (s.task_events - events) as usize;
+            assert!(new <= TASK_EVENTS_KEPT, "{new} events in one cycle");
+            for e in s.recent_events[..new].iter().rev() {
+                if e.task_id == task_id {
+                    seen.push((e.state, e.reason));
+                }
+            }
+            if s.task_id == task_id {
+                seen.push((s.task_state, s.task_reason));
+            }
+            events = s.task_events;
+            for (state, reason) in seen {
+                let e = (
+                    TaskState::from_u32(state).expect("state"),
+                    TaskReason::from_u32(reason).expect("reason"),
+                );
+                if out.last() != Some(&e) {
+                    out.push(e);
+                }
+            }
+        }
+        out
+    }
+}
+
+fn reach(id: u64, target_m: [f64; 3]) -> Task {
+    Task {
+        task_id: id,
+        target_m,
+        kind: TaskKind::Reach as u32,
+        ..Task::default()
+    }
+}
+
+fn states(t: &[(TaskState, TaskReason)]) -> Vec<TaskState> {
+    t.iter().map(|(s, _)| *s).collect()
+}
+
+#[test]
+fn a_reach_goes_through_its_lifecycle_and_queued_tasks_follow() {
+    let cfg = Config::default();
+    let mut l = Loop::new(&cfg);
+    l.run(5);
+    let ee = l.statuses[4].ee_position_m;
+    let first = [ee[0] + 0.3, ee[1], ee[2] + 0.05];
+    assert_eq!(l.node.on_task(&reach(1, first)).ok(), Some(Taken::New));
+    // A repeat of a task is ignored; a second task queued behind it; a hold after that.
+    assert_eq!(l.node.on_task(&reach(1, first)).ok(), Some(Taken::Repeat));
+    let second = [ee[0] + 0.3, ee[1] - 0.2, ee[2]];
+    let queued = Task {
+        flags: task_options::QUEUE,
+        ..reach(2, second)
+    };
+    assert_eq!(l.node.on_task(&queued).ok(), Some(Taken::New));
+    let hold = Task {
+        task_id: 3,
+        kind: TaskKind::Stand as u32,
+        hold_s: 0.5,
+        flags: task_options::QUEUE,
+        ..Task::default()
+    };
+    assert_eq!(l.node.on_task(&hold).ok(), Some(Taken::New));
+    l.run(12_000);
+
+    use TaskState::*;
+    assert_eq!(
+        states(&l.transitions(1)),
+        [Accepted, Active, Arrived, Settled]
+    );
+    assert_eq!(
+        states(&l.transitions(2)),
+        [Accepted, Active, Arrived, Settled]
+    );
+    assert_eq!(
+        states(&l.transitions(3)),
+        [Accepted, Active, Arrived, Settled]
+    );
+    let last = l.statuses.last().expect("statuses");
+    assert_eq!(last.task_id, 3);
+    assert_eq!(last.tasks_waiting, 0);
+    // The hold held where the second reach ended.
+    assert!(last.task_error_m < 1e-3, "{}", last.task_error_m);
+    let second_settled = l
+        .statuses
+        .iter()
+        .position(|s| s.task_id == 2 && s.task_state == Settled as u32)
+        .expect("settled");
+    let s = &l.statuses[second_settled];
+    assert!(s.task_error_m <= 0.001, "{}", s.task_error_m);
+    // The third starts at the cycle the second settled in: the next status runs it.
+    assert_eq!(l.statuses[second_settled + 1].task_id, 3);
+    assert_eq!(l.robot.supervisor().counters().commands_rejected, 0);
+}
+
+#[test]
+fn bad_tasks_are_rejected_with_a_reason_and_a_new_task_preempts() {
+    let cfg = Config::default();
+    let mut l = Loop::new(&cfg);
+    l.run(5);
+    let ee = l.statuses[4].ee_position_m;
+    let cases = [
+        (
+            Task {
+                kind: 7,
+                ..reach(10, ee)
+            },
+            TaskReason::UnknownKind,
+        ),
+        (
+            Task {
+                mode: 9,
+                ..reach(11, ee)
+            },
+            TaskReason::UnknownMode,
+        ),
+        (reach(12, [f64::NAN, 0.0, 0.8]), TaskReason::InvalidValue),
+        (
+            reach(13, [f64::INFINITY, 0.0, 0.8]),
+            TaskReason::InvalidValue,
+        ),
+        (
+            Task {
+                tolerance_m: -1.0,
+                ..reach(14, ee)
+            },
+            TaskReason::InvalidValue,
+        ),
+        (
+            Task {
+                timeout_s: f64::NAN,
+                ..reach(15, ee)
+            },
+            TaskReason::InvalidValue,
+        ),
+        (reach(16, [ee[0] + 500.0, 0.0, 0.8]), TaskReason::TooFar),
+    ];
+    for (task, reason) in cases {
+        assert!(l.node.on_task(&task).is_err(), "{task:?}");
+        let s = l.cycle();
+        let e = s.recent_events[0];
+        assert_eq!(
+            (e.task_id, e.state, e.reason),
+            (task.task_id, TaskState::Rejected as u32, reason as u32)
+        );
+    }
+    assert_eq!(l.statuses.last().map(|s| s.tasks_rejected), Some(7));
+
+    // A reach, replaced half way: preempted; the new one settles, and nothing was rejected.
+    l.node
+        .on_task(&reach(20, [ee[0] + 0.5, ee[1], ee[2]]))
+        .expect("task");
+    l.run(1500);
+    l.node
+        .on_task(&reach(21, [ee[0] + 0.2, ee[1] + 0.2, ee[2] - 0.1]))
+        .expect("task");
+    l.run(8000);
+    use TaskState::*;
+    assert_eq!(states(&l.transitions(20)), [Accepted, Active, Preempted]);
+    assert_eq!(l.transitions(20)[2].1, TaskReason::Replaced);
+    assert_eq!(
+        states(&l.transitions(21)),
+        [Accepted, Active, Arrived, Settled]
+    );
+    // A task that cannot settle in its time: timed out.
+    let far = [ee[0] + 2.0, ee[1], ee[2]];
+    l.node
+        .on_task(&Task {
+            timeout_s: 1.0,
+            ..reach(22, far)
+        })
+        .expect("task");
+    l.run(1500);
+    assert_eq!(states(&l.transitions(22)), [Accepted, Active, TimedOut]);
+    let c = l.robot.supervisor().counters();
+    assert_eq!((c.commands_rejected, c.commands_discontinuous), (0, 0));
+}
+
+/// 20 new targets, one a second, each while the last is under way: the reference stays
+/// continuous (its jerk, from the statuses' desired EE, within `task.max_ee_jerk_mps3`), the
+/// robot side rejects nothing, and the EE settles on the last target.
+#[test]
+fn retargeting_mid_reach_keeps_the_reference_continuous() {
+    let cfg = Config::default();
+    let mut l = Loop::new(&cfg);
+    l.run(5);
+    let ee = l.statuses[4].ee_position_m;
+    // Targets spread around the start (deterministic): ahead, beside, up and down.
+    for k in 0..20u64 {
+        let a = k as f64 * 2.3;
+        let target = [
+            ee[0] + 0.4 * a.cos() + 0.2,
+            ee[1] + 0.4 * a.sin(),
+            ee[2] + 0.1 * (1.7 * a).sin(),
+        ];
+        l.node.on_task(&reach(100 + k, target)).expect("task");
+        l.run(1000);
+    }
+    l.run(8000);
+    let c = l.robot.supervisor().counters();
+    assert_eq!((c.commands_rejected, c.commands_discontinuous), (0, 0));
+    let dt = cfg.timing.dt_s;
+    let desired: Vec<[f64; 3]> = l.statuses.iter().map(|s| s.ee_desired_m).collect();
+    let mut jerk_max = 0.0f64;
+    for w in desired.windows(4) {
+        let j: f64 = (0..3)
+            .map(|i| ((w[3][i] - 3.0 * w[2][i] + 3.0 * w[1][i] - w[0][i]) / dt.powi(3)).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        jerk_max = jerk_max.max(j);
+    }
+    println!("retargeting: EE reference jerk max {jerk_max:.3} m/s^3");
+    assert!(
+        jerk_max <= cfg.task.max_ee_jerk_mps3 * 1.01,
+        "jerk {jerk_max} m/s^3"
+    );
+    let last = l.statuses.last().expect("statuses");
+    assert_eq!(
+        (last.task_id, last.task_state),
+        (119, TaskState::Settled as u32)
+    );
+    println!("retargeting: final error {:.4} mm", last.task_error_m * 1e3);
+    assert!(last.task_error_m <= 1e-4, "{} m", last.task_error_m);
+    for k in 0..19 {
+        assert_eq!(
+            states(&l.transitions(100 + k)),
+            [TaskState::Accepted, TaskState::Active, TaskState::Preempted]
+        );
+    }
+}

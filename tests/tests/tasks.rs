@@ -1,0 +1,284 @@
+//! Tasks the way users give them, through the real binaries: `tita task send` into a running
+//! real-time domain (settled, preempted, refused, no planner), a task the planner rejects, and
+//! `tita run scenario FILE.toml` with its steps judged one by one.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use shared_types::msg::{Task, TaskKind};
+use tests::{num, result_json, scratch, tita, tita_run_in, LiveRun};
+
+fn send(domain: &str, args: &[&str]) -> (Option<i32>, String) {
+    let out = Command::new(tita())
+        .args(["task", "send", "--domain", domain])
+        .args(args)
+        .output()
+        .expect("tita task send");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    println!(
+        "tita task send {args:?}: exit {:?}\n{text}",
+        out.status.code()
+    );
+    (out.status.code(), text)
+}
+
+/// Sends until the domain's planner answers (the run is still starting: exit 3).
+fn send_when_up(domain: &str, args: &[&str]) -> (Option<i32>, String) {
+    let t0 = Instant::now();
+    loop {
+        let (code, text) = send(domain, args);
+        if code != Some(3) || t0.elapsed() > Duration::from_secs(30) {
+            return (code, text);
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+fn task(result: &Value, id: u64) -> &Value {
+    result["tasks"]
+        .as_array()
+        .and_then(|t| t.iter().find(|t| t["task_id"].as_u64() == Some(id)))
+        .unwrap_or_else(|| panic!("task {id} in {}", result["tasks"]))
+}
+
+#[test]
+fn live_tasks_into_a_running_real_time_domain() {
+    let dir = scratch("live-tasks");
+    let domain = format!("e2e{}-live", std::process::id());
+    let run = LiveRun::start(
+        &dir,
+        &domain,
+        &["stand", "--pace", "realtime", "--duration", "14"],
+    );
+    let json = dir.join("send.json");
+    let json_arg = json.display().to_string();
+    // A reach that settles: exit 0, its record with the latency to `active`.
+    let (code, text) = send_when_up(
+        &domain,
+        &[
+            "--target",
+            "1.0,-0.1,0.75",
+            "--id",
+            "101",
+            "--json",
+            &json_arg,
+        ],
+    );
+    assert_eq!(code, Some(0), "{text}");
+    assert!(text.contains("settled"), "{text}");
+    let sent: Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("JSON");
+    assert_eq!(sent["task"]["state"], "settled");
+    assert!(num(&sent, &["task", "final_error_m"]) <= 1e-3, "{sent}");
+    let cycles = num(&sent, &["active_latency_cycles"]);
+    println!("task 101 took effect {cycles:.2} control periods after it was sent");
+    assert!(cycles.is_finite() && cycles >= 0.0);
+    // One sent without waiting, then replaced: preempted; its successor settles.
+    let (code, text) = send(
+        &domain,
+        &[
+            "--target",
+            "1.2,0.2,0.7",
+            "--duration",
+            "3",
+            "--id",
+            "102",
+            "--no-wait",
+        ],
+    );
+    assert_eq!(code, Some(0), "{text}");
+    std::thread::sleep(Duration::from_millis(500));
+    let (code, text) = send(&domain, &["--target", "0.9,0.0,0.8", "--id", "103"]);
+    assert_eq!(code, Some(0), "{text}");
+    // Refused before sending (a target beyond task.max_target_distance_m; bad numbers).
+    for bad in [
+        &["--target", "90,0,0.8"][..],
+        &["--target", "1,nan,0.8"][..],
+        &["--target", "1,0,0.8", "--timeout-s=-1"][..],
+    ] {
+        let (code, text) = send(&domain, bad);
+        assert_eq!(code, Some(1), "{bad:?}: {text}");
+    }
+    // No planner in the domain: exit 3, naming it.
+    let (code, text) = send("e2e-nobody-here", &["--target", "1,0,0.8"]);
+    assert_eq!(code, Some(3), "{text}");
+    assert!(
+        text.contains("no planner is running in domain e2e-nobody-here"),
+        "{text}"
+    );
+
+    let (status, out, err) = run.finish();
+    let result = result_json(&dir);
+    assert!(status.success(), "{out}\n{err}\n{}", result["problems"]);
+    assert_eq!(result["verdict"], "pass");
+    assert_eq!(task(&result, 101)["state"], "settled");
+    assert_eq!(task(&result, 102)["state"], "preempted");
+    assert_eq!(task(&result, 103)["state"], "settled");
+    // Judged against the last task: the EE at 0.9, 0.0, 0.8.
+    assert_eq!(result["target_m"], serde_json::json!([0.9, 0.0, 0.8]));
+    let steady = result["ee"]["steady_error_max_m"]
+        .as_array()
+        .expect("steady")
+        .iter()
+        .map(|v| v.as_f64().unwrap_or(f64::NAN))
+        .fold(0.0, f64::max);
+    assert!(steady <= 1e-3, "{steady}");
+    let problems = result["problems"].to_string();
+    assert!(problems.contains("task 102 preempted at "), "{problems}");
+    // The live tasks are in the recording: the run's own copies and the three sent.
+    let recorded = result["artifacts"]["recording"]["messages"]["task"]
+        .as_u64()
+        .unwrap_or(0);
+    assert!(recorded >= 4, "{recorded}");
+}
+
+/// A task the planner itself refuses (an unknown kind, sent raw over the task service) fails the
+/// run that received it, by name.
+#[test]
+fn a_rejected_live_task_fails_the_run() {
+    let dir = scratch("rejected-task");
+    let domain = format!("e2e{}-rejected", std::process::id());
+    let run = LiveRun::start(
+        &dir,
+        &domain,
+        &["stand", "--pace", "realtime", "--duration", "4"],
+    );
+    // Wait until the planner runs (a stand sent through the tool settles), then the raw task.
+    let (code, text) = send_when_up(&domain, &["--id", "7", "--hold-s", "0.2"]);
+    assert_eq!(code, Some(0), "{text}");
+    let d = tita_ipc::Domain::open(&domain, "e2e-raw-sender").expect("domain");
+    let mut tasks = d.outbox::<Task>().expect("outbox");
+    tasks
+        .send(&Task {
+            task_id: 77,
+            kind: 9,
+            ..Task::default()
+        })
+        .expect("sent");
+    tasks
+        .send(&Task {
+            task_id: 78,
+            kind: TaskKind::Reach as u32,
+            target_m: [1.0, 0.0, 0.8],
+            tolerance_m: -1.0,
+            ..Task::default()
+        })
+        .expect("sent");
+    let (status, out, err) = run.finish();
+    let result = result_json(&dir);
+    assert_eq!(status.code(), Some(1), "{out}\n{err}");
+    assert_eq!(result["verdict"], "fail");
+    assert_eq!(task(&result, 77)["state"], "rejected");
+    assert_eq!(task(&result, 77)["reason"], "unknown kind");
+    assert_eq!(
+        task(&result, 78)["reason"],
+        "a value is not finite or out of range"
+    );
+    let failures = result["failures"].to_string();
+    assert!(failures.contains("task 77 rejected"), "{failures}");
+    assert!(failures.contains("task 78 rejected"), "{failures}");
+}
+
+fn scenario_file(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join("scenarios")
+        .join(name)
+}
+
+#[test]
+fn a_scenario_runs_its_steps_and_reports_each() {
+    let file = scenario_file("tour.toml");
+    let run = tita_run_in(
+        None,
+        "scenario-tour",
+        &["scenario", &file.display().to_string()],
+    );
+    assert!(run.success, "{}\n{}", run.stdout, run.stderr);
+    let r = &run.result;
+    assert_eq!(r["verdict"], "pass");
+    let steps = r["steps"].as_array().expect("steps");
+    let kinds: Vec<&str> = steps
+        .iter()
+        .map(|s| s["kind"].as_str().unwrap_or(""))
+        .collect();
+    assert_eq!(
+        kinds,
+        [
+            "reach",
+            "hold",
+            "reach",
+            "hold",
+            "waypoints",
+            "hold",
+            "home"
+        ]
+    );
+    let mut worst = 0.0f64;
+    for s in steps {
+        assert_eq!(s["verdict"], "pass", "{s}");
+        worst = worst.max(num(s, &["final_error_m"]));
+        assert!(num(s, &["settled_s"]) >= num(s, &["arrived_s"]), "{s}");
+    }
+    // The steps follow each other: each starts within a cycle of the last one's settling.
+    for w in steps.windows(2) {
+        let gap = num(&w[1], &["start_s"]) - num(&w[0], &["settled_s"]);
+        assert!((0.0..=0.0015).contains(&gap), "{gap}: {} {}", w[0], w[1]);
+    }
+    println!(
+        "tour: worst final error {:.4} mm, tracking max {:.3} mm, speed error max {:.4} m/s",
+        worst * 1e3,
+        num(r, &["ee", "tracking_error_max_m"]) * 1e3,
+        num(r, &["torso", "velocity_error_max_mps"])
+    );
+    // Every step within its tolerance (1 mm; the worst measured 0.64 mm), and regression
+    // bounds at about 2.5x the figures measured (docs/tasks.md): tracking max 1.20 mm, speed
+    // error 0.035 m/s.
+    assert!(worst <= 1e-3, "{worst}");
+    assert!(num(r, &["ee", "tracking_error_max_m"]) <= 3e-3);
+    assert!(num(r, &["torso", "velocity_error_max_mps"]) <= 0.08);
+    // The run ends 2 s after the last step settled, not at --duration's 600 s.
+    let last_settled = num(&steps[6], &["settled_s"]);
+    assert!((num(r, &["sim_time_s"]) - last_settled - 2.0).abs() < 0.01);
+}
+
+#[test]
+fn a_bad_scenario_is_refused_before_anything_starts() {
+    let dir = scratch("bad-scenario");
+    let file = dir.join("bad.toml");
+    std::fs::write(
+        &file,
+        "[[step]]\nhold = { seconds = 1 }\n[[step]]\nreach = { target = [1.0, 0.0, 0.8], tolerence_m = 0.001 }\n",
+    )
+    .expect("file");
+    let out_dir = dir.join("run");
+    let out = Command::new(tita())
+        .args(["run", "scenario"])
+        .arg(&file)
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .expect("tita run");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("step 2") && err.contains("tolerence_m"),
+        "{err}"
+    );
+    assert!(!out_dir.exists(), "a run folder was made");
+    let out = Command::new(tita())
+        .args(["run", "scenario"])
+        .output()
+        .expect("tita run");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("needs the scenario file"),
+        "{err}"
+    );
+}

@@ -1,0 +1,465 @@
+//! A run's steps: the scenario file of `tita run scenario FILE.toml`, the tasks each step sends
+//! and each step's report.
+//!
+//! A file is an ordered list of `[[step]]` tables, each with exactly one of:
+//!
+//! * `reach = { target = [x, y, z], duration_s, mode, tolerance_m, timeout_s }`: the EE to a
+//!   target (only `target` is required);
+//! * `hold = { seconds = S }`: the EE held where it is;
+//! * `home = { duration_s, tolerance_m, timeout_s }`: the EE back to where the run started;
+//! * `waypoints = { points = [[x, y, z], ...], speed_mps, tolerance_m, timeout_s }`: through each
+//!   point in turn at a mean EE speed, coming to rest at each.
+//!
+//! Each step becomes one task (a waypoint one per point); all are queued at the start, so the
+//! planner starts each at the cycle its predecessor ends and a lockstep run is reproducible. A
+//! step is done when its task has settled (within its tolerance and at rest; a hold: its time
+//! held), failed when one was rejected or timed out.
+
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+use planner_svc::lifecycle::QUEUE_CAPACITY;
+use recorder::tasks::TaskRecord;
+use serde::{Deserialize, Serialize};
+use shared_types::msg::{task_options, Task, TaskKind, TaskMode, TaskState};
+
+/// One step of a run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    /// `reach`, `hold`, `home` or `waypoints`.
+    pub kind: &'static str,
+    /// Its tasks, in order (ids assigned by [`assign_tasks`]).
+    pub tasks: Vec<Task>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StepEntry {
+    reach: Option<ReachStep>,
+    hold: Option<HoldStep>,
+    home: Option<HomeStep>,
+    waypoints: Option<WaypointsStep>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ReachStep {
+    target: [f64; 3],
+    #[serde(default)]
+    duration_s: f64,
+    mode: Option<String>,
+    tolerance_m: Option<f64>,
+    #[serde(default)]
+    timeout_s: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct HoldStep {
+    seconds: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct HomeStep {
+    #[serde(default)]
+    duration_s: f64,
+    tolerance_m: Option<f64>,
+    #[serde(default)]
+    timeout_s: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WaypointsStep {
+    points: Vec<[f64; 3]>,
+    speed_mps: f64,
+    tolerance_m: Option<f64>,
+    #[serde(default)]
+    timeout_s: f64,
+}
+
+/// Where the EE starts and what a step may ask for.
+#[derive(Debug, Clone, Copy)]
+pub struct StepLimits {
+    /// The EE at the run's start (the `home` step's goal), m.
+    pub home_m: [f64; 3],
+    /// `task.max_target_distance_m`: from one step's target to the next's, m.
+    pub max_target_distance_m: f64,
+    /// The mode of a step that names none.
+    pub mode: TaskMode,
+}
+
+/// Reads a scenario file; an error names the step (from 1) and the key.
+pub fn load(path: &Path, limits: &StepLimits) -> Result<Vec<Step>> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading the scenario {}", path.display()))?;
+    parse(&text, limits).with_context(|| format!("scenario {}", path.display()))
+}
+
+/// Parses a scenario's text (see the module docs).
+pub fn parse(text: &str, limits: &StepLimits) -> Result<Vec<Step>> {
+    let doc: toml::Table = text.parse().context("not valid TOML")?;
+    if let Some(k) = doc.keys().find(|k| *k != "step") {
+        bail!("unknown key `{k}` (a scenario holds `[[step]]` tables only)");
+    }
+    let entries = match doc.get("step") {
+        Some(toml::Value::Array(a)) if !a.is_empty() => a,
+        Some(_) => bail!("`step` must be a non-empty array of tables (`[[step]]`)"),
+        None => bail!("no `[[step]]`: a scenario needs at least one step"),
+    };
+    let mut steps = Vec::new();
+    let mut from = limits.home_m;
+    for (i, value) in entries.iter().enumerate() {
+        let n = i + 1;
+        let entry: StepEntry = value
+            .clone()
+            .try_into()
+            .with_context(|| format!("step {n}"))?;
+        let step = step(entry, limits, &mut from).with_context(|| format!("step {n}"))?;
+        steps.push(step);
+    }
+    let tasks: usize = steps.iter().map(|s| s.tasks.len()).sum();
+    if tasks > QUEUE_CAPACITY {
+        bail!(
+            "{tasks} tasks (a waypoint is one): a scenario holds at most {QUEUE_CAPACITY}, the \
+             planner's queue"
+        );
+    }
+    Ok(steps)
+}
+
+fn step(entry: StepEntry, limits: &StepLimits, from: &mut [f64; 3]) -> Result<Step> {
+    let StepEntry {
+        reach,
+        hold,
+        home,
+        waypoints,
+    } = entry;
+    let given = [
+        reach.is_some(),
+        hold.is_some(),
+        home.is_some(),
+        waypoints.is_some(),
+    ];
+    if given.iter().filter(|g| **g).count() != 1 {
+        bail!("needs exactly one of `reach`, `hold`, `home`, `waypoints`");
+    }
+    let reach_task = |key: &str,
+                      target: [f64; 3],
+                      duration_s: f64,
+                      mode: TaskMode,
+                      tolerance_m: Option<f64>,
+                      timeout_s: f64,
+                      from: &mut [f64; 3]|
+     -> Result<Task> {
+        finite_point(&format!("{key}.target"), target)?;
+        non_negative(&format!("{key}.duration_s"), duration_s)?;
+        non_negative(&format!("{key}.timeout_s"), timeout_s)?;
+        if let Some(t) = tolerance_m {
+            if !(t.is_finite() && t > 0.0) {
+                bail!("{key}.tolerance_m = {t} must be a positive distance, m");
+            }
+        }
+        let d = distance(*from, target);
+        if d > limits.max_target_distance_m {
+            bail!(
+                "{key}.target {target:?} is {d:.3} m from the step before it, beyond \
+                 task.max_target_distance_m = {} m",
+                limits.max_target_distance_m
+            );
+        }
+        *from = target;
+        Ok(Task {
+            target_m: target,
+            duration_s,
+            kind: TaskKind::Reach as u32,
+            mode: mode as u32,
+            tolerance_m: tolerance_m.unwrap_or(0.0),
+            timeout_s,
+            ..Task::default()
+        })
+    };
+    if let Some(r) = reach {
+        let mode = match r.mode.as_deref() {
+            None => limits.mode,
+            Some("auto") => TaskMode::Auto,
+            Some("hard") => TaskMode::Hard,
+            Some("soft") => TaskMode::Soft,
+            Some(m) => bail!("reach.mode {m:?} is not one of auto, hard, soft"),
+        };
+        let t = reach_task(
+            "reach",
+            r.target,
+            r.duration_s,
+            mode,
+            r.tolerance_m,
+            r.timeout_s,
+            from,
+        )?;
+        return Ok(Step {
+            kind: "reach",
+            tasks: vec![t],
+        });
+    }
+    if let Some(h) = hold {
+        if !(h.seconds.is_finite() && h.seconds > 0.0) {
+            bail!("hold.seconds = {} must be a positive time, s", h.seconds);
+        }
+        return Ok(Step {
+            kind: "hold",
+            tasks: vec![Task {
+                kind: TaskKind::Stand as u32,
+                mode: limits.mode as u32,
+                hold_s: h.seconds,
+                ..Task::default()
+            }],
+        });
+    }
+    if let Some(h) = home {
+        let t = reach_task(
+            "home",
+            limits.home_m,
+            h.duration_s,
+            limits.mode,
+            h.tolerance_m,
+            h.timeout_s,
+            from,
+        )?;
+        return Ok(Step {
+            kind: "home",
+            tasks: vec![t],
+        });
+    }
+    let w = waypoints.context("a step")?;
+    if w.points.is_empty() {
+        bail!("waypoints.points is empty");
+    }
+    if !(w.speed_mps.is_finite() && w.speed_mps > 0.0) {
+        bail!(
+            "waypoints.speed_mps = {} must be a positive speed, m/s",
+            w.speed_mps
+        );
+    }
+    let mut tasks = Vec::new();
+    for (k, p) in w.points.iter().enumerate() {
+        let key = format!("waypoints.points[{k}]");
+        finite_point(&key, *p)?;
+        // A minimum-jerk segment's mean speed is its length over its duration.
+        let duration_s = distance(*from, *p) / w.speed_mps;
+        tasks.push(reach_task(
+            &key,
+            *p,
+            duration_s,
+            limits.mode,
+            w.tolerance_m,
+            w.timeout_s,
+            from,
+        )?);
+    }
+    Ok(Step {
+        kind: "waypoints",
+        tasks,
+    })
+}
+
+fn finite_point(key: &str, p: [f64; 3]) -> Result<()> {
+    if p.iter().any(|v| !v.is_finite()) {
+        bail!("{key} = {p:?} must be three finite numbers, m");
+    }
+    Ok(())
+}
+
+fn non_negative(key: &str, v: f64) -> Result<()> {
+    if !(v.is_finite() && v >= 0.0) {
+        bail!("{key} = {v} must be a finite, non-negative number");
+    }
+    Ok(())
+}
+
+fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt()
+}
+
+/// Numbers the steps' tasks from `first_id` on: the first task replaces whatever runs and starts
+/// at the robot side's first state, every later one is queued behind it.
+pub fn assign_tasks(steps: &mut [Step], first_id: u64) {
+    for (id, t) in (first_id..).zip(steps.iter_mut().flat_map(|s| s.tasks.iter_mut())) {
+        t.task_id = id;
+        if id == first_id {
+            t.start_state_seq = 1;
+        } else {
+            t.flags |= task_options::QUEUE;
+        }
+    }
+}
+
+/// A step's outcome in `result.json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StepReport {
+    /// From 1, in the order of the file.
+    pub index: usize,
+    pub kind: &'static str,
+    pub task_ids: Vec<u64>,
+    /// When its first task became active, its last arrived and settled, s from the run's start.
+    pub start_s: Option<f64>,
+    pub arrived_s: Option<f64>,
+    pub settled_s: Option<f64>,
+    /// The EE's distance from the last task's goal when that task last ran, m.
+    pub final_error_m: Option<f64>,
+    /// `pass` (every task settled), `fail` (one was rejected, timed out or preempted), or
+    /// `incomplete` (the run ended first).
+    pub verdict: &'static str,
+    /// Why, when not `pass`.
+    pub reason: String,
+}
+
+/// Each step's report from the tasks' records.
+pub fn report(steps: &[Step], tasks: &[TaskRecord]) -> Vec<StepReport> {
+    steps
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let ids: Vec<u64> = s.tasks.iter().map(|t| t.task_id).collect();
+            let records: Vec<Option<&TaskRecord>> = ids
+                .iter()
+                .map(|id| tasks.iter().find(|r| r.task_id == *id))
+                .collect();
+            let first = records.first().copied().flatten();
+            let last = records.last().copied().flatten();
+            let failed = records.iter().flatten().find(|r| {
+                matches!(
+                    r.state,
+                    TaskState::Rejected | TaskState::TimedOut | TaskState::Preempted
+                )
+            });
+            let all_settled = records
+                .iter()
+                .all(|r| r.is_some_and(|r| r.state == TaskState::Settled));
+            let (verdict, reason) = match (failed, all_settled) {
+                (Some(r), _) => (
+                    "fail",
+                    format!(
+                        "task {} {}{}",
+                        r.task_id,
+                        r.state.name().replace('_', " "),
+                        if r.reason.is_empty() {
+                            String::new()
+                        } else {
+                            format!(": {}", r.reason)
+                        }
+                    ),
+                ),
+                (None, true) => ("pass", String::new()),
+                (None, false) => (
+                    "incomplete",
+                    "the run ended before the step settled".to_owned(),
+                ),
+            };
+            StepReport {
+                index: i + 1,
+                kind: s.kind,
+                task_ids: ids,
+                start_s: first.and_then(|r| r.active_s),
+                arrived_s: last.and_then(|r| r.arrived_s),
+                settled_s: last.and_then(|r| r.settled_s),
+                final_error_m: last.and_then(|r| r.final_error_m),
+                verdict,
+                reason,
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LIMITS: StepLimits = StepLimits {
+        home_m: [0.6, 0.0, 0.8],
+        max_target_distance_m: 50.0,
+        mode: TaskMode::Auto,
+    };
+
+    #[test]
+    fn a_scenario_becomes_queued_tasks() {
+        let text = r#"
+            [[step]]
+            reach = { target = [1.2, -0.4, 0.7], tolerance_m = 0.001, timeout_s = 15 }
+            [[step]]
+            hold = { seconds = 2 }
+            [[step]]
+            waypoints = { points = [[1.0, 0.0, 0.8], [1.0, 0.3, 0.8]], speed_mps = 0.2 }
+            [[step]]
+            home = {}
+        "#;
+        let mut steps = parse(text, &LIMITS).expect("parses");
+        assign_tasks(&mut steps, 1);
+        let kinds: Vec<&str> = steps.iter().map(|s| s.kind).collect();
+        assert_eq!(kinds, ["reach", "hold", "waypoints", "home"]);
+        let tasks: Vec<&Task> = steps.iter().flat_map(|s| &s.tasks).collect();
+        assert_eq!(tasks.len(), 5);
+        assert_eq!(
+            (tasks[0].task_id, tasks[0].start_state_seq, tasks[0].flags),
+            (1, 1, 0)
+        );
+        assert!(tasks[1..]
+            .iter()
+            .all(|t| t.flags & task_options::QUEUE != 0));
+        assert_eq!(
+            (tasks[1].kind, tasks[1].hold_s),
+            (TaskKind::Stand as u32, 2.0)
+        );
+        // The first waypoint is 0.4472 m from the reach's target: 2.236 s at 0.2 m/s.
+        assert!((tasks[2].duration_s - 0.2f64.hypot(0.4) / 0.2).abs() < 1e-12);
+        assert_eq!(tasks[4].target_m, LIMITS.home_m);
+        assert_eq!(tasks[0].timeout_s, 15.0);
+    }
+
+    #[test]
+    fn a_bad_file_names_the_step_and_the_key() {
+        let cases = [
+            ("[[step]]\nreach = { target = [1, 0] }", "step 1"),
+            (
+                "[[step]]\nhold = { seconds = 1 }\n[[step]]\nreach = { taget = [1, 0, 1] }",
+                "step 2",
+            ),
+            ("[[step]]\nhold = { seconds = -1 }", "hold.seconds"),
+            (
+                "[[step]]\nhold = { seconds = 1 }\nreach = { target = [1, 0, 1] }",
+                "exactly one",
+            ),
+            ("[[step]]\nreach = { target = [1, 0, nan] }", "reach.target"),
+            (
+                "[[step]]\nreach = { target = [1, 0, 1], mode = \"fast\" }",
+                "reach.mode",
+            ),
+            (
+                "[[step]]\nreach = { target = [1, 0, 1], tolerance_m = 0 }",
+                "reach.tolerance_m",
+            ),
+            (
+                "[[step]]\nreach = { target = [100, 0, 1] }",
+                "max_target_distance_m",
+            ),
+            (
+                "[[step]]\nwaypoints = { points = [], speed_mps = 1 }",
+                "points is empty",
+            ),
+            (
+                "[[step]]\nwaypoints = { points = [[1, 0, 1]], speed_mps = 0 }",
+                "speed_mps",
+            ),
+            ("steps = 1", "unknown key `steps`"),
+            ("", "no `[[step]]`"),
+            ("[[step]\n", "not valid TOML"),
+        ];
+        for (text, expected) in cases {
+            let e = format!("{:#}", parse(text, &LIMITS).expect_err(text));
+            assert!(e.contains(expected), "{text:?}: {e}");
+        }
+        let many = "[[step]]\nhold = { seconds = 1 }\n".repeat(QUEUE_CAPACITY + 1);
+        let e = format!("{:#}", parse(&many, &LIMITS).expect_err("too many"));
+        assert!(e.contains("at most"), "{e}");
+    }
+}
