@@ -673,12 +673,15 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         ));
     }
     let t0 = first_state.map_or(0.0, |f| f.time_s);
-    let tasks_seen: Vec<_> = sink
+    // In the order of their ids (the run's own count from 1; `tita task send`'s come from
+    // the clock), not of the statuses that first named them.
+    let mut tasks_seen: Vec<_> = sink
         .tasks
         .tasks()
         .iter()
         .map(|r| r.relative_to(t0))
         .collect();
+    tasks_seen.sort_by_key(|r| r.task_id);
     let Sink {
         trace, stats, plot, ..
     } = sink;

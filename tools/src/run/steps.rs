@@ -410,8 +410,9 @@ mod tests {
             (tasks[1].kind, tasks[1].hold_s),
             (TaskKind::Stand as u32, 2.0)
         );
-        // The first waypoint is 0.4472 m from the reach's target: 2.236 s at 0.2 m/s.
-        assert!((tasks[2].duration_s - 0.2f64.hypot(0.4) / 0.2).abs() < 1e-12);
+        // The first waypoint is sqrt(0.21) = 0.458 m from the reach's target: 2.29 s at
+        // 0.2 m/s.
+        assert!((tasks[2].duration_s - 0.21f64.sqrt() / 0.2).abs() < 1e-12);
         assert_eq!(tasks[4].target_m, LIMITS.home_m);
         assert_eq!(tasks[0].timeout_s, 15.0);
     }
