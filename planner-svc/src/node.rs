@@ -434,7 +434,7 @@ impl PlannerNode {
                 if seeded {
                     self.planner.set_previous_accel([0.0; NQ]);
                 }
-                self.correct_ee(state);
+                self.correct_ee(&Vector3::from(ee_measured));
                 input
             }
         };
@@ -532,19 +532,14 @@ impl PlannerNode {
     }
 
     /// The slow correction of the measured EE once the trajectory has ended (see
-    /// [`EeCorrection`]); the measured EE is the planner's own forward kinematics of the
-    /// reported torso pose and arm joints (the message contract).
-    fn correct_ee(&mut self, state: &RobotState) {
+    /// [`EeCorrection`]); `measured_m` is the planner's own forward kinematics of the reported
+    /// torso pose and arm joints (the message contract).
+    fn correct_ee(&mut self, measured_m: &Vector3<f64>) {
         match self.last_desired {
             Some((desired, progress, task)) if task == self.planner.task_id() => {
                 if progress >= 1.0 {
-                    let measured = self.planner.kinematics().model().tcp_in_world(
-                        &state.torso_position_m,
-                        &state.torso_rpy_rad,
-                        &state.arm_q_rad,
-                    );
                     self.correction
-                        .update(&Vector3::from(desired), &measured, self.dt_s);
+                        .update(&Vector3::from(desired), measured_m, self.dt_s);
                 }
             }
             _ => self.correction.reset(),

@@ -456,26 +456,15 @@ impl Planner {
                 (requested, goal, duration)
             }
         };
-        let mut trajectory = MinimumJerk::from_moving(
-            from.position_m,
-            from.velocity_mps,
-            from.accel_mps2,
-            goal,
-            duration,
-        );
-        let mut d = duration;
+        let plan = |d: f64| {
+            MinimumJerk::from_moving(from.position_m, from.velocity_mps, from.accel_mps2, goal, d)
+        };
+        let mut trajectory = plan(duration);
         for _ in 0..MAX_LENGTHENINGS {
             if !moving || trajectory.max_jerk_mps3() <= self.params.max_ee_jerk_mps3 {
                 break;
             }
-            d *= LENGTHENING;
-            trajectory = MinimumJerk::from_moving(
-                from.position_m,
-                from.velocity_mps,
-                from.accel_mps2,
-                goal,
-                d,
-            );
+            trajectory = plan(trajectory.duration_s() * LENGTHENING);
         }
         self.task = Some(ActiveTask {
             id: req.id,

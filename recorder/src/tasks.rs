@@ -56,6 +56,16 @@ impl TaskRecord {
         }
     }
 
+    /// Its state and reason in words: `timed out: ...`, `settled`.
+    pub fn outcome(&self) -> String {
+        let state = self.state.name().replace('_', " ");
+        if self.reason.is_empty() {
+            state
+        } else {
+            format!("{state}: {}", self.reason)
+        }
+    }
+
     fn new(task_id: u64) -> Self {
         Self {
             task_id,

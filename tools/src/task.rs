@@ -254,16 +254,8 @@ fn send(args: &SendArgs, config: Option<&std::path::Path>) -> Result<()> {
             code: 1,
         }
         .into()),
-        other => Err(TaskEnd {
-            message: format!(
-                "task {task_id} {}{}",
-                other.name().replace('_', " "),
-                if record.reason.is_empty() {
-                    String::new()
-                } else {
-                    format!(": {}", record.reason)
-                }
-            ),
+        _ => Err(TaskEnd {
+            message: format!("task {task_id} {}", record.outcome()),
             code: 1,
         }
         .into()),

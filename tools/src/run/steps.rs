@@ -337,19 +337,7 @@ pub fn report(steps: &[Step], tasks: &[TaskRecord]) -> Vec<StepReport> {
                 .iter()
                 .all(|r| r.is_some_and(|r| r.state == TaskState::Settled));
             let (verdict, reason) = match (failed, all_settled) {
-                (Some(r), _) => (
-                    "fail",
-                    format!(
-                        "task {} {}{}",
-                        r.task_id,
-                        r.state.name().replace('_', " "),
-                        if r.reason.is_empty() {
-                            String::new()
-                        } else {
-                            format!(": {}", r.reason)
-                        }
-                    ),
-                ),
+                (Some(r), _) => ("fail", format!("task {} {}", r.task_id, r.outcome())),
                 (None, true) => ("pass", String::new()),
                 (None, false) => (
                     "incomplete",
