@@ -15,6 +15,8 @@
 //!   `tita jitter qp`, tests); the planner itself never calls it.
 //! * [`reach`]: the EE heights the robot can reach; unreachable targets become the closest
 //!   reachable goal; the paper's reach target.
+//! * [`stream`]: the EE reference of a streamed target (speed, acceleration and jerk bounded;
+//!   held when the stream is silent).
 //! * [`reference`]: integrated references and the measured-EE correction for a real robot side.
 //! * [`wake`]: when the service looks for the next robot state (predictive wake-up).
 
@@ -25,6 +27,7 @@ pub mod plant;
 pub mod qp;
 pub mod reach;
 pub mod reference;
+pub mod stream;
 pub mod trajectory;
 pub mod wake;
 

@@ -126,9 +126,12 @@ impl TaskLife {
         let elapsed = time_s - self.start_time_s;
         let hold =
             self.spec.request.kind == shared_types::msg::TaskKind::Stand && self.spec.hold_s > 0.0;
+        // A stream held silent has not arrived anywhere it was sent: it waits to resume.
+        let held = self.reason == TaskReason::StreamSilent;
         let next = if self.state == TaskState::Active && progress >= 1.0 {
             Some(TaskState::Arrived)
         } else if self.state == TaskState::Arrived
+            && !held
             && if hold {
                 elapsed >= self.spec.hold_s
             } else {
@@ -145,6 +148,17 @@ impl TaskLife {
             self.state = s;
         }
         next
+    }
+
+    /// A stream held silent has a new target: active again. Returns whether it was held.
+    pub fn resume(&mut self) -> bool {
+        if self.state == TaskState::Arrived && self.reason == TaskReason::StreamSilent {
+            self.state = TaskState::Active;
+            self.reason = TaskReason::None;
+            true
+        } else {
+            false
+        }
     }
 
     /// Ends the task as replaced.

@@ -170,6 +170,8 @@ pub enum Accepted {
     New,
     /// A task of this id is running, waiting or queued already: ignored.
     Repeat,
+    /// The next target of the running stream (a `Track` task of its id).
+    StreamTarget,
 }
 
 /// What [`PlannerNode::on_state`] did with a state.
@@ -190,6 +192,13 @@ pub struct NodeCounters {
     pub tasks_accepted: u64,
     pub tasks_rejected: u64,
     pub silences: u64,
+    /// Targets of running streams taken (`Track` tasks after the first of their id).
+    pub stream_targets: u64,
+    /// Stream targets replaced by a newer one before a cycle took them (a stream faster than
+    /// the loop).
+    pub stream_targets_overtaken: u64,
+    /// Stream targets refused (not finite, too far): the stream kept its previous target.
+    pub stream_targets_rejected: u64,
 }
 
 /// The planner node.
@@ -294,6 +303,11 @@ impl PlannerNode {
     /// when the tasks before it have ended. Each outcome is a lifecycle event of the status.
     pub fn on_task(&mut self, task: &Task) -> Result<Accepted, TaskRejection> {
         let id = task.task_id;
+        if task.kind == TaskKind::Track as u32 {
+            if let Some(taken) = self.on_stream_target(task) {
+                return taken;
+            }
+        }
         if self.life.is_some_and(|l| l.id() == id)
             || self.pending.is_some_and(|p| p.request.id == id)
             || self.queue.contains(id)
@@ -335,6 +349,73 @@ impl PlannerNode {
         }
     }
 
+    /// A `Track` task of the running or waiting stream's id: the stream's next target (`None`:
+    /// not such a task). A refused target is counted and the stream keeps its previous one; a
+    /// stream held silent resumes (its task is active again).
+    fn on_stream_target(&mut self, task: &Task) -> Option<Result<Accepted, TaskRejection>> {
+        let id = task.task_id;
+        let last = task.flags & task_options::LAST != 0;
+        let is_stream = |r: &TaskRequest| r.id == id && r.kind == TaskKind::Track;
+        let waiting = self.pending.is_some_and(|p| is_stream(&p.request));
+        let running = self
+            .life
+            .is_some_and(|l| is_stream(&l.spec.request) && !l.state.is_final());
+        if !(waiting || running) {
+            return None;
+        }
+        let checked = self.check_stream_target(task.target_m).and_then(|()| {
+            if let Some(p) = self.pending.as_mut().filter(|_| waiting) {
+                // Not started yet: it starts toward the newest target (a last one: as a reach).
+                p.request.target_m = task.target_m;
+                if last {
+                    p.request.kind = TaskKind::Reach;
+                }
+                return Ok(());
+            }
+            if self.planner.stream_target(task.target_m, last)? {
+                self.counters.stream_targets_overtaken += 1;
+            }
+            if let Some(l) = self.life.as_mut() {
+                if l.resume() {
+                    self.events.push(l.id(), l.state, l.reason);
+                }
+            }
+            Ok(())
+        });
+        Some(match checked {
+            Ok(()) => {
+                self.counters.stream_targets += 1;
+                Ok(Accepted::StreamTarget)
+            }
+            Err(e) => {
+                self.counters.tasks_rejected += 1;
+                self.counters.stream_targets_rejected += 1;
+                Err(e)
+            }
+        })
+    }
+
+    /// A stream's target: finite and within `task.max_target_distance_m` of the EE.
+    fn check_stream_target(&self, target_m: [f64; 3]) -> Result<(), TaskRejection> {
+        if let Some(value) = target_m.iter().copied().find(|v| !v.is_finite()) {
+            return Err(TaskRejection::BadValue {
+                field: "target_m",
+                value,
+            });
+        }
+        let request = TaskRequest {
+            id: 0,
+            kind: TaskKind::Reach,
+            target_m,
+            duration_s: 0.0,
+            mode: None,
+        };
+        match self.last_ee_m {
+            Some(ee) => self.check_distance(&request, ee),
+            None => Ok(()),
+        }
+    }
+
     /// The task to start at state `seq`: the one waiting for its start state, else the next
     /// queued one once the running task has ended.
     fn next_task(&mut self, seq: u64) -> Option<TaskSpec> {
@@ -371,7 +452,7 @@ impl PlannerNode {
 
     /// A reach's target within `task.max_target_distance_m` of the EE at `ee_m`.
     fn check_distance(&self, r: &TaskRequest, ee_m: [f64; 3]) -> Result<(), TaskRejection> {
-        if r.kind != TaskKind::Reach {
+        if r.kind == TaskKind::Stand {
             return Ok(());
         }
         let d = (0..3)
@@ -490,6 +571,9 @@ impl PlannerNode {
                 Vector3::from(goal_m),
                 &self.settle,
             );
+            if entered == Some(TaskState::Arrived) && self.planner.stream_silent() {
+                l.reason = TaskReason::StreamSilent;
+            }
             if let Some(s) = entered {
                 self.events.push(l.id(), s, l.reason);
             }

@@ -20,6 +20,7 @@ use crate::qp::{
     QpParams, HARD_FIRST_BOUND, N_DIR, SOFT_FIRST_BOUND,
 };
 use crate::reach::ReachableHeights;
+use crate::stream::{StreamLimits, TargetTracker};
 use crate::trajectory::{ee_reference, EeReferenceGains, EeSample, MinimumJerk};
 use shared_types::clock::{MonotonicClock, NoClock};
 use tita_model::kinematics::{coord, WholeBodyKinematics};
@@ -105,16 +106,52 @@ pub struct CycleCounters {
     pub solver_fallbacks: u64,
 }
 
+/// Where a task's EE reference comes from.
+// By value, not boxed: a task starts on the real-time path, which allocates nothing.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy)]
+enum EeSource {
+    /// A planned trajectory (a reach, a stand, a stream's last target).
+    Trajectory(MinimumJerk),
+    /// A streamed target (`TaskKind::Track`).
+    Stream(TargetTracker),
+}
+
 #[derive(Debug, Clone, Copy)]
 struct ActiveTask {
     id: u64,
-    trajectory: MinimumJerk,
-    /// What the task asked for (a stand: where it holds), m.
+    source: EeSource,
+    /// What the task asked for (a stand: where it holds; a stream: its newest target), m.
     target_m: Vector3<f64>,
     start_time_s: f64,
     mode: EeTaskMode,
     /// [`task_flags`] bits.
     flags: u32,
+}
+
+impl ActiveTask {
+    /// The reference at robot time `time_s` without advancing a stream's (its last advance).
+    fn reference(&self, time_s: f64) -> EeSample {
+        match &self.source {
+            EeSource::Trajectory(t) => t.sample(time_s - self.start_time_s),
+            EeSource::Stream(s) => s.reference(),
+        }
+    }
+
+    /// The reference of the cycle at robot time `time_s` (a stream's advanced once).
+    fn advance(&mut self, time_s: f64) -> EeSample {
+        match &mut self.source {
+            EeSource::Trajectory(t) => t.sample(time_s - self.start_time_s),
+            EeSource::Stream(s) => s.advance(time_s),
+        }
+    }
+
+    fn goal_m(&self) -> Vector3<f64> {
+        match &self.source {
+            EeSource::Trajectory(t) => t.goal_m(),
+            EeSource::Stream(s) => s.goal_m(),
+        }
+    }
 }
 
 /// The planner's own parameters, derived from the configuration and the model.
@@ -136,6 +173,8 @@ pub struct PlannerParams {
     pub hold_j456_rad: [f64; 3],
     /// `task.max_ee_jerk_mps3`.
     pub max_ee_jerk_mps3: f64,
+    /// A streamed target's reference (`task.stream_*`).
+    pub stream: StreamLimits,
 }
 
 /// How often, and by how much, the duration of a trajectory from a moving reference is
@@ -212,6 +251,13 @@ impl PlannerParams {
             closest_reachable: p.trajectory.closest_reachable,
             hold_j456_rad: r.arm_hold_j456_rad,
             max_ee_jerk_mps3: cfg.task.max_ee_jerk_mps3,
+            stream: StreamLimits {
+                bandwidth_hz: cfg.task.stream_bandwidth_hz,
+                max_speed_mps: cfg.task.stream_max_speed_mps,
+                max_accel_mps2: cfg.task.stream_max_accel_mps2,
+                max_jerk_mps3: cfg.task.max_ee_jerk_mps3,
+                timeout_s: cfg.task.stream_timeout_s,
+            },
         }
     }
 }
@@ -230,6 +276,8 @@ pub struct Planner {
     last_solves: [Option<SolverOutcome>; 2],
     task: Option<ActiveTask>,
     pending: Option<TaskRequest>,
+    /// The running stream's newest target and whether it is the last, for the next cycle.
+    stream_update: Option<([f64; 3], bool)>,
     qdd_prev: [f64; NQ],
     counters: CycleCounters,
     ee_offset_m: Vector3<f64>,
@@ -288,6 +336,7 @@ impl Planner {
             last_solves: [None; 2],
             task: None,
             pending: None,
+            stream_update: None,
             qdd_prev: [0.0; NQ],
             counters: CycleCounters::default(),
             ee_offset_m: Vector3::zeros(),
@@ -326,13 +375,30 @@ impl Planner {
     /// The target the running task asked for and the goal its trajectory drives to (the
     /// target's closest reachable point), m.
     pub fn task_target_and_goal_m(&self) -> Option<([f64; 3], [f64; 3])> {
-        self.task
-            .map(|t| (t.target_m.into(), t.trajectory.goal_m().into()))
+        self.task.map(|t| (t.target_m.into(), t.goal_m().into()))
     }
 
-    /// Duration of the running task's trajectory, s.
+    /// Duration of the running task's trajectory (0 while it follows a stream), s.
     pub fn task_duration_s(&self) -> f64 {
-        self.task.map_or(0.0, |t| t.trajectory.duration_s())
+        match self.task.map(|t| t.source) {
+            Some(EeSource::Trajectory(t)) => t.duration_s(),
+            _ => 0.0,
+        }
+    }
+
+    /// The running task follows a stream that has gone silent (its reference is held).
+    pub fn stream_silent(&self) -> bool {
+        matches!(self.task.map(|t| t.source), Some(EeSource::Stream(s)) if s.silent())
+    }
+
+    /// The running stream's next target (`last`: the stream ends there; the EE comes to rest
+    /// on it by a trajectory, as a reach's), taken at the next cycle. Returns whether it
+    /// replaced one that had not been taken yet (a stream faster than the loop).
+    pub fn stream_target(&mut self, target_m: [f64; 3], last: bool) -> Result<bool, PlannerError> {
+        if !target_m.iter().all(|v| v.is_finite()) {
+            return Err(PlannerError::NonFiniteTarget(target_m));
+        }
+        Ok(self.stream_update.replace((target_m, last)).is_some())
     }
 
     /// The EE heights the robot can reach.
@@ -419,7 +485,7 @@ impl Planner {
     fn start_task(&mut self, req: TaskRequest, ee_m: Vector3<f64>, time_s: f64) {
         let mut flags = 0;
         let from = match &self.task {
-            Some(t) => t.trajectory.sample(time_s - t.start_time_s),
+            Some(t) => t.reference(time_s),
             None => EeSample {
                 position_m: ee_m,
                 velocity_mps: Vector3::zeros(),
@@ -437,17 +503,29 @@ impl Planner {
                 (from.position_m, goal, traj.min_duration_s)
             }
             TaskKind::Stand => (from.position_m, from.position_m, 0.0),
-            TaskKind::Reach => {
-                let requested = Vector3::from(req.target_m);
-                let projected = self.reach.project(requested);
-                if projected.unreachable {
+            TaskKind::Track => {
+                let (goal, unreachable) = self.goal_of(req.target_m);
+                if unreachable {
                     flags |= task_flags::TARGET_UNREACHABLE;
                 }
-                let goal = if self.params.closest_reachable {
-                    projected.target_m
-                } else {
-                    requested
-                };
+                self.stream_update = None;
+                let tracker = TargetTracker::new(&from, goal, time_s, self.params.stream);
+                self.task = Some(ActiveTask {
+                    id: req.id,
+                    source: EeSource::Stream(tracker),
+                    target_m: Vector3::from(req.target_m),
+                    start_time_s: time_s,
+                    mode: req.mode.unwrap_or(self.params.default_mode),
+                    flags,
+                });
+                return;
+            }
+            TaskKind::Reach => {
+                let requested = Vector3::from(req.target_m);
+                let (goal, unreachable) = self.goal_of(req.target_m);
+                if unreachable {
+                    flags |= task_flags::TARGET_UNREACHABLE;
+                }
                 let duration = if req.duration_s > 0.0 {
                     req.duration_s
                 } else {
@@ -456,24 +534,79 @@ impl Planner {
                 (requested, goal, duration)
             }
         };
+        let trajectory = self.plan_from(&from, goal, duration);
+        self.task = Some(ActiveTask {
+            id: req.id,
+            source: EeSource::Trajectory(trajectory),
+            target_m: target,
+            start_time_s: time_s,
+            mode: req.mode.unwrap_or(self.params.default_mode),
+            flags,
+        });
+    }
+
+    /// The goal a target is driven to: its closest reachable point (unless configured
+    /// otherwise), and whether the target is out of reach.
+    fn goal_of(&self, target_m: [f64; 3]) -> (Vector3<f64>, bool) {
+        let requested = Vector3::from(target_m);
+        let projected = self.reach.project(requested);
+        let goal = if self.params.closest_reachable {
+            projected.target_m
+        } else {
+            requested
+        };
+        (goal, projected.unreachable)
+    }
+
+    /// The minimum-jerk move from the reference `from` to `goal` in `duration_s`, lengthened
+    /// until its jerk is within `task.max_ee_jerk_mps3` when `from` moves.
+    fn plan_from(&self, from: &EeSample, goal: Vector3<f64>, duration_s: f64) -> MinimumJerk {
+        let moving = from.velocity_mps != Vector3::zeros() || from.accel_mps2 != Vector3::zeros();
         let plan = |d: f64| {
             MinimumJerk::from_moving(from.position_m, from.velocity_mps, from.accel_mps2, goal, d)
         };
-        let mut trajectory = plan(duration);
+        let mut trajectory = plan(duration_s);
         for _ in 0..MAX_LENGTHENINGS {
             if !moving || trajectory.max_jerk_mps3() <= self.params.max_ee_jerk_mps3 {
                 break;
             }
             trajectory = plan(trajectory.duration_s() * LENGTHENING);
         }
-        self.task = Some(ActiveTask {
-            id: req.id,
-            trajectory,
-            target_m: target,
-            start_time_s: time_s,
-            mode: req.mode.unwrap_or(self.params.default_mode),
-            flags,
-        });
+        trajectory
+    }
+
+    /// Hands the stream's pending target to the running stream at robot time `time_s`; a
+    /// last target turns the stream into a trajectory that comes to rest on it.
+    fn take_stream_update(&mut self, time_s: f64) {
+        let Some((target_m, last)) = self.stream_update.take() else {
+            return;
+        };
+        let (goal, unreachable) = self.goal_of(target_m);
+        let traj = &self.params.trajectory;
+        let Some(task) = self.task.as_mut() else {
+            return;
+        };
+        let EeSource::Stream(tracker) = &mut task.source else {
+            return;
+        };
+        task.target_m = Vector3::from(target_m);
+        if unreachable {
+            task.flags |= task_flags::TARGET_UNREACHABLE;
+        } else {
+            task.flags &= !task_flags::TARGET_UNREACHABLE;
+        }
+        if !last {
+            tracker.retarget(goal, time_s);
+            return;
+        }
+        // From this cycle's reference of the stream: the trajectory's first sample is it.
+        let from = tracker.advance(time_s);
+        let duration = traj.reach_duration_s((goal - from.position_m).norm());
+        let trajectory = self.plan_from(&from, goal, duration);
+        if let Some(task) = self.task.as_mut() {
+            task.source = EeSource::Trajectory(trajectory);
+            task.start_time_s = time_s;
+        }
     }
 
     /// Runs one cycle (solve time not measured).
@@ -500,9 +633,11 @@ impl Planner {
         if let Some(req) = self.pending.take() {
             self.start_task(req, ee.position_m, input.time_s);
         }
-        let task = match self.task {
-            Some(t) => t,
-            None => {
+        self.take_stream_update(input.time_s);
+        let desired = self.task.as_mut().map(|t| t.advance(input.time_s));
+        let (task, desired) = match (self.task, desired) {
+            (Some(t), Some(d)) => (t, d),
+            _ => {
                 // No order yet: hold the EE where it is.
                 self.start_task(
                     TaskRequest {
@@ -515,10 +650,10 @@ impl Planner {
                     ee.position_m,
                     input.time_s,
                 );
-                self.task.ok_or(PlannerError::NonFiniteState(0))?
+                let t = self.task.ok_or(PlannerError::NonFiniteState(0))?;
+                (t, t.reference(input.time_s))
             }
         };
-        let desired: EeSample = task.trajectory.sample(input.time_s - task.start_time_s);
         let shifted = EeSample {
             position_m: desired.position_m + self.ee_offset_m,
             ..desired

@@ -294,3 +294,56 @@ fn qp_dump_capture_allocates_nothing() {
     // What was captured is what the planner solved.
     assert!(written.iter().all(|r| r.status == "solved"));
 }
+
+/// Following a stream allocates nothing: the targets handed over between cycles, the
+/// tracker's cycles, its stop when the stream falls silent and the trajectory onto the last
+/// target.
+#[test]
+fn a_streamed_target_allocates_nothing() {
+    let cfg = Config::default();
+    let mut planner = Planner::new(&cfg, tita_model::BUILTIN_URDF).expect("planner");
+    let q0 = tita_model::home_configuration(&cfg.robot);
+    let mut plant = KinematicPlant::at_rest(q0, cfg.timing.dt_s);
+    let ee0 = planner.kinematics().ee_position(&q0);
+    let target = |k: usize| {
+        let a = k as f64 * 0.002;
+        [
+            ee0.x + 0.1 * a.sin(),
+            ee0.y + 0.05 * a,
+            ee0.z + 0.05 * (1.0 - a.cos()),
+        ]
+    };
+    planner
+        .set_task(TaskRequest {
+            id: 1,
+            kind: TaskKind::Track,
+            target_m: target(0),
+            duration_s: 0.0,
+            mode: None,
+        })
+        .expect("task");
+    for _ in 0..10 {
+        let o = planner.step(&plant.input()).expect("cycle");
+        plant.apply(&o);
+    }
+    reset();
+    let fallbacks_before = planner.counters().solver_fallbacks;
+    for k in 0..4000 {
+        COUNTING.with(|c| c.set(true));
+        // Streamed at 50 Hz for 2 s, silent for 1 s, then the last target.
+        if k % 20 == 0 && k < 2000 {
+            planner.stream_target(target(k), false).expect("target");
+        }
+        if k == 3000 {
+            planner.stream_target(target(3000), true).expect("last");
+        }
+        let o = planner.step(&plant.input());
+        COUNTING.with(|c| c.set(false));
+        plant.apply(&o.expect("cycle"));
+        if k == 2500 {
+            assert!(planner.stream_silent());
+        }
+    }
+    assert_eq!(planner.counters().solver_fallbacks, fallbacks_before);
+    assert_eq!(allocs(), 0, "allocations while following a stream");
+}

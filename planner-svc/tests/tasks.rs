@@ -303,3 +303,110 @@ fn retargeting_mid_reach_keeps_the_reference_continuous() {
         );
     }
 }
+
+fn track(id: u64, target_m: [f64; 3], flags: u32) -> Task {
+    Task {
+        task_id: id,
+        target_m,
+        kind: TaskKind::Track as u32,
+        flags,
+        ..Task::default()
+    }
+}
+
+/// A streamed target: followed, held when the stream falls silent (the status says so),
+/// resumed, bad targets refused and counted while the stream keeps its previous one, and the
+/// last target settled like a reach.
+#[test]
+fn a_stream_is_followed_held_when_silent_resumed_and_settled_on_its_last_target() {
+    let cfg = Config::default();
+    let mut l = Loop::new(&cfg);
+    l.run(5);
+    let ee = l.statuses[4].ee_position_m;
+    let line = |t: f64| [ee[0] + 0.1 * t, ee[1], ee[2] + 0.05 * t];
+    // 1 s streamed at 50 Hz (one target every 20 cycles).
+    for k in 0..50 {
+        let taken = l.node.on_task(&track(7, line(k as f64 * 0.02), 0));
+        let expected = if k == 0 {
+            Taken::New
+        } else {
+            Taken::StreamTarget
+        };
+        assert_eq!(taken.ok(), Some(expected));
+        l.run(20);
+    }
+    let following = *l.statuses.last().unwrap();
+    assert_eq!(following.task_state, TaskState::Active as u32);
+    let lag_m = (0..3)
+        .map(|i| (following.ee_desired_m[i] - line(0.98 + 0.02)[i]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(
+        lag_m < 2e-3,
+        "reference {:.2} mm off the stream",
+        lag_m * 1e3
+    );
+    // Bad targets: refused and counted, no event for the task, the stream keeps going.
+    let rejected = following.tasks_rejected;
+    assert!(l.node.on_task(&track(7, [f64::NAN, 0.0, 0.9], 0)).is_err());
+    assert!(l
+        .node
+        .on_task(&track(7, [ee[0] + 100.0, 0.0, 0.9], 0))
+        .is_err());
+    assert_eq!(l.node.counters().stream_targets_rejected, 2);
+    // Silent for 0.5 s: held (arrived, "stream silent"), the reference comes to rest.
+    l.run(500);
+    let held = *l.statuses.last().unwrap();
+    assert_eq!(held.tasks_rejected, rejected + 2);
+    assert_eq!(
+        (held.task_state, held.task_reason),
+        (TaskState::Arrived as u32, TaskReason::StreamSilent as u32)
+    );
+    let moved_m = (0..3)
+        .map(|i| (held.ee_desired_m[i] - l.statuses[l.statuses.len() - 2].ee_desired_m[i]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(
+        moved_m < 1e-8,
+        "held reference moved {moved_m} m in a cycle"
+    );
+    // Resumed, then ended on its last target.
+    let resume_at = l.statuses.len();
+    for k in 0..10 {
+        assert_eq!(
+            l.node
+                .on_task(&track(7, line(1.0 + k as f64 * 0.02), 0))
+                .ok(),
+            Some(Taken::StreamTarget)
+        );
+        l.run(20);
+    }
+    assert_eq!(l.statuses[resume_at].task_state, TaskState::Active as u32);
+    let goal = line(1.3);
+    l.node
+        .on_task(&track(7, goal, task_options::LAST))
+        .expect("last target");
+    l.run(3000);
+    let end = *l.statuses.last().unwrap();
+    assert_eq!(end.task_state, TaskState::Settled as u32);
+    assert!(
+        end.task_error_m <= cfg.task.tolerance_m,
+        "{}",
+        end.task_error_m
+    );
+    assert_eq!(
+        states(&l.transitions(7)),
+        [
+            TaskState::Accepted,
+            TaskState::Active,
+            TaskState::Arrived,
+            TaskState::Active,
+            TaskState::Arrived,
+            TaskState::Settled
+        ]
+    );
+    // A target after the stream has settled is a repeat of a finished task: ignored.
+    assert_eq!(l.node.on_task(&track(7, goal, 0)).ok(), Some(Taken::Repeat));
+    let c = l.robot.supervisor().counters();
+    assert_eq!((c.commands_rejected, c.commands_discontinuous), (0, 0));
+}

@@ -280,6 +280,10 @@ pub enum TaskKind {
     Stand = 0,
     /// Drive the end effector to `target_m`.
     Reach = 1,
+    /// Follow a streamed target: the first task of an id starts it, each later one of the same
+    /// id moves its target (see `task_options::LAST`); the reference follows within
+    /// `task.stream_*` limits and holds when the stream is silent.
+    Track = 2,
 }
 
 impl TaskKind {
@@ -288,6 +292,7 @@ impl TaskKind {
         Some(match v {
             0 => Self::Stand,
             1 => Self::Reach,
+            2 => Self::Track,
             _ => return None,
         })
     }
@@ -299,6 +304,9 @@ pub mod task_options {
     /// have ended (settled, held their time, timed out). Without it a task replaces the running
     /// one at once and clears the queue (the replaced tasks are preempted).
     pub const QUEUE: u32 = 1 << 0;
+    /// A `Track` task's last target: the stream ends, the EE comes to rest on it and the task
+    /// settles like a reach.
+    pub const LAST: u32 = 1 << 1;
 }
 
 /// An operator's order to the planner.
@@ -317,7 +325,7 @@ pub struct Task {
     pub target_m: [f64; 3],
     /// Duration of the EE trajectory (0 lets the planner choose from the distance), s.
     pub duration_s: f64,
-    /// `TaskKind`: 0 stand, 1 reach, enum.
+    /// `TaskKind`: 0 stand, 1 reach, 2 track, enum.
     pub kind: u32,
     /// `TaskMode`: 0 auto, 1 hard, 2 soft, enum.
     pub mode: u32,
@@ -333,7 +341,7 @@ pub struct Task {
     pub timeout_s: f64,
     /// A stand holds for this long, then has settled (0: until the next task), s.
     pub hold_s: f64,
-    /// `task_options` bits: 1 queue behind the running task, bit set.
+    /// `task_options` bits: 1 queue behind the running task, 2 a stream's last target, bit set.
     pub flags: u32,
     /// Reserved, zero, dimensionless.
     pub reserved: u32,
@@ -430,6 +438,9 @@ pub enum TaskReason {
     QueueFull = 7,
     /// A newer task replaced it.
     Replaced = 8,
+    /// A streamed target's stream went silent (`task.stream_timeout_s`): the EE is held at its
+    /// reference until the stream resumes.
+    StreamSilent = 9,
 }
 
 impl TaskReason {
@@ -445,6 +456,7 @@ impl TaskReason {
             6 => Self::UnknownFrame,
             7 => Self::QueueFull,
             8 => Self::Replaced,
+            9 => Self::StreamSilent,
             _ => return None,
         })
     }
@@ -460,6 +472,7 @@ impl TaskReason {
             Self::Unreachable => "target out of reach: driving to the closest reachable goal",
             Self::UnknownFrame => "unknown frame",
             Self::QueueFull => "task queue full",
+            Self::StreamSilent => "stream silent: holding the EE at its reference",
             Self::Replaced => "replaced by a newer task",
         }
     }
@@ -671,7 +684,7 @@ mod tests {
             assert_eq!(TaskMode::from_u32(m as u32), Some(m));
         }
         assert_eq!(TaskMode::from_u32(3), None);
-        for k in [TaskKind::Stand, TaskKind::Reach] {
+        for k in [TaskKind::Stand, TaskKind::Reach, TaskKind::Track] {
             assert_eq!(TaskKind::from_u32(k as u32), Some(k));
         }
         for v in 0..8 {
@@ -679,10 +692,11 @@ mod tests {
             assert_eq!(state, Some(v));
         }
         assert_eq!(TaskState::from_u32(8), None);
-        for v in 0..9 {
+        for v in 0..10 {
             assert_eq!(TaskReason::from_u32(v).map(|r| r as u32), Some(v));
         }
-        assert_eq!(TaskReason::from_u32(9), None);
+        assert_eq!(TaskReason::from_u32(10), None);
+        assert_eq!(TaskKind::from_u32(3), None);
         for s in 0..8 {
             assert_eq!(SolverOutcome::from_u32(s).map(|o| o as u32), Some(s));
         }

@@ -305,3 +305,172 @@ fn retargeting_every_second_on_the_simulated_robot() {
     assert!(steady_fk <= 1e-4, "{} mm", steady_fk * 1e3);
     assert!(steady_truth <= 5e-4, "{} mm", steady_truth * 1e3);
 }
+
+/// What following a streamed circle measured.
+#[derive(Debug)]
+struct CircleFollowed {
+    /// The measured EE (the planner's kinematics of the measured state) against the streamed
+    /// circle at the same instant, once the first half turn is done, m.
+    error_rms_m: f64,
+    error_max_m: f64,
+    /// The same over the first half turn: the EE starts at rest on a circle already moving.
+    start_error_max_m: f64,
+    /// The delay that best explains the error (the EE against the circle that long ago), s.
+    lag_s: f64,
+    /// Largest jerk of the EE reference the planner tracked, m/s³.
+    reference_jerk_max_mps3: f64,
+    rejected: u64,
+    discontinuous: u64,
+    failed_cycles: u64,
+    relaxed_cycles: u64,
+    final_state: u32,
+    final_error_m: f64,
+}
+
+/// A circle of `radius_m` at `frequency_hz` in the plane of the unit vectors `u`, `v` through
+/// the EE at rest, streamed as `Track` targets at `stream_hz` for `seconds`, its last point
+/// then sent as the stream's last target.
+fn follow_streamed_circle(
+    radius_m: f64,
+    frequency_hz: f64,
+    stream_hz: f64,
+    seconds: f64,
+    u: [f64; 3],
+    v: [f64; 3],
+) -> CircleFollowed {
+    let cfg = Config::from_toml_str("").expect("config");
+    let dt = cfg.timing.dt_s;
+    let start = Task {
+        task_id: 1,
+        kind: TaskKind::Stand as u32,
+        start_state_seq: 1,
+        ..Task::default()
+    };
+    let mut one = OneProcess::new(&cfg, BUILTIN_URDF, &start).expect("loop");
+    one.run(0.5, |_| {}).expect("stand");
+    let ee0 = one.status().ee_position_m;
+    let w = std::f64::consts::TAU * frequency_hz;
+    // Starts at the EE: the centre is one radius back along `u`.
+    let circle = |t: f64| -> [f64; 3] {
+        let (c, s) = ((w * t).cos() - 1.0, (w * t).sin());
+        [0, 1, 2].map(|i| ee0[i] + radius_m * (c * u[i] + s * v[i]))
+    };
+    let every = (1.0 / (stream_hz * dt)).round() as u64;
+    let periods = (seconds / dt).round() as u64;
+    let track = |target_m: [f64; 3], flags: u32| Task {
+        task_id: 2,
+        kind: TaskKind::Track as u32,
+        target_m,
+        flags,
+        ..Task::default()
+    };
+    // (time of the state, measured EE, the EE reference)
+    let mut samples: Vec<(f64, [f64; 3], [f64; 3])> = Vec::new();
+    for k in 0..periods {
+        let t = k as f64 * dt;
+        if k % every == 0 {
+            one.send_task(&track(circle(t), 0)).expect("stream target");
+        }
+        if let Some(step) = one.period().expect("period") {
+            samples.push((t, step.status.ee_position_m, step.status.ee_desired_m));
+        }
+    }
+    one.send_task(&track(
+        circle(seconds),
+        shared_types::msg::task_options::LAST,
+    ))
+    .expect("last target");
+    one.run(4.0, |s| {
+        samples.push((f64::NAN, s.status.ee_position_m, s.status.ee_desired_m))
+    })
+    .expect("settle");
+    let dist = |a: [f64; 3], b: [f64; 3]| (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt();
+    let half_turn_s = 0.5 / frequency_hz;
+    let judged: Vec<_> = samples.iter().filter(|s| s.0 >= half_turn_s).collect();
+    let errors = |lag_s: f64| {
+        judged
+            .iter()
+            .map(move |(t, p, _)| dist(*p, circle(t - lag_s)))
+    };
+    let rms = |lag_s: f64| (errors(lag_s).map(|e| e * e).sum::<f64>() / judged.len() as f64).sqrt();
+    let lag_s = (0..=500)
+        .map(|ms| ms as f64 * 1e-3)
+        .min_by(|a, b| rms(*a).total_cmp(&rms(*b)))
+        .unwrap_or(0.0);
+    let reference_jerk_max_mps3 = samples
+        .windows(4)
+        .map(|w| {
+            let d = [0, 1, 2].map(|i| w[3].2[i] - 3.0 * w[2].2[i] + 3.0 * w[1].2[i] - w[0].2[i]);
+            dist(d, [0.0; 3]) / dt.powi(3)
+        })
+        .fold(0.0, f64::max);
+    let s = one.robot_state();
+    let status = *one.status();
+    CircleFollowed {
+        error_rms_m: rms(0.0),
+        error_max_m: errors(0.0).fold(0.0, f64::max),
+        start_error_max_m: samples
+            .iter()
+            .filter(|s| s.0 < half_turn_s)
+            .map(|(t, p, _)| dist(*p, circle(*t)))
+            .fold(0.0, f64::max),
+        lag_s,
+        reference_jerk_max_mps3,
+        rejected: s.commands_rejected + status.tasks_rejected,
+        discontinuous: s.commands_discontinuous,
+        failed_cycles: status.failed_cycles,
+        relaxed_cycles: status.relaxed_cycles,
+        final_state: status.task_state,
+        final_error_m: status.task_error_m,
+    }
+}
+
+#[test]
+fn a_streamed_circle_is_followed_on_the_simulated_robot() {
+    // The tasks issue's figure: radius 0.15 m at 0.25 Hz streamed at 50 Hz, two turns, in the
+    // vertical plane ahead of the robot (forward and up: the base drives, the arm lifts) and in
+    // the horizontal plane (the base turns to move sideways).
+    let cfg = Config::from_toml_str("").expect("config");
+    for (plane, u, v) in [
+        ("vertical x-z", [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
+        ("horizontal x-y", [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]),
+    ] {
+        let c = follow_streamed_circle(0.15, 0.25, 50.0, 8.0, u, v);
+        println!(
+            "circle r 0.15 m at 0.25 Hz streamed at 50 Hz, {plane}: after the first half turn \
+             tracking rms {:.2} mm, max {:.2} mm, lag {:.0} ms; first half turn max {:.1} mm; EE \
+             reference jerk max {:.2} m/s^3; rejected {}, discontinuous {}, failed cycles {}, \
+             relaxed {}; last target {} at {:.4} mm",
+            c.error_rms_m * 1e3,
+            c.error_max_m * 1e3,
+            c.lag_s * 1e3,
+            c.start_error_max_m * 1e3,
+            c.reference_jerk_max_mps3,
+            c.rejected,
+            c.discontinuous,
+            c.failed_cycles,
+            c.relaxed_cycles,
+            shared_types::msg::TaskState::from_u32(c.final_state).map_or("?", |s| s.name()),
+            c.final_error_m * 1e3
+        );
+        assert_eq!(
+            (c.rejected, c.discontinuous, c.failed_cycles),
+            (0, 0, 0),
+            "{c:?}"
+        );
+        assert_eq!(
+            c.final_state,
+            shared_types::msg::TaskState::Settled as u32,
+            "{c:?}"
+        );
+        assert!(c.final_error_m <= cfg.task.tolerance_m, "{c:?}");
+        assert!(
+            c.reference_jerk_max_mps3 <= cfg.task.max_ee_jerk_mps3 * 1.01,
+            "{c:?}"
+        );
+        // Regression bounds at about 2.5x the figures measured (docs/tasks.md).
+        assert!(c.error_max_m <= 3.0e-3, "{c:?}");
+        assert!(c.error_rms_m <= 3.0e-3, "{c:?}");
+        assert!(c.lag_s <= 0.05, "{c:?}");
+    }
+}

@@ -282,3 +282,119 @@ fn a_bad_scenario_is_refused_before_anything_starts() {
         "{err}"
     );
 }
+
+/// `tita task stream` with `rows` on its stdin; its exit code, output and `--json` report.
+fn stream(domain: &str, dir: &Path, name: &str, rows: &str) -> (Option<i32>, String, Value) {
+    use std::io::Write;
+    let json = dir.join(format!("{name}.json"));
+    let mut child = Command::new(tita())
+        .args(["task", "stream", "--domain", domain, "--json"])
+        .arg(&json)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("tita task stream");
+    let mut stdin = child.stdin.take().expect("stdin");
+    stdin.write_all(rows.as_bytes()).expect("rows");
+    drop(stdin);
+    let out = child.wait_with_output().expect("tita task stream");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    println!(
+        "tita task stream ({name}): exit {:?}\n{text}",
+        out.status.code()
+    );
+    let report = std::fs::read_to_string(&json)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(Value::Null);
+    (out.status.code(), text, report)
+}
+
+#[test]
+fn a_streamed_circle_into_a_running_real_time_domain() {
+    let dir = scratch("live-stream");
+    let domain = format!("e2e{}-stream", std::process::id());
+    let run = LiveRun::start(
+        &dir,
+        &domain,
+        &["stand", "--pace", "realtime", "--duration", "20"],
+    );
+    // Until the planner answers: a stand sent the usual way.
+    let (code, text) = send_when_up(&domain, &["--hold-s", "0.2", "--id", "200"]);
+    assert_eq!(code, Some(0), "{text}");
+    // One turn of a circle of 0.15 m at 0.25 Hz in the vertical plane ahead of the EE's start
+    // (the home EE), as a CSV at 50 Hz with a time column and a header.
+    let ee0 = [0.5304, 0.0, 0.9301];
+    let circle = |t: f64| {
+        let a = std::f64::consts::TAU * 0.25 * t;
+        [
+            ee0[0] + 0.15 * (a.cos() - 1.0),
+            ee0[1],
+            ee0[2] + 0.15 * a.sin(),
+        ]
+    };
+    let mut rows = String::from("t,x,y,z\n");
+    for k in 0..=200 {
+        let t = k as f64 * 0.02;
+        let p = circle(t);
+        rows += &format!("{t:.3},{:.6},{:.6},{:.6}\n", p[0], p[1], p[2]);
+    }
+    let (code, text, report) = stream(&domain, &dir, "circle", &rows);
+    assert_eq!(code, Some(0), "{text}");
+    assert_eq!(report["task"]["state"], "settled", "{report}");
+    assert_eq!(report["sent"], 202, "{report}");
+    for counter in ["bad_rows", "too_fast", "refused"] {
+        assert_eq!(report[counter], 0, "{counter}: {report}");
+    }
+    let rms = num(&report, &["ee_error_rms_m"]);
+    let max = num(&report, &["ee_error_max_m"]);
+    println!(
+        "streamed circle: EE from the newest target rms {:.2} mm, max {:.2} mm",
+        rms * 1e3,
+        max * 1e3
+    );
+    // The EE against the newest target includes the stream's own spacing (4.7 mm between
+    // targets at 0.24 m/s and 50 Hz) and the start from rest on a circle already moving (the
+    // largest part: 53 mm); bounds at about 2.5x measured (21 mm rms, 53 mm max).
+    assert!(rms <= 0.05 && max <= 0.13, "{report}");
+    // Bad rows: named, counted, not sent; the stream goes on and settles, the exit code says so.
+    let (code, text, report) = stream(
+        &domain,
+        &dir,
+        "bad",
+        "0.50,0.0,0.93\n0.5,nan,0.9\n0.5,0.0\n90,0,0.9\n0.52,0.0,0.95\n",
+    );
+    assert_eq!(code, Some(1), "{text}");
+    assert!(text.contains("line 2: field 2"), "{text}");
+    assert!(
+        text.contains("line 3: 2 fields where the first row had 3"),
+        "{text}"
+    );
+    assert!(text.contains("line 4: target"), "{text}");
+    assert_eq!(report["bad_rows"], 3, "{report}");
+    assert_eq!(report["task"]["state"], "settled", "{report}");
+    // Faster than the loop: refused before anything is sent.
+    let out = Command::new(tita())
+        .args([
+            "task",
+            "stream",
+            "--domain",
+            &domain,
+            "--max-rate-hz",
+            "5000",
+        ])
+        .output()
+        .expect("tita task stream");
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("faster than the planner's loop"));
+
+    let (status, out, err) = run.finish();
+    let result = result_json(&dir);
+    assert!(status.success(), "{out}\n{err}\n{}", result["problems"]);
+    assert_eq!(result["verdict"], "pass");
+}

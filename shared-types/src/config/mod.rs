@@ -72,6 +72,15 @@ pub struct TaskConfig {
     /// Largest jerk of an EE trajectory that starts from a moving reference (a new task while
     /// one runs): its duration is lengthened until it holds, m/s³.
     pub max_ee_jerk_mps3: f64,
+    /// A streamed target (`TaskKind::Track`) unchanged this long holds the EE at its
+    /// reference, s.
+    pub stream_timeout_s: f64,
+    /// Bandwidth of the streamed target's reference (a critically damped pull), Hz.
+    pub stream_bandwidth_hz: f64,
+    /// Largest EE speed and acceleration of a streamed target's reference, m/s, m/s² (its
+    /// jerk is bounded by `max_ee_jerk_mps3`).
+    pub stream_max_speed_mps: f64,
+    pub stream_max_accel_mps2: f64,
 }
 
 /// `[contract]`: the validation tolerance and continuity margins of commands (see
@@ -334,6 +343,10 @@ impl Config {
         positive("task.settle_speed_mps", t.settle_speed_mps)?;
         positive("task.settle_filter_s", t.settle_filter_s)?;
         positive("task.max_ee_jerk_mps3", t.max_ee_jerk_mps3)?;
+        positive("task.stream_timeout_s", t.stream_timeout_s)?;
+        positive("task.stream_bandwidth_hz", t.stream_bandwidth_hz)?;
+        positive("task.stream_max_speed_mps", t.stream_max_speed_mps)?;
+        positive("task.stream_max_accel_mps2", t.stream_max_accel_mps2)?;
         non_negative(
             "verdict.bad_traffic_per_s_max",
             self.verdict.bad_traffic_per_s_max,

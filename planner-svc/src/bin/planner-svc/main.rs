@@ -95,7 +95,7 @@ fn run(cli: &Cli) -> Result<()> {
                                     target_m = ?t.target_m, start_state_seq = t.start_state_seq,
                                     queued = t.flags & task_options::QUEUE != 0,
                                     "task accepted"),
-                    Ok(Accepted::Repeat) => {}
+                    Ok(Accepted::Repeat | Accepted::StreamTarget) => {}
                     Err(e) => warn!(task_id = t.task_id, "task rejected: {e}"),
                 })?;
                 match node

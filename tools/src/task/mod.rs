@@ -1,4 +1,5 @@
-//! `tita task send`: a task into a running domain, and its lifecycle as the planner reports it.
+//! `tita task send`: a task into a running domain, and its lifecycle as the planner reports it;
+//! `tita task stream`: a stream of targets (see [`stream`]).
 //!
 //! The documented way: `tita run stand --pace realtime --duration 60 --domain D` in one shell,
 //! `tita task send --domain D --target X,Y,Z` in another. The task goes over the domain's task
@@ -20,6 +21,9 @@ use tita_ipc::{monotonic_ns, Domain};
 
 use crate::run::scenario::{check_target_distance, parse_target, ModeArg};
 
+pub mod lines;
+pub mod stream;
+
 #[derive(Debug, Args)]
 pub struct TaskArgs {
     #[command(subcommand)]
@@ -31,6 +35,9 @@ enum TaskCommand {
     /// Send one task to the planner of a running domain and follow it until it settles, fails
     /// or times out.
     Send(SendArgs),
+    /// Stream targets to the planner of a running domain: lines `x,y,z` on stdin (or a file),
+    /// or a CSV `t,x,y,z` sent at its times; the EE follows them, and settles on the last.
+    Stream(stream::StreamArgs),
 }
 
 #[derive(Debug, Args)]
@@ -72,7 +79,7 @@ pub struct SendArgs {
 }
 
 /// How long a planner may take to show it is running, and to answer a task.
-const ANSWER_TIMEOUT: Duration = Duration::from_secs(2);
+pub(crate) const ANSWER_TIMEOUT: Duration = Duration::from_secs(2);
 /// A newest status older than this comes from a planner that is not running cycles.
 const STATUS_STALE_NS: u64 = 1_000_000_000;
 
@@ -98,6 +105,7 @@ struct SendReport<'a> {
 pub fn run(args: &TaskArgs, config: Option<&std::path::Path>) -> Result<()> {
     match &args.command {
         TaskCommand::Send(a) => send(a, config),
+        TaskCommand::Stream(a) => stream::stream(a, config),
     }
 }
 
@@ -186,21 +194,7 @@ fn send(args: &SendArgs, config: Option<&std::path::Path>) -> Result<()> {
                 if tr.task_id != task_id {
                     continue;
                 }
-                let extra = if tr.reason.is_empty() {
-                    String::new()
-                } else {
-                    format!(": {}", tr.reason)
-                };
-                let error = if s.task_id == task_id && tr.state != TaskState::Accepted {
-                    format!(", EE {:.3} mm from the goal", s.task_error_m * 1e3)
-                } else {
-                    String::new()
-                };
-                println!(
-                    "  {:>9} at +{:.3} s{extra}{error}",
-                    tr.state.name(),
-                    tr.time_s
-                );
+                print_transition(&tr, &s);
                 if tr.state.is_final() || (args.no_wait && tr.state == TaskState::Accepted) {
                     finished.get_or_insert(tr.state);
                 }
@@ -262,9 +256,28 @@ fn send(args: &SendArgs, config: Option<&std::path::Path>) -> Result<()> {
     }
 }
 
+/// A task's transition as `tita task` prints it.
+pub(crate) fn print_transition(tr: &recorder::tasks::Transition, s: &PlannerStatus) {
+    let extra = if tr.reason.is_empty() {
+        String::new()
+    } else {
+        format!(": {}", tr.reason)
+    };
+    let error = if s.task_id == tr.task_id && tr.state != TaskState::Accepted {
+        format!(", EE {:.3} mm from the goal", s.task_error_m * 1e3)
+    } else {
+        String::new()
+    };
+    println!(
+        "  {:>9} at +{:.3} s{extra}{error}",
+        tr.state.name(),
+        tr.time_s
+    );
+}
+
 /// The newest status of the domain's planner; an error naming the domain when there is none,
 /// or when it is old (the planner is not running cycles).
-fn newest_status(
+pub(crate) fn newest_status(
     statuses: &mut tita_ipc::Inbox<PlannerStatus>,
     domain: &str,
 ) -> Result<PlannerStatus> {
@@ -303,7 +316,7 @@ fn newest_status(
 }
 
 /// A task id from the clock: distinct between senders of one domain in practice.
-fn clock_id() -> u64 {
+pub(crate) fn clock_id() -> u64 {
     let ns = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_nanos() as u64)
