@@ -52,8 +52,24 @@ impl Participant {
     /// Joins the configured domain as node `node_name` (under the configured namespace);
     /// loopback-only restricts discovery and traffic to 127.0.0.1.
     pub fn open(link: &LinkSettings, node_name: &str) -> Result<Self, LinkError> {
-        let mut builder = DomainParticipantBuilder::new(link.domain_id);
-        if link.loopback_only {
+        Self::join(
+            link.domain_id,
+            &link.namespace,
+            link.loopback_only,
+            node_name,
+        )
+    }
+
+    /// Joins DDS domain `domain_id` as node `node_name` under `namespace` (no slashes; empty
+    /// for the root); `loopback_only` restricts discovery and traffic to 127.0.0.1.
+    pub fn join(
+        domain_id: u16,
+        namespace: &str,
+        loopback_only: bool,
+        node_name: &str,
+    ) -> Result<Self, LinkError> {
+        let mut builder = DomainParticipantBuilder::new(domain_id);
+        if loopback_only {
             builder = builder
                 .with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)])
                 .same_host_loopback(true);
@@ -66,7 +82,7 @@ impl Participant {
             what: "create the ROS 2 context",
             reason: e.to_string(),
         })?;
-        let ns = format!("/{}", link.namespace);
+        let ns = format!("/{namespace}");
         let name = NodeName::new(&ns, node_name).map_err(|e| LinkError::Name {
             name: format!("{ns}/{node_name}"),
             reason: format!("{e:?}"),
@@ -96,7 +112,18 @@ impl Participant {
         ty: (&str, &str),
         qos: &QosProfile,
     ) -> Result<ros2_client::dds::rustdds::Topic, LinkError> {
-        let full = ros_topic_name(&link.namespace, topic);
+        self.topic_in(&link.namespace, topic, ty, qos)
+    }
+
+    /// The topic `topic` under `namespace` (empty: at the root) of message type `ty`.
+    pub fn topic_in(
+        &mut self,
+        namespace: &str,
+        topic: &str,
+        ty: (&str, &str),
+        qos: &QosProfile,
+    ) -> Result<ros2_client::dds::rustdds::Topic, LinkError> {
+        let full = ros_topic_name(namespace, topic);
         let name = Name::parse(&full).map_err(|e| LinkError::Name {
             name: full.clone(),
             reason: format!("{e:?}"),

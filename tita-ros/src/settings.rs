@@ -7,7 +7,7 @@
 
 use std::time::Duration;
 
-use crate::fsm_mode::{FsmMode, FsmModeSet};
+use crate::fsm_mode::FsmMode;
 use crate::supervision::{BaseLimits, LinkLimits};
 
 /// Joints of the TITA's `joint_states` the link matches by name: 4 per leg.
@@ -123,7 +123,8 @@ mod from_config {
                     feedback_stale: seconds(b.feedback_stale_s),
                     command_timeout: seconds(b.command_timeout_s),
                     startup_timeout: seconds(b.startup_timeout_s),
-                    ready_modes: FsmModeSet::new(&b.ready_fsm_modes).map_err(config)?,
+                    ready_modes: crate::fsm_mode::FsmModeSet::new(&b.ready_fsm_modes)
+                        .map_err(config)?,
                 },
                 limits: BaseLimits {
                     max_forward_speed_mps: b.max_forward_speed_mps,

@@ -54,7 +54,30 @@ pub struct Config {
     pub bridge: BridgeConfig,
     pub emulator: EmulatorConfig,
     pub task: TaskConfig,
+    pub gateway: GatewayConfig,
     pub verdict: VerdictConfig,
+}
+
+/// `[gateway]`: the ROS 2 gateway (`ros-gateway`, `tita run --ros`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GatewayConfig {
+    /// ROS 2 domain id (`ROS_DOMAIN_ID` of the ROS side).
+    pub domain_id: u16,
+    /// Namespace of the topics without slashes; empty for the root.
+    pub namespace: String,
+    /// Discovery and traffic on 127.0.0.1 only.
+    pub loopback_only: bool,
+    /// Publication rates of `joint_states`, `/tf`, `ee/pose`, and of `ee/task_status`
+    /// besides its changes, Hz.
+    pub joint_states_hz: f64,
+    pub tf_hz: f64,
+    pub ee_pose_hz: f64,
+    pub task_status_hz: f64,
+    /// A stream of target poses quiet this long has ended: its newest pose goes as the last
+    /// target, on which the EE settles, s (below `task.stream_timeout_s`, so a stream that
+    /// pauses is ended rather than held).
+    pub goal_quiet_s: f64,
 }
 
 /// `[task]`: what a task may ask.
@@ -347,6 +370,30 @@ impl Config {
         positive("task.stream_bandwidth_hz", t.stream_bandwidth_hz)?;
         positive("task.stream_max_speed_mps", t.stream_max_speed_mps)?;
         positive("task.stream_max_accel_mps2", t.stream_max_accel_mps2)?;
+        let g = &self.gateway;
+        for (key, hz) in [
+            ("gateway.joint_states_hz", g.joint_states_hz),
+            ("gateway.tf_hz", g.tf_hz),
+            ("gateway.ee_pose_hz", g.ee_pose_hz),
+            ("gateway.task_status_hz", g.task_status_hz),
+        ] {
+            positive(key, hz)?;
+        }
+        positive("gateway.goal_quiet_s", g.goal_quiet_s)?;
+        if g.goal_quiet_s >= t.stream_timeout_s {
+            return invalid(
+                "gateway.goal_quiet_s",
+                g.goal_quiet_s,
+                "must be below task.stream_timeout_s (a paused pose stream is ended, not held)",
+            );
+        }
+        if g.namespace.contains(char::is_whitespace) {
+            return invalid(
+                "gateway.namespace",
+                &g.namespace,
+                "a ROS namespace has no white space",
+            );
+        }
         non_negative(
             "verdict.bad_traffic_per_s_max",
             self.verdict.bad_traffic_per_s_max,

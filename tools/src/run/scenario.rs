@@ -15,7 +15,7 @@ use shared_types::joints::{ARM_JOINTS, LEG_JOINTS};
 use shared_types::msg::{PlannerStatus, RobotState, Task, TaskKind, TaskMode};
 use tita_model::JointRange;
 
-use super::launch::{deliver_task, Ports, Session};
+use super::launch::{deliver_task, Ports, ServiceProcess, Session};
 use super::report::{
     Ending, PlannerCounters, Problem, QpDumpSummary, RecordingArtifact, RobotSideSummary,
     RobotSummary, RunContext, RunEnd, RunStats, RunSummary, STEADY_WINDOW_S,
@@ -140,6 +140,14 @@ pub struct RunArgs {
     /// Port of `--live` (0: any free port).
     #[arg(long, default_value_t = 8765, requires = "live")]
     live_port: u16,
+    /// Start the ROS 2 gateway (`ros-gateway`) beside the services: PoseStamped goals on
+    /// `<ns>/ee/target_pose`; joint states, `/tf`, the EE pose and the task status out
+    /// (`[gateway]` of the configuration).
+    #[arg(long)]
+    ros: bool,
+    /// The gateway's ROS namespace (default: `gateway.namespace`).
+    #[arg(long, value_name = "NS", requires = "ros")]
+    namespace: Option<String>,
 }
 
 /// `X,Y,Z` as three finite numbers.
@@ -320,6 +328,10 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         .domain
         .clone()
         .unwrap_or_else(|| format!("tita-run-{}", std::process::id()));
+    let gateway_bin = args
+        .ros
+        .then(|| super::launch::sibling_binary("ros-gateway"))
+        .transpose()?;
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let Session {
         domain: _domain,
@@ -394,10 +406,29 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         tasks.send(t)?;
     }
     let mut robot_side = launcher.start_robot(pace == PaceArg::Lockstep, &args.inject, &dir)?;
+    let mut gateway = match &gateway_bin {
+        Some(bin) => {
+            let mut gateway_args = launcher.service_args().to_vec();
+            if let Some(ns) = &args.namespace {
+                gateway_args.extend(["--namespace".to_owned(), ns.clone()]);
+            }
+            Some(ServiceProcess::start(
+                "ros-gateway",
+                bin,
+                &gateway_args,
+                &dir.join("ros-gateway.log"),
+            )?)
+        }
+        None => None,
+    };
     println!(
-        "tita run: domain {domain_name}: planner-svc (pid {}), {}",
+        "tita run: domain {domain_name}: planner-svc (pid {}), {}{}",
         planner.pid().unwrap_or(0),
-        robot_side.describe()
+        robot_side.describe(),
+        gateway.as_ref().map_or(String::new(), |g| format!(
+            ", ros-gateway (pid {})",
+            g.pid().unwrap_or(0)
+        ))
     );
 
     let progress = std::io::stdout().is_terminal().then(|| {
@@ -598,6 +629,9 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     let planner_exit = planner.stop(Duration::from_secs(3))?;
     let mut exits = vec![(planner.name().to_owned(), planner_exit)];
     exits.extend(robot_side.stop(Duration::from_secs(3))?);
+    if let Some(g) = gateway.as_mut() {
+        exits.push((g.name().to_owned(), g.stop(Duration::from_secs(3))?));
+    }
     // What the services published before they stopped goes into the recording too.
     sent_tasks.drain(|t| forward(Sample::Task(t)))?;
     statuses.drain(|s| forward(Sample::Status(s)))?;
@@ -638,6 +672,8 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         }
         let tail = if name == planner.name() {
             planner.log_tail(1)
+        } else if let Some(g) = gateway.as_ref().filter(|g| g.name() == name) {
+            g.log_tail(1)
         } else {
             robot_side.log_tail(name, 1)
         };
