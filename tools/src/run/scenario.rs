@@ -70,6 +70,18 @@ pub enum ModeArg {
     Soft,
 }
 
+impl ModeArg {
+    /// The wire mode of `arg`; without one, the configuration's `planner.mode`.
+    pub fn task_mode(arg: Option<Self>, cfg: &Config) -> TaskMode {
+        match arg {
+            Some(Self::Auto) => TaskMode::Auto,
+            Some(Self::Hard) => TaskMode::Hard,
+            Some(Self::Soft) => TaskMode::Soft,
+            None => TaskMode::from(cfg.planner.mode),
+        }
+    }
+}
+
 #[derive(Debug, Args)]
 pub struct RunArgs {
     /// The scenario.
@@ -281,12 +293,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     // The postures the planner and the robot side check against the URDF, before either starts.
     tita_model::RobotModel::from_urdf_str(&urdf)?.check_postures(&cfg.robot)?;
     let home_tcp = home_tcp_m(&cfg, &urdf)?;
-    let mode = match args.mode {
-        Some(ModeArg::Auto) => TaskMode::Auto,
-        Some(ModeArg::Hard) => TaskMode::Hard,
-        Some(ModeArg::Soft) => TaskMode::Soft,
-        None => TaskMode::from(cfg.planner.mode),
-    };
+    let mode = ModeArg::task_mode(args.mode, &cfg);
     // The run's steps: a reach or a stand is one; a scenario file's are checked before
     // anything starts.
     let mut steps = match (args.scenario, &args.file) {

@@ -16,7 +16,7 @@ use clap::{Args, Subcommand};
 use recorder::tasks::{TaskRecord, TaskTimeline};
 use serde::Serialize;
 use shared_types::config::Config;
-use shared_types::msg::{task_options, PlannerStatus, Task, TaskKind, TaskMode, TaskState};
+use shared_types::msg::{task_options, PlannerStatus, Task, TaskKind, TaskState};
 use tita_ipc::{monotonic_ns, Domain};
 
 use crate::run::scenario::{check_target_distance, parse_target, ModeArg};
@@ -131,12 +131,7 @@ fn send(args: &SendArgs, config: Option<&std::path::Path>) -> Result<()> {
     if let Some(p) = &args.json {
         std::fs::File::create(p).with_context(|| format!("--json {}", p.display()))?;
     }
-    let mode = match args.mode {
-        Some(ModeArg::Auto) => TaskMode::Auto,
-        Some(ModeArg::Hard) => TaskMode::Hard,
-        Some(ModeArg::Soft) => TaskMode::Soft,
-        None => TaskMode::from(cfg.planner.mode),
-    };
+    let mode = ModeArg::task_mode(args.mode, &cfg);
 
     let node = format!("task-sender-{}", std::process::id());
     let domain = Domain::open(&args.domain, &node)?;

@@ -20,7 +20,7 @@ use clap::Args;
 use recorder::tasks::TaskTimeline;
 use serde::Serialize;
 use shared_types::config::Config;
-use shared_types::msg::{task_options, PlannerStatus, Task, TaskKind, TaskMode, TaskState};
+use shared_types::msg::{task_options, PlannerStatus, Task, TaskKind, TaskState};
 use tita_ipc::Domain;
 
 use super::lines::{LineParser, StreamRow};
@@ -134,12 +134,7 @@ pub fn stream(args: &StreamArgs, config: Option<&std::path::Path>) -> Result<()>
     if let Some(p) = &args.json {
         std::fs::File::create(p).with_context(|| format!("--json {}", p.display()))?;
     }
-    let mode = match args.mode {
-        Some(ModeArg::Auto) => TaskMode::Auto,
-        Some(ModeArg::Hard) => TaskMode::Hard,
-        Some(ModeArg::Soft) => TaskMode::Soft,
-        None => TaskMode::from(cfg.planner.mode),
-    };
+    let mode = ModeArg::task_mode(args.mode, &cfg);
     let lines = read_lines(args.file.as_ref())?;
 
     let node = format!("task-streamer-{}", std::process::id());
