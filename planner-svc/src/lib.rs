@@ -32,4 +32,4 @@ pub mod trajectory;
 pub mod wake;
 
 pub use node::PlannerNode;
-pub use planner::{CycleOutput, Planner, PlannerError, PlannerInput, TaskRequest};
+pub use planner::{CycleOutput, Planner, PlannerError, PlannerInput, StreamTarget, TaskRequest};

@@ -237,6 +237,7 @@ mod tests {
                 target_m: [1.0, 0.0, 0.8],
                 duration_s: 0.0,
                 mode: None,
+                sent_s: None,
             },
             start_state_seq: 0,
             tolerance_m: 0.001,

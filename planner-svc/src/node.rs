@@ -15,8 +15,8 @@ use nalgebra::Vector3;
 use shared_types::config::{Config, EeTaskMode, PlanSource};
 use shared_types::contract::CommandLimits;
 use shared_types::msg::{
-    task_flags, task_options, PlannerStatus, RobotState, Task, TaskKind, TaskMode, TaskReason,
-    TaskState, WholeBodyCommand,
+    task_flags, task_options, Header, PlannerStatus, RobotState, Task, TaskKind, TaskMode,
+    TaskReason, TaskState, WholeBodyCommand,
 };
 use shared_types::NQ;
 
@@ -27,7 +27,7 @@ use crate::reference::{
 };
 use shared_types::clock::MonotonicClock;
 
-use crate::{Planner, PlannerError, PlannerInput, TaskRequest};
+use crate::{Planner, PlannerError, PlannerInput, StreamTarget, TaskRequest};
 
 /// Keeps the planner's yaw continuous across the robot side's ±π wrap.
 #[derive(Debug, Clone, Default)]
@@ -135,7 +135,13 @@ pub fn task_request(t: &Task) -> Result<TaskRequest, TaskRejection> {
         target_m: t.target_m,
         duration_s: t.duration_s,
         mode: Some(mode),
+        sent_s: sent_s(&t.header),
     })
+}
+
+/// The sender's stamp of a sample, s (`None`: not stamped).
+fn sent_s(header: &Header) -> Option<f64> {
+    (header.stamp_ns > 0).then_some(header.stamp_ns as f64 * 1e-9)
 }
 
 /// The wire task with its completion: tolerance (0: `default_tolerance_m`), timeout, hold.
@@ -372,7 +378,11 @@ impl PlannerNode {
                 }
                 return Ok(());
             }
-            if self.planner.stream_target(task.target_m, last)? {
+            if self.planner.stream_target(StreamTarget {
+                target_m: task.target_m,
+                sent_s: sent_s(&task.header),
+                last,
+            })? {
                 self.counters.stream_targets_overtaken += 1;
             }
             if let Some(l) = self.life.as_mut() {
@@ -409,6 +419,7 @@ impl PlannerNode {
             target_m,
             duration_s: 0.0,
             mode: None,
+            sent_s: None,
         };
         match self.last_ee_m {
             Some(ee) => self.check_distance(&request, ee),

@@ -66,6 +66,20 @@ pub struct TaskRequest {
     pub duration_s: f64,
     /// EE-task formulation; `None` keeps the configured default.
     pub mode: Option<EeTaskMode>,
+    /// When the sender sent it, on the sender's clock (any origin; a `Task`'s header stamp),
+    /// s; `None` unknown. A stream's speed is estimated over these intervals.
+    pub sent_s: Option<f64>,
+}
+
+/// A running stream's next target (see [`Planner::stream_target`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StreamTarget {
+    /// EE target in the world, m.
+    pub target_m: [f64; 3],
+    /// When the sender sent it, as [`TaskRequest::sent_s`], s.
+    pub sent_s: Option<f64>,
+    /// The stream's last target: it ends there.
+    pub last: bool,
 }
 
 /// What one cycle produced.
@@ -111,7 +125,7 @@ pub struct CycleCounters {
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy)]
 enum EeSource {
-    /// A planned trajectory (a reach, a stand, a stream's last target).
+    /// A planned trajectory (a reach, a stand).
     Trajectory(MinimumJerk),
     /// A streamed target (`TaskKind::Track`).
     Stream(TargetTracker),
@@ -276,8 +290,8 @@ pub struct Planner {
     last_solves: [Option<SolverOutcome>; 2],
     task: Option<ActiveTask>,
     pending: Option<TaskRequest>,
-    /// The running stream's newest target and whether it is the last, for the next cycle.
-    stream_update: Option<([f64; 3], bool)>,
+    /// The running stream's newest target, for the next cycle.
+    stream_update: Option<StreamTarget>,
     qdd_prev: [f64; NQ],
     counters: CycleCounters,
     ee_offset_m: Vector3<f64>,
@@ -391,14 +405,14 @@ impl Planner {
         matches!(self.task.map(|t| t.source), Some(EeSource::Stream(s)) if s.silent())
     }
 
-    /// The running stream's next target (`last`: the stream ends there; the EE comes to rest
-    /// on it by a trajectory, as a reach's), taken at the next cycle. Returns whether it
-    /// replaced one that had not been taken yet (a stream faster than the loop).
-    pub fn stream_target(&mut self, target_m: [f64; 3], last: bool) -> Result<bool, PlannerError> {
-        if !target_m.iter().all(|v| v.is_finite()) {
-            return Err(PlannerError::NonFiniteTarget(target_m));
+    /// The running stream's next target (a last one: the stream ends there and the EE comes
+    /// to rest on it), taken at the next cycle. Returns whether it replaced one that had not
+    /// been taken yet (a stream faster than the loop).
+    pub fn stream_target(&mut self, target: StreamTarget) -> Result<bool, PlannerError> {
+        if !target.target_m.iter().all(|v| v.is_finite()) {
+            return Err(PlannerError::NonFiniteTarget(target.target_m));
         }
-        Ok(self.stream_update.replace((target_m, last)).is_some())
+        Ok(self.stream_update.replace(target).is_some())
     }
 
     /// The EE heights the robot can reach.
@@ -509,7 +523,8 @@ impl Planner {
                     flags |= task_flags::TARGET_UNREACHABLE;
                 }
                 self.stream_update = None;
-                let tracker = TargetTracker::new(&from, goal, time_s, self.params.stream);
+                let tracker =
+                    TargetTracker::new(&from, goal, time_s, req.sent_s, self.params.stream);
                 self.task = Some(ActiveTask {
                     id: req.id,
                     source: EeSource::Stream(tracker),
@@ -575,37 +590,32 @@ impl Planner {
         trajectory
     }
 
-    /// Hands the stream's pending target to the running stream at robot time `time_s`; a
-    /// last target turns the stream into a trajectory that comes to rest on it.
+    /// Hands the stream's pending target to the running stream at robot time `time_s` (a
+    /// last one ends it; targets after that are ignored).
     fn take_stream_update(&mut self, time_s: f64) {
-        let Some((target_m, last)) = self.stream_update.take() else {
+        let Some(update) = self.stream_update.take() else {
             return;
         };
-        let (goal, unreachable) = self.goal_of(target_m);
-        let traj = &self.params.trajectory;
+        let (goal, unreachable) = self.goal_of(update.target_m);
         let Some(task) = self.task.as_mut() else {
             return;
         };
         let EeSource::Stream(tracker) = &mut task.source else {
             return;
         };
-        task.target_m = Vector3::from(target_m);
+        if tracker.ended() {
+            return;
+        }
+        task.target_m = Vector3::from(update.target_m);
         if unreachable {
             task.flags |= task_flags::TARGET_UNREACHABLE;
         } else {
             task.flags &= !task_flags::TARGET_UNREACHABLE;
         }
-        if !last {
-            tracker.retarget(goal, time_s);
-            return;
-        }
-        // From this cycle's reference of the stream: the trajectory's first sample is it.
-        let from = tracker.advance(time_s);
-        let duration = traj.reach_duration_s((goal - from.position_m).norm());
-        let trajectory = self.plan_from(&from, goal, duration);
-        if let Some(task) = self.task.as_mut() {
-            task.source = EeSource::Trajectory(trajectory);
-            task.start_time_s = time_s;
+        if update.last {
+            tracker.finish(goal, time_s);
+        } else {
+            tracker.retarget(goal, time_s, update.sent_s);
         }
     }
 
@@ -646,6 +656,7 @@ impl Planner {
                         target_m: ee.position_m.into(),
                         duration_s: 0.0,
                         mode: None,
+                        sent_s: None,
                     },
                     ee.position_m,
                     input.time_s,

@@ -74,6 +74,7 @@ impl RepeatedReach {
             target_m: paper_reach_target(start_ee_m),
             duration_s: 0.0,
             mode: None,
+            sent_s: None,
         };
         Self {
             planner,

@@ -7,6 +7,11 @@
 //! forward), the result bounded in speed, acceleration and jerk and integrated once per cycle.
 //! A stream silent for longer than its timeout is held: the reference comes to rest by a
 //! minimum-jerk stop from its motion (MoveIt Servo's behaviour for a silent command stream).
+//! The stream's last target is approached by the same loops, the stream then at rest there.
+//!
+//! The stream's velocity is estimated over the intervals at which its targets were sent (the
+//! sender's stamps), not over the cycles in which they arrived: on a loaded machine targets
+//! arrive in bursts, and differences over arrival times would read a burst as a sprint.
 
 use nalgebra::Vector3;
 
@@ -38,6 +43,8 @@ struct StreamMotion {
     target_m: Vector3<f64>,
     /// Robot time at which `target_m` was received, s.
     received_s: f64,
+    /// The sender's time at which `target_m` was sent (any origin), s; `None` unknown.
+    sent_s: Option<f64>,
     velocity_mps: Vector3<f64>,
     accel_mps2: Vector3<f64>,
     /// The last finite difference (the velocity half an interval before `received_s`) and
@@ -46,21 +53,36 @@ struct StreamMotion {
 }
 
 impl StreamMotion {
-    fn at_rest(target_m: Vector3<f64>, time_s: f64) -> Self {
+    fn at_rest(target_m: Vector3<f64>, time_s: f64, sent_s: Option<f64>) -> Self {
         Self {
             target_m,
             received_s: time_s,
+            sent_s,
             velocity_mps: Vector3::zeros(),
             accel_mps2: Vector3::zeros(),
             last_difference: None,
         }
     }
 
-    /// The next target, received at `time_s`.
-    fn update(&mut self, target_m: Vector3<f64>, time_s: f64, limits: &StreamLimits) {
-        let dt = time_s - self.received_s;
+    /// The next target, sent at `sent_s` and received at robot time `time_s`. The interval
+    /// from the previous target is the sender's when both carry a stamp, else the arrivals';
+    /// a target without an interval (two in one cycle from a sender without stamps) moves the
+    /// target and keeps the motion's estimate.
+    fn update(
+        &mut self,
+        target_m: Vector3<f64>,
+        time_s: f64,
+        sent_s: Option<f64>,
+        limits: &StreamLimits,
+    ) {
+        let dt = match (sent_s, self.sent_s) {
+            (Some(now), Some(before)) => now - before,
+            _ => time_s - self.received_s,
+        };
         if dt <= 0.0 {
-            *self = Self::at_rest(target_m, time_s);
+            self.target_m = target_m;
+            self.received_s = time_s;
+            self.sent_s = sent_s;
             return;
         }
         let difference = (target_m - self.target_m) / dt;
@@ -79,6 +101,7 @@ impl StreamMotion {
         self.last_difference = Some((difference, dt));
         self.target_m = target_m;
         self.received_s = time_s;
+        self.sent_s = sent_s;
     }
 
     /// Position, velocity and acceleration extrapolated to `time_s`.
@@ -101,8 +124,25 @@ pub struct TargetTracker {
     stream: StreamMotion,
     /// The stop of a silent stream and when it began, s (`None`: following).
     stop: Option<(MinimumJerk, f64)>,
+    /// The stream has ended (its last target came): the reference comes to rest on it.
+    ending: Ending,
     limits: StreamLimits,
 }
+
+/// Whether a stream has ended, and whether its reference has come to rest on the last target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Ending {
+    Following,
+    Approaching,
+    AtRest,
+}
+
+/// The reference of an ended stream is at rest on its last target once this close to it and
+/// this slow (its trajectory has arrived; the loops go on closing the rest: a step onto the
+/// target, however small, would be a jerk of its size over a period cubed).
+const AT_REST_M: f64 = 1e-6;
+const AT_REST_MPS: f64 = 1e-5;
+const AT_REST_MPS2: f64 = 1e-4;
 
 /// How often, and by how much, a stop is lengthened to bring its jerk within bounds.
 const STOP_LENGTHENINGS: usize = 40;
@@ -129,32 +169,64 @@ fn stop_from(from: &EeSample, max_accel_mps2: f64, max_jerk_mps3: f64) -> Minimu
 
 impl TargetTracker {
     /// A reference starting at `from` (moving as it does) at robot time `time_s`, pulled
-    /// toward `target_m`, received then.
-    pub fn new(from: &EeSample, target_m: Vector3<f64>, time_s: f64, limits: StreamLimits) -> Self {
+    /// toward `target_m`, received then and sent at the sender's `sent_s`.
+    pub fn new(
+        from: &EeSample,
+        target_m: Vector3<f64>,
+        time_s: f64,
+        sent_s: Option<f64>,
+        limits: StreamLimits,
+    ) -> Self {
         Self {
             reference: EeSample {
                 progress: 0.0,
                 ..*from
             },
             time_s,
-            stream: StreamMotion::at_rest(target_m, time_s),
+            stream: StreamMotion::at_rest(target_m, time_s, sent_s),
             stop: None,
+            ending: Ending::Following,
             limits,
         }
     }
 
-    /// The stream's next target, received at robot time `time_s`. After a silence the
-    /// stream's motion is estimated afresh.
-    pub fn retarget(&mut self, target_m: Vector3<f64>, time_s: f64) {
+    /// The stream's next target, received at robot time `time_s` and sent at the sender's
+    /// `sent_s`. After a silence the stream's motion is estimated afresh; after the last
+    /// target the stream has ended and further targets are ignored.
+    pub fn retarget(&mut self, target_m: Vector3<f64>, time_s: f64, sent_s: Option<f64>) {
+        if self.ending != Ending::Following {
+            return;
+        }
         if self.stop.take().is_some() {
-            self.stream = StreamMotion::at_rest(target_m, time_s);
+            self.stream = StreamMotion::at_rest(target_m, time_s, sent_s);
         } else {
-            self.stream.update(target_m, time_s, &self.limits);
+            self.stream.update(target_m, time_s, sent_s, &self.limits);
         }
     }
 
+    /// The stream's last target, received at robot time `time_s`: the stream is at rest there
+    /// from now on and the reference comes to rest on it by the same loops that followed it,
+    /// past it by no more than braking within the limits takes. (A minimum-jerk move from the
+    /// reference's motion, lengthened until its jerk is within bounds, first carries on along
+    /// that motion much farther.)
+    pub fn finish(&mut self, target_m: Vector3<f64>, time_s: f64) {
+        self.stop = None;
+        self.stream = StreamMotion::at_rest(target_m, time_s, None);
+        self.ending = Ending::Approaching;
+    }
+
+    /// The stream's last target has come.
+    pub fn ended(&self) -> bool {
+        self.ending != Ending::Following
+    }
+
+    /// The stream has ended and its reference is at rest on the last target.
+    pub fn at_rest(&self) -> bool {
+        self.ending == Ending::AtRest
+    }
+
     /// Advances the reference to robot time `time_s` and returns it (`progress` 1 while the
-    /// stream is silent, else 0).
+    /// stream is silent and once an ended stream's reference is at rest, else 0).
     ///
     /// Three nested loops, each three times faster than the one around it (together a triple
     /// pole at the bandwidth) and each saturated: the position error asks for a velocity
@@ -169,7 +241,10 @@ impl TargetTracker {
             return self.reference;
         }
         let l = self.limits;
-        if self.stop.is_none() && time_s - self.stream.received_s > l.timeout_s {
+        if self.ending == Ending::Following
+            && self.stop.is_none()
+            && time_s - self.stream.received_s > l.timeout_s
+        {
             let stop = stop_from(&self.reference, l.max_accel_mps2, l.max_jerk_mps3);
             self.stop = Some((stop, self.time_s));
         }
@@ -204,11 +279,23 @@ impl TargetTracker {
         let jerk = clip_norm((accel_wanted - r.accel_mps2) * k_accel, l.max_jerk_mps3);
         let accel = r.accel_mps2 + jerk * dt;
         let velocity = r.velocity_mps + (r.accel_mps2 + accel) * (0.5 * dt);
+        let position = r.position_m + (r.velocity_mps + velocity) * (0.5 * dt);
+        if self.ending == Ending::Approaching
+            && (position - target_m).norm() <= AT_REST_M
+            && velocity.norm() <= AT_REST_MPS
+            && accel.norm() <= AT_REST_MPS2
+        {
+            self.ending = Ending::AtRest;
+        }
         self.reference = EeSample {
-            position_m: r.position_m + (r.velocity_mps + velocity) * (0.5 * dt),
+            position_m: position,
             velocity_mps: velocity,
             accel_mps2: accel,
-            progress: 0.0,
+            progress: if self.ending == Ending::AtRest {
+                1.0
+            } else {
+                0.0
+            },
         };
         self.time_s = time_s;
         self.reference
@@ -285,7 +372,7 @@ mod tests {
             let t = t0 + i as f64 * DT;
             if i % every == 0 {
                 if let Some(p) = target(t) {
-                    tracker.retarget(p, t);
+                    tracker.retarget(p, t, None);
                 }
             }
             let s = tracker.advance(t);
@@ -301,7 +388,7 @@ mod tests {
     #[test]
     fn a_jump_of_the_target_is_a_bounded_ramp_that_settles_without_overshoot() {
         let goal = Vector3::new(1.3, -0.2, 0.8);
-        let mut tr = TargetTracker::new(&at_rest([1.0, 0.0, 0.8]), goal, 0.0, LIMITS);
+        let mut tr = TargetTracker::new(&at_rest([1.0, 0.0, 0.8]), goal, 0.0, None, LIMITS);
         // The same target repeated (a stream that does not move), for 4 s.
         let (samples, peak) = run(&mut tr, 0.0, 4000, 20, |_| Some(goal));
         assert!(peak[0] <= LIMITS.max_speed_mps + 1e-9, "{peak:?}");
@@ -327,7 +414,7 @@ mod tests {
         // A line at 0.1 m/s streamed at 50 Hz: once the reference has caught up it lags by
         // far less than the stream's own spacing (2 mm).
         let line = |t: f64| Vector3::new(1.0 + 0.1 * t, 0.0, 0.8);
-        let mut tr = TargetTracker::new(&at_rest([1.0, 0.0, 0.8]), line(0.0), 0.0, LIMITS);
+        let mut tr = TargetTracker::new(&at_rest([1.0, 0.0, 0.8]), line(0.0), 0.0, None, LIMITS);
         let (samples, _) = run(&mut tr, 0.0, 3000, 20, |t| Some(line(t)));
         let (t, s) = samples.last().unwrap();
         let lag_m = (line(*t) - s.position_m).norm();
@@ -342,7 +429,7 @@ mod tests {
     #[test]
     fn a_silent_stream_is_held_at_rest_and_resumes() {
         let line = |t: f64| Vector3::new(1.0 + 0.2 * t, 0.0, 0.8);
-        let mut tr = TargetTracker::new(&at_rest([1.0, 0.0, 0.8]), line(0.0), 0.0, LIMITS);
+        let mut tr = TargetTracker::new(&at_rest([1.0, 0.0, 0.8]), line(0.0), 0.0, None, LIMITS);
         run(&mut tr, 0.0, 1000, 20, |t| Some(line(t)));
         // The stream stops at 1 s.
         let (samples, peak) = run(&mut tr, 1.0, 1000, 20, |_| None);
@@ -358,9 +445,67 @@ mod tests {
         let past_m = held.position_m.x - line(1.0).x;
         assert!(past_m > 0.0 && past_m < 0.08, "{:?}", held.position_m);
         // Resumed: following again, the velocity estimate restarted.
-        tr.retarget(line(2.0), 2.001);
+        tr.retarget(line(2.0), 2.001, None);
         let s = tr.advance(2.002);
         assert!(!tr.silent());
         assert_eq!(s.progress, 0.0);
+    }
+
+    #[test]
+    fn targets_arriving_in_bursts_are_timed_by_their_stamps() {
+        // A line at 0.1 m/s sent at 50 Hz, delivered two at a time every 40 ms (a loaded
+        // machine): the velocity is the stream's, not the bursts'.
+        let line = |t: f64| Vector3::new(1.0 + 0.1 * t, 0.0, 0.8);
+        let mut tr =
+            TargetTracker::new(&at_rest([1.0, 0.0, 0.8]), line(0.0), 0.0, Some(0.0), LIMITS);
+        let mut t = 0.0;
+        for i in 1..=3000 {
+            t = i as f64 * DT;
+            if i % 40 == 0 {
+                for sent in [t - 0.02, t] {
+                    tr.retarget(line(sent), t, Some(sent));
+                }
+            }
+            tr.advance(t);
+        }
+        let s = tr.reference();
+        assert!(
+            (s.velocity_mps.x - 0.1).abs() < 2e-3,
+            "{:?}",
+            s.velocity_mps
+        );
+        let lag_m = (line(t) - s.position_m).norm();
+        assert!(lag_m < 1e-3, "lag {lag_m}");
+    }
+
+    #[test]
+    fn an_ended_stream_comes_to_rest_on_its_last_target_within_the_limits() {
+        let line = |t: f64| Vector3::new(1.0 + 0.2 * t, 0.0, 0.8);
+        let mut tr = TargetTracker::new(&at_rest([1.0, 0.0, 0.8]), line(0.0), 0.0, None, LIMITS);
+        run(&mut tr, 0.0, 2000, 20, |t| Some(line(t)));
+        // The last target where the stream is now, the reference moving at 0.2 m/s.
+        let last = line(2.0);
+        tr.finish(last, 2.0);
+        tr.retarget(line(2.02), 2.02, None);
+        let (samples, peak) = run(&mut tr, 2.0, 4000, 20, |_| None);
+        assert!(peak[1] <= LIMITS.max_accel_mps2 + 1e-6, "{peak:?}");
+        assert!(peak[2] <= LIMITS.max_jerk_mps3 + 1e-6, "{peak:?}");
+        // Braking from 0.2 m/s within 5 m/s^3 takes 0.4 s and 40 mm; the reference goes no
+        // farther past the target than that, and never stops short of it to go on.
+        let past_m = samples
+            .iter()
+            .map(|(_, s)| s.position_m.x - last.x)
+            .fold(f64::MIN, f64::max);
+        assert!(past_m < 0.05, "past the last target by {past_m}");
+        let (rested_s, _) = samples
+            .iter()
+            .find(|(_, s)| s.progress == 1.0)
+            .expect("at rest within 4 s");
+        // At rest 1.74 s after the last target (38 mm past it at most).
+        assert!(*rested_s < 2.0 + 3.0, "at rest at {rested_s}");
+        let held = samples.last().unwrap().1;
+        assert!(tr.at_rest() && !tr.silent());
+        assert!((held.position_m - last).norm() < AT_REST_M, "{held:?}");
+        assert!(held.velocity_mps.norm() < AT_REST_MPS, "{held:?}");
     }
 }

@@ -49,6 +49,7 @@ fn run(cfg: &Config, kind: TaskKind, target: [f64; 3], mode: EeTaskMode, seconds
             target_m: target,
             duration_s: 0.0,
             mode: Some(mode),
+            sent_s: None,
         })
         .expect("task");
     let model = planner.kinematics().model().clone();
@@ -398,6 +399,7 @@ fn solutions_satisfy_kkt_conditions() {
                 target_m: target,
                 duration_s: 0.0,
                 mode: Some(mode),
+                sent_s: None,
             })
             .expect("task");
         let mut checked = 0;

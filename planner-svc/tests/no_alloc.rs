@@ -13,7 +13,7 @@ use planner_svc::plant::KinematicPlant;
 use planner_svc::qp::active_set::ActiveSetSolver;
 use planner_svc::qp::interior_point::ClarabelSolver;
 use planner_svc::qp::solver::QpSolver;
-use planner_svc::{Planner, TaskRequest};
+use planner_svc::{Planner, StreamTarget, TaskRequest};
 use shared_types::config::{Config, EeTaskMode, SolverBackend};
 use shared_types::msg::{CycleMode, TaskKind};
 
@@ -96,6 +96,7 @@ fn reaching(
             target_m: target,
             duration_s: 0.0,
             mode: Some(mode),
+            sent_s: None,
         })
         .expect("task");
     (planner, plant)
@@ -320,6 +321,7 @@ fn a_streamed_target_allocates_nothing() {
             target_m: target(0),
             duration_s: 0.0,
             mode: None,
+            sent_s: None,
         })
         .expect("task");
     for _ in 0..10 {
@@ -332,10 +334,22 @@ fn a_streamed_target_allocates_nothing() {
         COUNTING.with(|c| c.set(true));
         // Streamed at 50 Hz for 2 s, silent for 1 s, then the last target.
         if k % 20 == 0 && k < 2000 {
-            planner.stream_target(target(k), false).expect("target");
+            planner
+                .stream_target(StreamTarget {
+                    target_m: target(k),
+                    sent_s: Some(k as f64 * 1e-3),
+                    last: false,
+                })
+                .expect("target");
         }
         if k == 3000 {
-            planner.stream_target(target(3000), true).expect("last");
+            planner
+                .stream_target(StreamTarget {
+                    target_m: target(3000),
+                    sent_s: Some(3.0),
+                    last: true,
+                })
+                .expect("last");
         }
         let o = planner.step(&plant.input());
         COUNTING.with(|c| c.set(false));

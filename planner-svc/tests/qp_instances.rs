@@ -123,6 +123,7 @@ fn collect() -> Vec<Instance> {
                 target_m: target,
                 duration_s: 0.0,
                 mode: Some(mode),
+                sent_s: None,
             })
             .expect("task");
         for _ in 0..(seconds / cfg.timing.dt_s).round() as usize {
@@ -449,6 +450,7 @@ fn dumped_record_resolves_to_the_same_x() {
             target_m: paper_reach_target(start),
             duration_s: 0.0,
             mode: None,
+            sent_s: None,
         })
         .expect("task");
     let mut lines = Vec::new();

@@ -315,6 +315,9 @@ struct CircleFollowed {
     error_max_m: f64,
     /// The same over the first half turn: the EE starts at rest on a circle already moving.
     start_error_max_m: f64,
+    /// How far the EE reference went from the last target after it was sent (it comes to rest
+    /// from the circle's speed within the jerk bound), m.
+    last_excursion_m: f64,
     /// The delay that best explains the error (the EE against the circle that long ago), s.
     lag_s: f64,
     /// Largest jerk of the EE reference the planner tracked, m/s³.
@@ -375,11 +378,10 @@ fn follow_streamed_circle(
             samples.push((t, step.status.ee_position_m, step.status.ee_desired_m));
         }
     }
-    one.send_task(&track(
-        circle(seconds),
-        shared_types::msg::task_options::LAST,
-    ))
-    .expect("last target");
+    let last = circle(seconds);
+    one.send_task(&track(last, shared_types::msg::task_options::LAST))
+        .expect("last target");
+    let settling_from = samples.len();
     one.run(4.0, |s| {
         samples.push((f64::NAN, s.status.ee_position_m, s.status.ee_desired_m))
     })
@@ -414,6 +416,10 @@ fn follow_streamed_circle(
             .filter(|s| s.0 < half_turn_s)
             .map(|(t, p, _)| dist(*p, circle(*t)))
             .fold(0.0, f64::max),
+        last_excursion_m: samples[settling_from..]
+            .iter()
+            .map(|(_, _, r)| dist(*r, last))
+            .fold(0.0, f64::max),
         lag_s,
         reference_jerk_max_mps3,
         rejected: s.commands_rejected + status.tasks_rejected,
@@ -440,7 +446,7 @@ fn a_streamed_circle_is_followed_on_the_simulated_robot() {
             "circle r 0.15 m at 0.25 Hz streamed at 50 Hz, {plane}: after the first half turn \
              tracking rms {:.2} mm, max {:.2} mm, lag {:.0} ms; first half turn max {:.1} mm; EE \
              reference jerk max {:.2} m/s^3; rejected {}, discontinuous {}, failed cycles {}, \
-             relaxed {}; last target {} at {:.4} mm",
+             relaxed {}; last target {} at {:.4} mm, the reference at most {:.1} mm from it",
             c.error_rms_m * 1e3,
             c.error_max_m * 1e3,
             c.lag_s * 1e3,
@@ -451,7 +457,8 @@ fn a_streamed_circle_is_followed_on_the_simulated_robot() {
             c.failed_cycles,
             c.relaxed_cycles,
             shared_types::msg::TaskState::from_u32(c.final_state).map_or("?", |s| s.name()),
-            c.final_error_m * 1e3
+            c.final_error_m * 1e3,
+            c.last_excursion_m * 1e3
         );
         assert_eq!(
             (c.rejected, c.discontinuous, c.failed_cycles),
@@ -472,5 +479,8 @@ fn a_streamed_circle_is_followed_on_the_simulated_robot() {
         assert!(c.error_max_m <= 3.0e-3, "{c:?}");
         assert!(c.error_rms_m <= 3.0e-3, "{c:?}");
         assert!(c.lag_s <= 0.05, "{c:?}");
+        // Braking from the circle's 0.24 m/s within 5 m/s^3 takes 51 mm at the least; measured
+        // 51.9 mm.
+        assert!(c.last_excursion_m <= 0.13, "{c:?}");
     }
 }
