@@ -28,6 +28,7 @@ pub mod live;
 pub mod logger;
 pub mod reader;
 pub mod recover;
+pub mod requests;
 pub mod scene;
 pub mod sequence;
 pub mod tasks;

@@ -16,14 +16,15 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use foxglove::websocket::Status;
-use foxglove::{Context, WebSocketServer, WebSocketServerHandle};
+use foxglove::websocket::{Capability, Status};
+use foxglove::{Context, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
 use tracing::field::{Field, Visit};
 use tracing::{Event, Subscriber};
 use tracing_subscriber::layer::Context as LayerContext;
 use tracing_subscriber::Layer;
 
 use crate::logger::{Logger, LoggerOptions};
+use crate::requests::{request_schema, TaskRequests, TASK_REQUEST_SCHEMA, TASK_REQUEST_TOPIC};
 use crate::{RecorderError, Sample};
 
 /// Time without drops after which the view tries twice the rate again.
@@ -86,6 +87,9 @@ pub struct LiveOptions {
     pub port: u16,
     /// Messages queued per client before the server drops the oldest.
     pub backlog_messages: usize,
+    /// Take task requests from viewers on the client channel `/task_request` into this (see
+    /// [`crate::requests`]); `None`: the view only shows.
+    pub task_requests: Option<TaskRequests>,
 }
 
 impl LiveOptions {
@@ -98,6 +102,7 @@ impl LiveOptions {
             host: "127.0.0.1".to_owned(),
             port: 8765,
             backlog_messages: 1024,
+            task_requests: None,
         }
     }
 }
@@ -142,6 +147,8 @@ pub struct LiveView {
     seen_backlog_events: u64,
     initial_decimation: u64,
     last_change: Instant,
+    /// The advertised `/task_request` channel (its schema for the viewer), kept open.
+    _task_request_channel: Option<Arc<RawChannel>>,
 }
 
 impl fmt::Debug for LiveView {
@@ -172,14 +179,33 @@ impl LiveView {
                 shared_types::PROTOCOL_VERSION.to_string(),
             ),
         ]);
-        let server = WebSocketServer::new()
+        let mut server = WebSocketServer::new()
             .name("tita view")
             .bind(opts.host.clone(), opts.port)
             .context(&context)
             .message_backlog_size(opts.backlog_messages)
             .server_info(info)
-            .tokio_runtime(runtime.handle())
-            .start_blocking()?;
+            .tokio_runtime(runtime.handle());
+        let mut task_request_channel = None;
+        if let Some(requests) = &opts.task_requests {
+            server = server
+                .capabilities([Capability::ClientPublish])
+                .supported_encodings(["json"])
+                .listener(Arc::new(requests.clone()));
+            let schema = Schema::new(
+                TASK_REQUEST_SCHEMA,
+                "jsonschema",
+                request_schema().into_bytes(),
+            );
+            task_request_channel = Some(
+                context
+                    .channel_builder(TASK_REQUEST_TOPIC)
+                    .message_encoding("json")
+                    .schema(schema)
+                    .build_raw()?,
+            );
+        }
+        let server = server.start_blocking()?;
         let seen = backlog.events();
         Ok(Self {
             initial_decimation: logger.decimation(),
@@ -190,6 +216,7 @@ impl LiveView {
             backlog,
             seen_backlog_events: seen,
             last_change: Instant::now(),
+            _task_request_channel: task_request_channel,
         })
     }
 

@@ -910,3 +910,101 @@ fn tools_refuse_files_that_are_no_recording() {
     }
     assert!(!dir.join("empty.png").exists() && !dir.join("text.png").exists());
 }
+
+/// `tita run --live --live-tasks`: a viewer that advertises the client channel `/task_request`
+/// and publishes a JSON request (as Foxglove's Publish panel does) gives the run a task, which
+/// settles; a malformed request is refused, named, and fails the run.
+#[test]
+fn tita_run_live_tasks_takes_targets_from_the_viewer() {
+    let dir = scratch("run-live-tasks");
+    let domain = format!("e2e{}-live-tasks", std::process::id());
+    let mut run = Command::new(tita())
+        .args(["run", "stand", "--pace", "realtime", "--duration", "8"])
+        .args([
+            "--live",
+            "--live-port",
+            "0",
+            "--live-tasks",
+            "--domain",
+            &domain,
+        ])
+        .arg("--out")
+        .arg(&dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("tita run --live --live-tasks");
+    let stdout = run.stdout.take().expect("stdout");
+    let mut lines = BufReader::new(stdout).lines();
+    let line = lines.next().expect("a line").expect("utf-8");
+    println!("{line}");
+    let port = live_view_port(&line);
+    let rest = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
+    let run = Proc(run);
+    let mut ws = connect(port);
+    // The request channel is advertised with its JSON schema.
+    let t0 = Instant::now();
+    let schema = loop {
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "no /task_request advertised"
+        );
+        let Ok(Message::Text(text)) = ws.read() else {
+            continue;
+        };
+        let v: Value = serde_json::from_str(&text).expect("JSON");
+        let found = v["channels"]
+            .as_array()
+            .and_then(|cs| cs.iter().find(|c| c["topic"] == "/task_request").cloned());
+        if let Some(c) = found {
+            break c;
+        }
+    };
+    assert_eq!(schema["encoding"], "json", "{schema}");
+    assert_eq!(schema["schemaName"], "tita.TaskRequest", "{schema}");
+    assert!(
+        schema["schema"].as_str().unwrap_or("").contains("target"),
+        "{schema}"
+    );
+    let advertise = serde_json::json!({"op": "advertise", "channels": [{
+        "id": 7, "topic": "/task_request", "encoding": "json", "schemaName": "tita.TaskRequest"}]});
+    ws.send(Message::Text(advertise.to_string().into()))
+        .expect("advertise");
+    let publish = |ws: &mut Client, payload: &str| {
+        let mut frame = vec![1u8];
+        frame.extend_from_slice(&7u32.to_le_bytes());
+        frame.extend_from_slice(payload.as_bytes());
+        ws.send(Message::Binary(frame.into())).expect("publish");
+    };
+    std::thread::sleep(Duration::from_millis(300));
+    publish(
+        &mut ws,
+        r#"{"target": [0.9, -0.1, 0.8], "duration_s": 2.5}"#,
+    );
+    publish(&mut ws, r#"{"target": [0.9, -0.1]}"#);
+    ws.close(None).ok();
+    drop(ws);
+    let mut run = run;
+    let status = run.0.wait().expect("wait");
+    let out = rest.join().expect("stdout reader").join("\n");
+    println!("{out}");
+    let result = tests::result_json(&dir);
+    assert!(!status.success(), "the malformed request fails the run");
+    let problems = result["problems"].to_string();
+    assert!(
+        problems.contains(
+            "task requests from the live view refused: 1 (the first: not a tita.TaskRequest"
+        ),
+        "{problems}"
+    );
+    let task = result["tasks"]
+        .as_array()
+        .and_then(|t| t.iter().find(|t| t["task_id"].as_u64() == Some(1 << 16)))
+        .cloned()
+        .unwrap_or(Value::Null);
+    assert_eq!(task["state"], "settled", "{}", result["tasks"]);
+    assert!(
+        out.contains("requested by the live view: reach to 0.900, -0.100, 0.800 m"),
+        "{out}"
+    );
+}

@@ -14,6 +14,7 @@
 //! `robot-bridge` driving `robot-emulator` through the robot's own interfaces.
 
 pub mod launch;
+pub mod live_tasks;
 pub mod report;
 pub mod robot;
 pub mod scenario;

@@ -16,6 +16,7 @@ use shared_types::msg::{PlannerStatus, RobotState, Task, TaskKind, TaskMode};
 use tita_model::JointRange;
 
 use super::launch::{deliver_task, Ports, ServiceProcess, Session};
+use super::live_tasks::LiveTasks;
 use super::report::{
     Ending, PlannerCounters, Problem, QpDumpSummary, RecordingArtifact, RobotSideSummary,
     RobotSummary, RunContext, RunEnd, RunStats, RunSummary, STEADY_WINDOW_S,
@@ -152,6 +153,20 @@ pub struct RunArgs {
     /// Port of `--live` (0: any free port).
     #[arg(long, default_value_t = 8765, requires = "live")]
     live_port: u16,
+    /// Address `--live` listens on (a viewer on another machine: that machine's side of this
+    /// host's address, or 0.0.0.0 for every interface).
+    #[arg(
+        long,
+        default_value = "127.0.0.1",
+        value_name = "ADDRESS",
+        requires = "live"
+    )]
+    live_host: std::net::IpAddr,
+    /// Take targets from the viewer: `--live` advertises the client channel `/task_request`
+    /// (JSON `{"target": [x, y, z]}`, schema `tita.TaskRequest`) for Foxglove's Publish panel;
+    /// each request becomes a reach task of the run.
+    #[arg(long, requires = "live")]
+    live_tasks: bool,
     /// Start the ROS 2 gateway (`ros-gateway`) beside the services: PoseStamped goals on
     /// `<ns>/ee/target_pose`; joint states, `/tf`, the EE pose and the task status out
     /// (`[gateway]` of the configuration).
@@ -369,14 +384,14 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         }
         None => None,
     };
+    let mut live_tasks = args
+        .live_tasks
+        .then(|| LiveTasks::new(TaskMode::from(cfg.planner.mode)));
     let live = if args.live {
-        Some(ViewThread::start(&view_options(
-            &domain_name,
-            &urdf,
-            "127.0.0.1",
-            args.live_port,
-            1024,
-        ))?)
+        let host = args.live_host.to_string();
+        let mut opts = view_options(&domain_name, &urdf, &host, args.live_port, 1024);
+        opts.task_requests = live_tasks.as_ref().map(|l| l.requests.clone());
+        Some(ViewThread::start(&opts)?)
     } else {
         None
     };
@@ -535,6 +550,20 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
             last_status = Some(s);
             join.status(s);
         })?;
+        if let Some(l) = live_tasks.as_mut() {
+            let ee_m = last_status.map_or(home_tcp, |s| s.ee_position_m);
+            for t in l.take(|r| {
+                check_target_distance(&cfg, ee_m, r.target)
+                    .map(|_| ())
+                    .map_err(|e| format!("{e:#}"))
+            }) {
+                tasks.send(&t)?;
+                println!(
+                    "  task {}: requested by the live view: reach to {:.3}, {:.3}, {:.3} m",
+                    t.task_id, t.target_m[0], t.target_m[1], t.target_m[2]
+                );
+            }
+        }
         let got = states.drain(|s| {
             forward(Sample::State(s));
             first_state.get_or_insert(s);
@@ -704,6 +733,22 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     let qp_dump = dump_path
         .map(|p| qp_dump_summary(&p, args.dump_qp_every))
         .transpose()?;
+    if let Some(l) = &live_tasks {
+        if l.refused > 0 {
+            found.push(Problem::failing(format!(
+                "task requests from the live view refused: {} (the first: {})",
+                l.refused,
+                l.first_refusal.as_deref().unwrap_or("")
+            )));
+        }
+        let dropped = l.requests.dropped();
+        if dropped > 0 {
+            found.push(Problem::failing(format!(
+                "task requests from the live view dropped: {dropped} (more than the run took \
+                 between two looks)"
+            )));
+        }
+    }
     if sink.tasks.lost() > 0 {
         found.push(Problem::reported(
             format!(
