@@ -162,3 +162,69 @@ fn ros_goals_and_feedback_through_the_gateway_against_a_cyclonedds_peer() {
         Some(Value::from("settled"))
     );
 }
+
+/// The gateway killed (SIGKILL) 2 s into a run: named when it happens, with the robot time
+/// and its exit; the planner and the simulator go on to the run's end; the run fails.
+#[test]
+fn a_gateway_killed_mid_run_is_named_and_the_run_goes_on() {
+    let Some(ns) = NetNs::create("tita-gw-kill") else {
+        return;
+    };
+    let dir = scratch("ros-gateway-killed");
+    let domain = format!("e2e{}-ros-killed", std::process::id());
+    let overlay = dir.join("ros.toml");
+    write(
+        &overlay,
+        "[gateway]\ndomain_id = 44\nloopback_only = true\n",
+    );
+    let overlay_arg = overlay.display().to_string();
+    let run = LiveRun::start_in(
+        Some(&ns),
+        &dir,
+        &domain,
+        &[
+            "stand",
+            "--pace",
+            "realtime",
+            "--duration",
+            "5",
+            "--ros",
+            "--config",
+            &overlay_arg,
+        ],
+    );
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    LiveRun::signal(run.pid_of("ros-gateway"), libc::SIGKILL);
+    let (status, _, _) = run.finish();
+    let v = result_json(&dir);
+    assert_eq!(status.code(), Some(1), "{}", v["problems"]);
+    assert_eq!(v["verdict"], "fail");
+    let died = v["problems"]
+        .as_array()
+        .and_then(|p| {
+            p.iter()
+                .filter_map(Value::as_str)
+                .find(|p| p.starts_with("ros-gateway died at"))
+        })
+        .unwrap_or_else(|| panic!("not named: {}", v["problems"]))
+        .to_owned();
+    assert!(died.contains("signal: 9"), "{died}");
+    // Named when it died (about 2 s in), not at the end.
+    let at_s: f64 = died
+        .trim_start_matches("ros-gateway died at ")
+        .split(' ')
+        .next()
+        .and_then(|t| t.parse().ok())
+        .unwrap_or(f64::NAN);
+    assert!(at_s > 1.0 && at_s < 4.0, "{died}");
+    assert!(
+        num(&v, &["sim_time_s"]) >= 4.9,
+        "the run went on: {}",
+        v["sim_time_s"]
+    );
+    assert!(
+        !v["problems"].to_string().contains("was gone at the end"),
+        "{}",
+        v["problems"]
+    );
+}

@@ -508,6 +508,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     let mut found: Vec<Problem> = Vec::new();
     // The service that died, if one did.
     let mut died: Option<String> = None;
+    let mut gateway_died = false;
     // The first error of writing a cycle out, from inside the join's callbacks.
     let mut sink_error: Option<anyhow::Error> = None;
     // Robot time since the first state, s (what the report's times count from).
@@ -532,6 +533,19 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
             if let Some(status) = svc.exited()? {
                 exited = Some((svc.name().to_owned(), status, svc.log_tail(1)));
                 break;
+            }
+        }
+        // The gateway is the run's ROS 2 face, not part of its loop: its death is a fault
+        // named when it happens, and the run goes on.
+        if let Some(g) = gateway.as_mut().filter(|_| !gateway_died) {
+            if let Some(status) = g.exited()? {
+                found.push(Problem::failing(format!(
+                    "{} died at {:.3} s of robot time ({status}); the last line of its log: {}",
+                    g.name(),
+                    robot_time(&first_state, &last_state),
+                    g.log_tail(1)
+                )));
+                gateway_died = true;
             }
         }
         if let Some((name, status, tail)) = exited {
@@ -703,7 +717,10 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         PlannerCounters::from_status(&s)
     });
     for (name, exit) in &exits {
-        if died.as_deref() == Some(name.as_str()) {
+        let gateway_name = gateway.as_ref().map(|g| g.name());
+        if died.as_deref() == Some(name.as_str())
+            || (gateway_died && gateway_name == Some(name.as_str()))
+        {
             continue;
         }
         let tail = if name == planner.name() {
