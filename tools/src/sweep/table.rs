@@ -88,17 +88,29 @@ fn lock(dir: &Path) -> Result<File> {
         .write(true)
         .open(&path)
         .with_context(|| format!("--out {}: not writable", dir.display()))?;
-    match file.try_lock() {
-        Ok(()) => Ok(file),
-        Err(std::fs::TryLockError::WouldBlock) => bail!(
-            "--out {}: another sweep is running in this folder (it holds {LOCK})",
-            dir.display()
-        ),
-        Err(std::fs::TryLockError::Error(e)) => {
-            Err(e).with_context(|| format!("--out {}: locking {LOCK}", dir.display()))
+    // A lock just released can still be held for a moment: a child forked by another thread
+    // of the process that held it keeps a copy of the descriptor until it execs.
+    for attempt in 0..=LOCK_RETRIES {
+        match file.try_lock() {
+            Ok(()) => return Ok(file),
+            Err(std::fs::TryLockError::WouldBlock) if attempt < LOCK_RETRIES => {
+                std::thread::sleep(LOCK_RETRY_WAIT);
+            }
+            Err(std::fs::TryLockError::WouldBlock) => break,
+            Err(std::fs::TryLockError::Error(e)) => {
+                return Err(e).with_context(|| format!("--out {}: locking {LOCK}", dir.display()))
+            }
         }
     }
+    bail!(
+        "--out {}: another sweep is running in this folder (it holds {LOCK})",
+        dir.display()
+    )
 }
+
+/// How often, and how long apart, a busy lock is tried again before the folder is declared busy.
+const LOCK_RETRIES: usize = 10;
+const LOCK_RETRY_WAIT: std::time::Duration = std::time::Duration::from_millis(20);
 
 /// Writes `text` to `path` whole or not at all (a temporary file renamed over it).
 fn replace(path: &Path, text: &[u8]) -> Result<()> {
