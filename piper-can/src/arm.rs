@@ -325,6 +325,8 @@ pub struct ArmFeedback {
     /// The arm's own end pose (0x2A2..0x2A4, its firmware's forward kinematics in its base
     /// frame): X, Y, Z in m, RX, RY, RZ in rad; `None` until all three frames arrived.
     pub end_pose: Option<[f64; 6]>,
+    /// The gripper's last feedback (0x2A8) and when it arrived.
+    pub gripper: Option<(codec::GripperFeedback, f64)>,
     /// The end-pose values as they came (0.001 mm, 0.001 degree), and which frames arrived.
     end_pose_raw: [i32; 6],
     end_pose_parts: u8,
@@ -420,6 +422,7 @@ impl Arm {
                 enabled_mask: 0,
                 status: None,
                 end_pose: None,
+                gripper: None,
                 end_pose_raw: [0; 6],
                 end_pose_parts: 0,
             },
@@ -594,6 +597,9 @@ impl Arm {
                         codec::millideg_to_rad(r[5]),
                     ]);
                 }
+            }
+            Message::GripperFeedback(g) => {
+                self.feedback.gripper = Some((g, now_s));
             }
             // Commands on the bus (another controller, or our own echoed): not feedback.
             _ => {

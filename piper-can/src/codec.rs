@@ -43,6 +43,8 @@ pub mod id {
     pub const JOINT_FEEDBACK_12: u16 = 0x2A5;
     pub const JOINT_FEEDBACK_34: u16 = 0x2A6;
     pub const JOINT_FEEDBACK_56: u16 = 0x2A7;
+    /// Gripper feedback: stroke, effort, status (from the arm).
+    pub const GRIPPER_FEEDBACK: u16 = 0x2A8;
     /// High-speed driver feedback of motor 1 (0x251) .. motor 6 (0x256) (from the arm).
     pub const MOTOR_HIGH_SPEED_1: u16 = 0x251;
     /// Low-speed driver feedback of motor 1 (0x261) .. motor 6 (0x266) (from the arm).
@@ -352,6 +354,75 @@ impl GripperCommand {
     const SET_ZERO: u8 = 0xAE;
 }
 
+/// Status byte of the gripper's feedback (0x2A8 byte 6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(transparent)]
+pub struct GripperStatus(pub u8);
+
+impl GripperStatus {
+    pub const VOLTAGE_LOW: u8 = 1 << 0;
+    pub const MOTOR_OVER_TEMPERATURE: u8 = 1 << 1;
+    pub const DRIVER_OVER_CURRENT: u8 = 1 << 2;
+    pub const DRIVER_OVER_TEMPERATURE: u8 = 1 << 3;
+    pub const SENSOR_FAULT: u8 = 1 << 4;
+    pub const DRIVER_ERROR: u8 = 1 << 5;
+    pub const ENABLED: u8 = 1 << 6;
+    /// The gripper has been zeroed (now or before).
+    pub const ZEROED: u8 = 1 << 7;
+    /// Every bit that reports a fault.
+    pub const FAULT_BITS: u8 = 0x3F;
+    /// The bits by name, in bit order.
+    pub const NAMES: [(u8, &'static str); 8] = [
+        (Self::VOLTAGE_LOW, "voltage_low"),
+        (Self::MOTOR_OVER_TEMPERATURE, "motor_over_temperature"),
+        (Self::DRIVER_OVER_CURRENT, "driver_over_current"),
+        (Self::DRIVER_OVER_TEMPERATURE, "driver_over_temperature"),
+        (Self::SENSOR_FAULT, "sensor_fault"),
+        (Self::DRIVER_ERROR, "driver_error"),
+        (Self::ENABLED, "enabled"),
+        (Self::ZEROED, "zeroed"),
+    ];
+
+    pub fn enabled(self) -> bool {
+        self.0 & Self::ENABLED != 0
+    }
+
+    /// Any fault bit set (voltage, temperature, current, sensor, driver error).
+    pub fn fault(self) -> bool {
+        self.0 & Self::FAULT_BITS != 0
+    }
+
+    /// The names of the bits set, in bit order.
+    pub fn names(self) -> impl Iterator<Item = &'static str> {
+        Self::NAMES
+            .into_iter()
+            .filter(move |(bit, _)| self.0 & bit != 0)
+            .map(|(_, name)| name)
+    }
+}
+
+/// 0x2A8: the gripper's feedback.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct GripperFeedback {
+    /// Stroke (opening), 0.001 mm.
+    pub stroke_um: i32,
+    /// Effort, 0.001 N·m (signed: the feedback reports the direction).
+    pub effort_mnm: i16,
+    pub status: GripperStatus,
+}
+
+impl GripperFeedback {
+    /// The opening, m.
+    pub fn width_m(&self) -> f64 {
+        f64::from(self.stroke_um) / 1e6
+    }
+
+    /// The effort, N·m.
+    pub fn effort_nm(&self) -> f64 {
+        f64::from(self.effort_mnm) / 1e3
+    }
+}
+
 /// Arm status byte of 0x2A1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(transparent)]
@@ -536,6 +607,8 @@ pub enum Message {
     EndPose(EndPose),
     /// 0x2A5..0x2A7, from the arm.
     JointFeedback(JointAngles),
+    /// 0x2A8, from the arm.
+    GripperFeedback(GripperFeedback),
     /// 0x251..0x256, from the arm.
     MotorHighSpeed(MotorHighSpeed),
     /// 0x261..0x266, from the arm.
@@ -554,6 +627,7 @@ impl Message {
             Message::ArmStatus(_) => id::ARM_STATUS,
             Message::EndPose(e) => id::END_POSE_XY + e.part.first_index() as u16 / 2,
             Message::JointFeedback(j) => id::JOINT_FEEDBACK_12 + j.pair.offset(),
+            Message::GripperFeedback(_) => id::GRIPPER_FEEDBACK,
             Message::MotorHighSpeed(m) => id::MOTOR_HIGH_SPEED_1 + u16::from(m.motor.0 - 1),
             Message::MotorLowSpeed(m) => id::MOTOR_LOW_SPEED_1 + u16::from(m.motor.0 - 1),
         }
@@ -630,6 +704,11 @@ pub fn encode(msg: &Message) -> CanFrame {
             } else {
                 0
             };
+        }
+        Message::GripperFeedback(g) => {
+            d[..4].copy_from_slice(&g.stroke_um.to_be_bytes());
+            d[4..6].copy_from_slice(&g.effort_mnm.to_be_bytes());
+            d[6] = g.status.0;
         }
         Message::ArmStatus(s) => {
             d[..6].copy_from_slice(&[
@@ -773,6 +852,11 @@ pub fn decode_parts(id: u32, data: &[u8]) -> Result<Message, DecodeError> {
             pair: JointPair::ALL[usize::from(id16 - id::JOINT_FEEDBACK_12)],
             millideg: [i32_at(0), i32_at(4)],
         }),
+        id::GRIPPER_FEEDBACK => Message::GripperFeedback(GripperFeedback {
+            stroke_um: i32_at(0),
+            effort_mnm: i16_at(4),
+            status: GripperStatus(d[6]),
+        }),
         0x251..=0x256 => Message::MotorHighSpeed(MotorHighSpeed {
             motor: Motor((id16 - id::MOTOR_HIGH_SPEED_1 + 1) as u8),
             speed_mradps: i16_at(0),
@@ -804,6 +888,7 @@ pub fn known(id: u16) -> bool {
             | id::ARM_STATUS
             | id::END_POSE_XY..=id::END_POSE_RYRZ
             | id::JOINT_FEEDBACK_12..=id::JOINT_FEEDBACK_56
+            | id::GRIPPER_FEEDBACK
             | 0x251..=0x256
             | 0x261..=0x266
     )
@@ -815,6 +900,7 @@ pub fn reserved_mask(id: u16) -> [u8; 8] {
         id::MOTOR_ENABLE => [0, 0, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF],
         id::MOTION_CONTROL_1 => [0, 0, 0, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF],
         id::MOTION_MODE => [0, 0, 0, 0, 0, 0, 0xFF, 0xFF],
+        id::GRIPPER_FEEDBACK => [0, 0, 0, 0, 0, 0, 0, 0xFF],
         _ => [0; 8],
     }
 }

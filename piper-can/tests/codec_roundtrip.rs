@@ -3,8 +3,9 @@
 
 use piper_can::codec::{
     self, ArmErrorBits, ArmStatus, ArmStatusCode, CtrlMode, DecodeError, DriverStatus, EndPose,
-    EndPosePart, GripperCommand, JointAngles, JointPair, Message, MotionControl1, MotionMode,
-    Motor, MotorEnable, MotorHighSpeed, MotorLowSpeed, MotorSelect, MoveMode, StopAction,
+    EndPosePart, GripperCommand, GripperFeedback, GripperStatus, JointAngles, JointPair, Message,
+    MotionControl1, MotionMode, Motor, MotorEnable, MotorHighSpeed, MotorLowSpeed, MotorSelect,
+    MoveMode, StopAction,
 };
 use piper_can::frame::CanFrame;
 use proptest::prelude::*;
@@ -79,6 +80,13 @@ fn message() -> impl Strategy<Value = Message> {
                 })
             }
         ),
+        (any::<i32>(), any::<i16>(), any::<u8>()).prop_map(|(stroke_um, effort_mnm, s)| {
+            Message::GripperFeedback(GripperFeedback {
+                stroke_um,
+                effort_mnm,
+                status: GripperStatus(s),
+            })
+        }),
         (any::<[u8; 6]>(), any::<u16>()).prop_map(|(b, e)| {
             Message::ArmStatus(ArmStatus {
                 ctrl_mode: CtrlMode(b[0]),
@@ -130,6 +138,7 @@ fn known_ids() -> Vec<u16> {
 fn the_codec_knows_exactly_the_protocol_ids() {
     let mut expected = vec![
         0x150, 0x151, 0x155, 0x156, 0x157, 0x159, 0x2A1, 0x2A2, 0x2A3, 0x2A4, 0x2A5, 0x2A6, 0x2A7,
+        0x2A8,
     ];
     expected.extend(0x251..=0x256);
     expected.extend(0x261..=0x266);

@@ -5,7 +5,7 @@
 //! Both directions for every message kind:
 //! * commands (0x471, 0x150, 0x151, 0x155..0x157, 0x159): the SDK encodes, the bytes must equal
 //!   this codec's, and this codec decodes them back to the message;
-//! * feedback (0x2A1, 0x2A5..0x2A7, 0x251..0x256, 0x261..0x266) and the commands the SDK can
+//! * feedback (0x2A1..0x2A8, 0x251..0x256, 0x261..0x266) and the commands the SDK can
 //!   read (0x151, 0x155..0x157, 0x159): this codec encodes, the SDK decodes, the fields must
 //!   match.
 
@@ -15,8 +15,9 @@ use std::process::{Command, Stdio};
 
 use piper_can::codec::{
     self, ArmErrorBits, ArmStatus, ArmStatusCode, CtrlMode, DriverStatus, EndPose, EndPosePart,
-    GripperCommand, JointAngles, JointPair, Message, MotionControl1, MotionMode, Motor,
-    MotorEnable, MotorHighSpeed, MotorLowSpeed, MotorSelect, MoveMode, StopAction,
+    GripperCommand, GripperFeedback, GripperStatus, JointAngles, JointPair, Message,
+    MotionControl1, MotionMode, Motor, MotorEnable, MotorHighSpeed, MotorLowSpeed, MotorSelect,
+    MoveMode, StopAction,
 };
 use serde_json::{json, Value};
 
@@ -232,6 +233,48 @@ fn decode_cases(rng: &mut Rng, commands: &[(Message, Value)]) -> Vec<(Message, V
             fields[names[i + 1]] = json!(values[1]);
             v.push((Message::EndPose(EndPose { part, values }), fields));
         }
+    }
+    // The SDK's names of the status bits, in bit order (its foc_status).
+    let sdk_bits = [
+        "voltage_too_low",
+        "motor_overheating",
+        "driver_overcurrent",
+        "driver_overheating",
+        "sensor_status",
+        "driver_error_status",
+        "driver_enable_status",
+        "homing_status",
+    ];
+    for k in 0..30 {
+        let g = GripperFeedback {
+            stroke_um: match k {
+                0 => 70_000,
+                1 => i32::MIN,
+                _ => rng.i32(),
+            },
+            effort_mnm: match k {
+                0 => -1500,
+                1 => i16::MAX,
+                _ => rng.i16(),
+            },
+            status: GripperStatus(match k {
+                0 => GripperStatus::ENABLED | GripperStatus::ZEROED,
+                2..=9 => 1 << (k - 2),
+                _ => rng.u8(),
+            }),
+        };
+        // Each named bit of this codec is the SDK's bit of the same position.
+        let bits: Vec<&str> = GripperStatus::NAMES
+            .iter()
+            .zip(sdk_bits)
+            .filter(|((bit, _), _)| g.status.0 & bit != 0)
+            .map(|(_, sdk)| sdk)
+            .collect();
+        v.push((
+            Message::GripperFeedback(g),
+            json!({"grippers_angle": g.stroke_um, "grippers_effort": g.effort_mnm,
+                   "status_code": g.status.0, "bits": bits}),
+        ));
     }
     for k in 0..10 {
         for motor in Motor::all() {

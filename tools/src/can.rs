@@ -2,9 +2,11 @@
 //!
 //! * `tita can encode joints --rad J1,J2,J3,J4,J5,J6`: the joint-target frames (0x155..0x157)
 //!   for six arm joint angles, as `candump -l` log lines (replayable with `canplayer`).
+//! * `tita can encode gripper --width-m W --effort-nm E`: the gripper command (0x159).
 //! * `tita can decode FILE.log [--json] [--strict]`: decodes a `candump -l` log into PiPER
-//!   messages; with `--json` one object per frame and a final summary with the last joint angles
-//!   (`arm_q_rad`) and the last arm status. Lines that are no log line are counted and skipped
+//!   messages; with `--json` one object per frame (a gripper feedback, 0x2A8, also as
+//!   `gripper_width_m`, `gripper_effort_nm` and its status bits by name) and a final summary with
+//!   the last joint angles (`arm_q_rad`), the last arm status and the last gripper feedback. Lines that are no log line are counted and skipped
 //!   (the first few quoted, cut; a line is read no further than 4 KiB) and make the exit code 1;
 //!   `--strict` stops at the first.
 //!
@@ -16,7 +18,9 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
-use piper_can::codec::{self, ArmStatus, DecodeError, JointAngles, Message};
+use piper_can::codec::{
+    self, ArmStatus, DecodeError, GripperCommand, GripperFeedback, JointAngles, Message,
+};
 use piper_can::transport::candump::{self, Timestamp};
 use serde::Serialize;
 
@@ -55,25 +59,80 @@ enum EncodeWhat {
         /// over-limit frames can be made on purpose).
         #[arg(long, value_name = "J1,J2,J3,J4,J5,J6", allow_hyphen_values = true)]
         rad: String,
-        /// Interface name written in the log lines.
-        #[arg(long, default_value = "can0")]
-        interface: String,
-        /// Timestamp of the lines, s (default: now).
-        #[arg(long, value_name = "SECONDS", allow_hyphen_values = true)]
-        time: Option<f64>,
+        #[command(flatten)]
+        line: LineArgs,
     },
+    /// The gripper command 0x159 (stroke in 0.001 mm, effort in 0.001 N·m, rounded).
+    Gripper {
+        /// Opening between the fingers, m (the PiPER's gripper strokes 0..0.07 m; wider is
+        /// not refused here, so over-limit frames can be made on purpose).
+        #[arg(long, value_name = "METRES", allow_hyphen_values = true)]
+        width_m: f64,
+        /// Gripping effort, N·m (0..5, what the frame carries).
+        #[arg(
+            long,
+            value_name = "NM",
+            default_value_t = 1.0,
+            allow_hyphen_values = true
+        )]
+        effort_nm: f64,
+        /// The command's code.
+        #[arg(long, value_enum, default_value_t = GripperCode::Enable)]
+        code: GripperCode,
+        /// Make the present opening the gripper's zero.
+        #[arg(long)]
+        set_zero: bool,
+        #[command(flatten)]
+        line: LineArgs,
+    },
+}
+
+/// How encoded frames' log lines are written.
+#[derive(Debug, Args)]
+struct LineArgs {
+    /// Interface name written in the log lines.
+    #[arg(long, default_value = "can0")]
+    interface: String,
+    /// Timestamp of the lines, s (default: now).
+    #[arg(long, value_name = "SECONDS", allow_hyphen_values = true)]
+    time: Option<f64>,
+}
+
+/// The code byte of 0x159.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum GripperCode {
+    Disable,
+    Enable,
+    DisableClearError,
+    EnableClearError,
+}
+
+impl GripperCode {
+    fn byte(self) -> u8 {
+        match self {
+            GripperCode::Disable => 0x00,
+            GripperCode::Enable => 0x01,
+            GripperCode::DisableClearError => 0x02,
+            GripperCode::EnableClearError => 0x03,
+        }
+    }
 }
 
 pub fn run(args: &CanArgs) -> Result<()> {
     match &args.command {
         CanCommand::Encode {
+            what: EncodeWhat::Joints { rad, line },
+        } => encode_joints(rad, line),
+        CanCommand::Encode {
             what:
-                EncodeWhat::Joints {
-                    rad,
-                    interface,
-                    time,
+                EncodeWhat::Gripper {
+                    width_m,
+                    effort_nm,
+                    code,
+                    set_zero,
+                    line,
                 },
-        } => encode_joints(rad, interface, *time),
+        } => encode_gripper(*width_m, *effort_nm, *code, *set_zero, line),
         CanCommand::Decode { file, json, strict } => decode(file, *json, *strict),
     }
 }
@@ -100,27 +159,65 @@ fn parse_joints(text: &str) -> Result<[f64; 6]> {
     Ok(v)
 }
 
-fn encode_joints(rad: &str, interface: &str, time: Option<f64>) -> Result<()> {
+fn encode_joints(rad: &str, line: &LineArgs) -> Result<()> {
     let q = parse_joints(rad)?;
     let mut millideg = [0; 6];
     for (j, (m, r)) in millideg.iter_mut().zip(q).enumerate() {
         *m = codec::rad_to_millideg(r).with_context(|| format!("--rad J{}", j + 1))?;
     }
-    let ts = match time {
+    let ts = line_time(line.time, &line.interface)?;
+    let stdout = std::io::stdout();
+    let mut out = stdout.lock();
+    for m in codec::joint_targets(millideg) {
+        candump::write_line(&mut out, ts, &line.interface, &codec::encode(&m))?;
+    }
+    out.flush()?;
+    Ok(())
+}
+
+/// The timestamp of encoded lines (`None`: now), once the interface name is checked too.
+fn line_time(time: Option<f64>, interface: &str) -> Result<Timestamp> {
+    if interface.is_empty() || interface.contains(char::is_whitespace) {
+        bail!("--interface {interface:?} must be a non-empty name without spaces");
+    }
+    Ok(match time {
         None => Timestamp::now(),
         Some(t) if t.is_finite() && t >= 0.0 => {
             Timestamp::from_duration(std::time::Duration::from_secs_f64(t))
         }
         Some(t) => bail!("--time {t} must be a finite, non-negative number of seconds"),
-    };
-    if interface.is_empty() || interface.contains(char::is_whitespace) {
-        bail!("--interface {interface:?} must be a non-empty name without spaces");
+    })
+}
+
+fn encode_gripper(
+    width_m: f64,
+    effort_nm: f64,
+    code: GripperCode,
+    set_zero: bool,
+    line: &LineArgs,
+) -> Result<()> {
+    let stroke_um = (width_m * 1e6).round();
+    if !(width_m >= 0.0 && stroke_um <= f64::from(i32::MAX)) {
+        bail!(
+            "--width-m {width_m} must be a finite, non-negative opening the frame can carry \
+             (up to {:.3} m)",
+            f64::from(i32::MAX) * 1e-6
+        );
     }
+    let max_nm = f64::from(GripperCommand::EFFORT_MAX_MNM) * 1e-3;
+    if !(0.0..=max_nm).contains(&effort_nm) {
+        bail!("--effort-nm {effort_nm} must be within 0..={max_nm} N·m");
+    }
+    let m = Message::Gripper(GripperCommand {
+        stroke_um: stroke_um as i32,
+        effort_mnm: (effort_nm * 1e3).round() as u16,
+        code: code.byte(),
+        set_zero,
+    });
+    let ts = line_time(line.time, &line.interface)?;
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
-    for m in codec::joint_targets(millideg) {
-        candump::write_line(&mut out, ts, interface, &codec::encode(&m))?;
-    }
+    candump::write_line(&mut out, ts, &line.interface, &codec::encode(&m))?;
     out.flush()?;
     Ok(())
 }
@@ -137,6 +234,9 @@ struct FrameOut<'a> {
     /// Joint angles of a joint-target or joint-feedback frame, rad.
     #[serde(skip_serializing_if = "Option::is_none")]
     rad: Option<[f64; 2]>,
+    /// A gripper feedback's values in SI units and its status bits by name.
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    gripper: Option<GripperOut>,
     #[serde(skip_serializing_if = "Option::is_none")]
     error: Option<String>,
 }
@@ -166,6 +266,29 @@ struct DecodeSummary {
     arm_target_rad: [Option<f64>; 6],
     /// The last arm status (0x2A1), with its status name.
     arm_status: Option<StatusOut>,
+    /// The last gripper feedback (0x2A8).
+    gripper: Option<GripperOut>,
+}
+
+/// A gripper feedback (0x2A8) as a user reads it.
+#[derive(Debug, Clone, Serialize)]
+struct GripperOut {
+    /// Opening between the fingers, m.
+    gripper_width_m: f64,
+    /// Effort, N·m.
+    gripper_effort_nm: f64,
+    /// The status bits set, by name (`enabled`, `zeroed`, the faults).
+    gripper_status: Vec<&'static str>,
+}
+
+impl GripperOut {
+    fn new(g: &GripperFeedback) -> Self {
+        Self {
+            gripper_width_m: g.width_m(),
+            gripper_effort_nm: g.effort_nm(),
+            gripper_status: g.status.names().collect(),
+        }
+    }
 }
 
 #[derive(Debug, Serialize)]
@@ -271,6 +394,7 @@ fn decode(path: &PathBuf, json: bool, strict: bool) -> Result<()> {
         arm_feedback_rad: [None; 6],
         arm_target_rad: [None; 6],
         arm_status: None,
+        gripper: None,
     };
     let mut first_t: Option<f64> = None;
     let mut last_t = 0.0;
@@ -318,9 +442,14 @@ fn decode(path: &PathBuf, json: bool, strict: bool) -> Result<()> {
             format!("0x{:03X}", f.id())
         };
         *s.by_id.entry(id_text.clone()).or_default() += 1;
+        let mut gripper = None;
         let (message, rad, error) = match codec::decode(&f) {
             Ok(m) => {
                 s.decoded += 1;
+                if let Message::GripperFeedback(g) = &m {
+                    gripper = Some(GripperOut::new(g));
+                    s.gripper.clone_from(&gripper);
+                }
                 let rad = match &m {
                     Message::JointFeedback(j) => Some(store(j, &mut s.arm_feedback_rad)),
                     Message::JointTarget(j) => Some(store(j, &mut s.arm_target_rad)),
@@ -352,6 +481,7 @@ fn decode(path: &PathBuf, json: bool, strict: bool) -> Result<()> {
                 data,
                 message,
                 rad,
+                gripper,
                 error,
             };
             serde_json::to_writer(&mut out, &o)?;
@@ -416,6 +546,15 @@ fn decode(path: &PathBuf, json: bool, strict: bool) -> Result<()> {
                 st.communication_error_joints
             )?,
             None => writeln!(out, "arm status: none in the log")?,
+        }
+        if let Some(g) = &s.gripper {
+            writeln!(
+                out,
+                "gripper: width {:.3} mm, effort {:.3} N·m, status [{}]",
+                g.gripper_width_m * 1e3,
+                g.gripper_effort_nm,
+                g.gripper_status.join(", ")
+            )?;
         }
     }
     out.flush()?;
@@ -484,6 +623,13 @@ fn describe(m: &Message) -> String {
         Message::Gripper(g) => format!(
             "gripper: stroke {} µm effort {} mN·m code 0x{:02X}",
             g.stroke_um, g.effort_mnm, g.code
+        ),
+        Message::GripperFeedback(g) => format!(
+            "gripper feedback: width {:.3} mm effort {:.3} N·m status 0x{:02X} [{}]",
+            g.width_m() * 1e3,
+            g.effort_nm(),
+            g.status.0,
+            g.status.names().collect::<Vec<_>>().join(", ")
         ),
         Message::ArmStatus(s) => format!(
             "arm status: {} (0x{:02X}) ctrl 0x{:02X} mode 0x{:02X} errors 0x{:04X}",

@@ -242,3 +242,60 @@ fn bad_lines_are_counted_and_decoding_goes_on() {
     assert!(err.contains("mixed.log:2:"), "{err}");
     assert_eq!(String::from_utf8_lossy(&out.stdout).lines().count(), 1);
 }
+
+#[test]
+fn the_gripper_command_is_encoded_and_its_feedback_decoded() {
+    // 35 mm at 1.5 N·m, enabled: stroke 35000 = 0x000088B8, effort 1500 = 0x05DC, code 0x01.
+    let out = tita(&[
+        "can",
+        "encode",
+        "gripper",
+        "--width-m",
+        "0.035",
+        "--effort-nm",
+        "1.5",
+        "--time",
+        "1",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let command = String::from_utf8(out.stdout).expect("utf-8");
+    assert_eq!(command.trim(), "(1.000000) can0 159#000088B805DC0100");
+    // The arm's answer, written by hand from the vendor's layout: 70 mm, -1.5 N·m, enabled
+    // and zeroed (bits 6 and 7), and a driver over-current (bit 2).
+    let log = temp_file(
+        "gripper.log",
+        &format!("{command}(1.005000) can0 2A8#00011170FA24C400\n"),
+    );
+    let v = json_lines(&tita(&["can", "decode", log.to_str().unwrap(), "--json"]));
+    assert_eq!(v.len(), 3, "2 frames and the summary");
+    assert_eq!(v[0]["message"]["kind"], "gripper");
+    assert_eq!(v[0]["message"]["stroke_um"], 35000);
+    assert_eq!(v[0]["message"]["effort_mnm"], 1500);
+    assert_eq!(v[1]["message"]["kind"], "gripper_feedback");
+    assert_eq!(v[1]["gripper_width_m"], 0.07);
+    assert_eq!(v[1]["gripper_effort_nm"], -1.5);
+    assert_eq!(
+        v[1]["gripper_status"],
+        serde_json::json!(["driver_over_current", "enabled", "zeroed"])
+    );
+    assert_eq!(v[2]["summary"]["gripper"]["gripper_width_m"], 0.07);
+    // Bad values are refused by name, nothing printed.
+    for (args, says) in [
+        (vec!["--width-m", "-0.01"], "--width-m -0.01 must be"),
+        (vec!["--width-m", "nan"], "--width-m NaN must be"),
+        (
+            vec!["--width-m", "0.01", "--effort-nm", "9"],
+            "--effort-nm 9 must be within",
+        ),
+    ] {
+        let out = tita(&[&["can", "encode", "gripper"][..], &args].concat());
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        assert!(out.stdout.is_empty());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+}

@@ -79,6 +79,14 @@ def decode(case):
     if 0x2A5 <= cid <= 0x2A7:
         k = 2 * (cid - 0x2A5) + 1
         return fields(m.arm_joint_feedback, [f"joint_{k}", f"joint_{k + 1}"])
+    if cid == 0x2A8:
+        g = m.gripper_feedback
+        out = fields(g, ["grippers_angle", "grippers_effort", "status_code"])
+        out["bits"] = [n for n in ["voltage_too_low", "motor_overheating", "driver_overcurrent",
+                                   "driver_overheating", "sensor_status", "driver_error_status",
+                                   "driver_enable_status", "homing_status"]
+                       if getattr(g.foc_status, n)]
+        return out
     if 0x251 <= cid <= 0x256:
         h = getattr(m, f"arm_high_spd_feedback_{cid - 0x250}")
         return fields(h, ["motor_speed", "current", "pos"])
