@@ -822,22 +822,7 @@ fn replay_of_a_recorded_unreachable_target_is_bit_identical() {
 fn tita_run_live_serves_the_run() {
     let dir = scratch("run-live");
     let domain = format!("e2e{}-run-live", std::process::id());
-    let mut run = Command::new(tita())
-        .args(["run", "stand", "--pace", "realtime", "--duration", "6"])
-        .args(["--live", "--live-port", "0", "--domain", &domain, "--out"])
-        .arg(&dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("tita run --live");
-    let stdout = run.stdout.take().expect("stdout");
-    let mut lines = BufReader::new(stdout).lines();
-    let line = lines.next().expect("a line").expect("utf-8");
-    println!("{line}");
-    let port = live_view_port(&line);
-    // The rest of the output, read to the end so that the run never blocks on a full pipe.
-    let rest = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
-    let run = Proc(run);
+    let (mut run, port, rest) = start_live_run(&dir, &domain, &["--duration", "6"]);
     let mut ws = connect(port);
     let channels = advertised(&mut ws, &["/robot_state", "/command", "/tf", "/markers"]);
     let subs = subscribe(&mut ws, &channels);
@@ -858,7 +843,6 @@ fn tita_run_live_serves_the_run() {
     }
     ws.close(None).ok();
     drop(ws);
-    let mut run = run;
     let status = run.0.wait().expect("wait");
     let out = rest.join().expect("stdout reader").join("\n");
     println!("{out}");
@@ -876,6 +860,40 @@ fn tita_run_live_serves_the_run() {
     assert!(ok && v["identical"] == true, "{v:#}");
     assert_eq!(v["starts_mid_run"], false);
     assert_eq!(v["compared"].as_u64(), Some(r.commands.len() as u64));
+}
+
+/// Starts `tita run stand --pace realtime --live --live-port 0 ARGS` into `dir`: the run, the
+/// live view's port from its first line, and a thread reading the rest of its output to the
+/// end (so that the run never blocks on a full pipe).
+fn start_live_run(
+    dir: &Path,
+    domain: &str,
+    args: &[&str],
+) -> (Proc, u16, std::thread::JoinHandle<Vec<String>>) {
+    let mut run = Command::new(tita())
+        .args([
+            "run",
+            "stand",
+            "--pace",
+            "realtime",
+            "--live",
+            "--live-port",
+            "0",
+        ])
+        .args(args)
+        .args(["--domain", domain, "--out"])
+        .arg(dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("tita run --live");
+    let stdout = run.stdout.take().expect("stdout");
+    let mut lines = BufReader::new(stdout).lines();
+    let line = lines.next().expect("a line").expect("utf-8");
+    println!("{line}");
+    let port = live_view_port(&line);
+    let rest = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
+    (Proc(run), port, rest)
 }
 
 /// The port of the live view's `ws://127.0.0.1:PORT` in the first line a command printed.
@@ -918,29 +936,7 @@ fn tools_refuse_files_that_are_no_recording() {
 fn tita_run_live_tasks_takes_targets_from_the_viewer() {
     let dir = scratch("run-live-tasks");
     let domain = format!("e2e{}-live-tasks", std::process::id());
-    let mut run = Command::new(tita())
-        .args(["run", "stand", "--pace", "realtime", "--duration", "8"])
-        .args([
-            "--live",
-            "--live-port",
-            "0",
-            "--live-tasks",
-            "--domain",
-            &domain,
-        ])
-        .arg("--out")
-        .arg(&dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("tita run --live --live-tasks");
-    let stdout = run.stdout.take().expect("stdout");
-    let mut lines = BufReader::new(stdout).lines();
-    let line = lines.next().expect("a line").expect("utf-8");
-    println!("{line}");
-    let port = live_view_port(&line);
-    let rest = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
-    let run = Proc(run);
+    let (mut run, port, rest) = start_live_run(&dir, &domain, &["--duration", "8", "--live-tasks"]);
     let mut ws = connect(port);
     // The request channel is advertised with its JSON schema.
     let t0 = Instant::now();
@@ -984,7 +980,6 @@ fn tita_run_live_tasks_takes_targets_from_the_viewer() {
     publish(&mut ws, r#"{"target": [0.9, -0.1]}"#);
     ws.close(None).ok();
     drop(ws);
-    let mut run = run;
     let status = run.0.wait().expect("wait");
     let out = rest.join().expect("stdout reader").join("\n");
     println!("{out}");
