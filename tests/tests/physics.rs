@@ -1,6 +1,7 @@
-//! The simulator's rigid-body dynamics against pinocchio (PyPI `pin`, in the tests' oracle
-//! environment): the real `tita sim dynamics` and `tita sim motion` on the built-in URDF, the
-//! oracle reading the same file. The tolerances and what they mean: docs/physics.md.
+//! The simulator's rigid-body dynamics and the planner's whole-arm kinematics against pinocchio
+//! (PyPI `pin`, in the tests' oracle environment): the real `tita sim dynamics`, `tita sim
+//! motion` and `tita kin` on the built-in URDF, the oracle reading the same file. The tolerances
+//! and what they mean: docs/physics.md.
 
 use std::path::Path;
 use std::process::Command;
@@ -11,6 +12,43 @@ use tests::{num, oracle_python, scratch, tita};
 fn pinocchio() -> Option<std::path::PathBuf> {
     let venv = Path::new(env!("CARGO_TARGET_TMPDIR")).join("physics-oracle-venv");
     oracle_python(&venv, &["pin==4.1.0", "numpy"])
+}
+
+/// `tita kin`'s ten-coordinate form (tool pose, 6 x 10 Jacobian, J̇q̇, the torso tilted) at 200
+/// random configurations against pinocchio's frame placement, frame Jacobian and classical
+/// acceleration (`tests/oracle/kinematics_pinocchio.py`).
+#[test]
+fn the_whole_arms_kinematics_match_pinocchio() {
+    let Some(python) = pinocchio() else { return };
+    let out = Command::new(python)
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/oracle/kinematics_pinocchio.py"
+        ))
+        .arg(tita())
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../models/tita_piper.urdf"
+        ))
+        .arg("200")
+        .output()
+        .expect("the oracle runs");
+    assert!(
+        out.status.success(),
+        "kinematics_pinocchio.py failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: Value = serde_json::from_slice(&out.stdout).expect("oracle JSON");
+    println!("{r:#}");
+    assert_eq!(num(&r, &["configurations"]), 200.0);
+    // Both evaluate the same products of transforms in f64: measured 1e-15 (position, rotation,
+    // Jacobian with entries up to 1) and 2e-14 (J̇q̇ up to 9.7 m/s²); the bound is 1e-9.
+    for key in ["position_m", "rotation", "jacobian", "jdot_qd"] {
+        assert!(num(&r, &[key]) <= 1e-9, "{key}: {r}");
+    }
+    // The draws reach the whole range: the Jacobian's unit columns, J̇q̇ of metres per s².
+    assert!(num(&r, &["jacobian_scale"]) >= 1.0 - 1e-12, "{r}");
+    assert!(num(&r, &["jdot_qd_scale"]) > 1.0, "{r}");
 }
 
 #[test]

@@ -1,17 +1,16 @@
-//! Whole-body kinematics of the end effector, eq. (1)-(3) of the paper.
+//! Whole-body kinematics of the end effector over the paper's coordinates, eq. (1)-(3).
 //!
 //! Generalized coordinates q = [x_b, y_b, z_b, α, θ1, θ2, θ3]: the torso position in the world,
 //! its yaw, and the arm joints J1..J3. Torso pitch and roll are taken as zero (the robot's own
 //! balance controller keeps the torso level); J4..J6 are held at a configured posture.
 //!
-//! The world pose of the tool centre point is
-//! `T_w,tcp(q) = Trans(x_b, y_b, z_b) · RotZ(α) · T_b,tcp(θ1..θ6)` (eq. 1), its Jacobian
-//! `J_a = ∂p/∂q` (eq. 2-3) is built column by column from the joint axes (analytic, no
-//! differentiation of matrices), and `J̇_a q̇` from the frames' angular velocities.
+//! This is the position part of [`crate::pose::PoseKinematics`] restricted to these seven
+//! coordinates: one walk of the chain serves both.
 
-use nalgebra::{Isometry3, SMatrix, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{SMatrix, Vector3};
 use shared_types::{NQ, N_ARM};
 
+use crate::pose::{PoseKinematics, Tilt, NQ_POSE};
 use crate::robot::RobotModel;
 
 /// The 3 x 7 EE Jacobian.
@@ -27,9 +26,6 @@ pub mod coord {
     pub const J2: usize = 5;
     pub const J3: usize = 6;
 }
-
-/// Number of planned arm joints (J1..J3).
-const N_PLANNED_ARM: usize = 3;
 
 /// EE kinematics at one configuration.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -47,7 +43,7 @@ pub struct EeKinematics {
 /// The planner's kinematic model: the torso-to-tool chain with J4..J6 fixed.
 #[derive(Debug, Clone)]
 pub struct WholeBodyKinematics {
-    model: RobotModel,
+    pose: PoseKinematics,
     hold_j456_rad: [f64; 3],
 }
 
@@ -55,14 +51,14 @@ impl WholeBodyKinematics {
     /// Kinematics of `model` with J4..J6 held at `hold_j456_rad`.
     pub fn new(model: RobotModel, hold_j456_rad: [f64; 3]) -> Self {
         Self {
-            model,
+            pose: PoseKinematics::new(model),
             hold_j456_rad,
         }
     }
 
     /// The underlying robot model.
     pub fn model(&self) -> &RobotModel {
-        &self.model
+        self.pose.model()
     }
 
     /// All six arm angles for the planned J1..J3 in `q` and the held J4..J6.
@@ -77,87 +73,35 @@ impl WholeBodyKinematics {
         ]
     }
 
-    /// World pose of the torso frame (pitch and roll zero).
-    fn torso_pose(q: &[f64; NQ]) -> Isometry3<f64> {
-        Isometry3::from_parts(
-            Translation3::new(q[coord::X], q[coord::Y], q[coord::Z]),
-            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), q[coord::YAW]),
-        )
-    }
-
-    /// Walks the chain: the tool position and, for J1..J3, each joint's world position and axis.
-    fn walk(
-        &self,
-        q: &[f64; NQ],
-    ) -> (
-        Vector3<f64>,
-        [Vector3<f64>; N_PLANNED_ARM],
-        [Vector3<f64>; N_PLANNED_ARM],
-    ) {
-        let arm = self.arm_angles(q);
-        let mut pose = Self::torso_pose(q);
-        let mut joint_pos = [Vector3::zeros(); N_PLANNED_ARM];
-        let mut joint_axis = [Vector3::zeros(); N_PLANNED_ARM];
-        for link in &self.model.chain {
-            pose *= link.origin;
-            if let Some((axis, i)) = link.revolute {
-                if i < N_PLANNED_ARM {
-                    joint_pos[i] = pose.translation.vector;
-                    joint_axis[i] = pose.rotation * axis.into_inner();
-                }
-                pose *= UnitQuaternion::from_axis_angle(&axis, arm[i]);
-            }
-        }
-        (pose.translation.vector, joint_pos, joint_axis)
+    /// The ten whole-arm coordinates of `q`: J4..J6 at `j456`.
+    fn widen(q: &[f64; NQ], j456: [f64; 3]) -> [f64; NQ_POSE] {
+        let mut wide = [0.0; NQ_POSE];
+        wide[..NQ].copy_from_slice(q);
+        wide[NQ..].copy_from_slice(&j456);
+        wide
     }
 
     /// World position of the tool centre point, eq. (1).
     pub fn ee_position(&self, q: &[f64; NQ]) -> Vector3<f64> {
-        self.walk(q).0
+        let wide = Self::widen(q, self.hold_j456_rad);
+        self.pose
+            .tool_pose(&wide, Tilt::default())
+            .translation
+            .vector
     }
 
     /// Position, velocity, Jacobian (eq. 2-3) and J̇q̇ of the tool centre point.
     pub fn evaluate(&self, q: &[f64; NQ], qd: &[f64; NQ]) -> EeKinematics {
-        let (p_e, p_j, z_j) = self.walk(q);
-        let p_b = Vector3::new(q[coord::X], q[coord::Y], q[coord::Z]);
-        let e_z = Vector3::z();
-
-        // Columns: the torso translations move the tool one-to-one; yaw turns it about the
-        // vertical through the torso origin; J_i turns it about its axis through its origin.
-        let mut jac = Jacobian::zeros();
-        jac[(0, coord::X)] = 1.0;
-        jac[(1, coord::Y)] = 1.0;
-        jac[(2, coord::Z)] = 1.0;
-        jac.set_column(coord::YAW, &e_z.cross(&(p_e - p_b)));
-        for i in 0..N_PLANNED_ARM {
-            jac.set_column(coord::J1 + i, &z_j[i].cross(&(p_e - p_j[i])));
-        }
-        let qd_v = SMatrix::<f64, NQ, 1>::from_column_slice(qd);
-        let v_e = jac * qd_v;
-
-        // d/dt of each column along q̇. The torso frame turns at ω_b = α̇ e_z; the frame that
-        // carries J_i's axis turns at ω_b + Σ_{k<i} q̇_k z_k. A column a × (p_e − p) changes by
-        // (ω × a) × (p_e − p) + a × (v_e − v_p).
-        let v_b = Vector3::new(qd[coord::X], qd[coord::Y], qd[coord::Z]);
-        let omega_b = e_z * qd[coord::YAW];
-        let mut jdot_qd = e_z.cross(&(v_e - v_b)) * qd[coord::YAW];
-        let mut omega = omega_b;
-        for i in 0..N_PLANNED_ARM {
-            let mut v_i = v_b + omega_b.cross(&(p_j[i] - p_b));
-            for k in 0..i {
-                v_i += z_j[k].cross(&(p_j[i] - p_j[k])) * qd[coord::J1 + k];
-            }
-            let dz = omega.cross(&z_j[i]);
-            let dcol = dz.cross(&(p_e - p_j[i])) + z_j[i].cross(&(v_e - v_i));
-            jdot_qd += dcol * qd[coord::J1 + i];
-            omega += z_j[i] * qd[coord::J1 + i];
-        }
-
+        let e = self.pose.evaluate(
+            &Self::widen(q, self.hold_j456_rad),
+            &Self::widen(qd, [0.0; 3]),
+            Tilt::default(),
+        );
         EeKinematics {
-            position_m: p_e,
-            velocity_mps: v_e,
-            jacobian: jac,
-            jdot_qd,
+            position_m: e.position_m,
+            velocity_mps: e.twist.fixed_rows::<3>(0).into_owned(),
+            jacobian: e.jacobian.fixed_view::<3, NQ>(0, 0).into_owned(),
+            jdot_qd: e.jdot_qd.fixed_rows::<3>(0).into_owned(),
         }
     }
 }

@@ -11,6 +11,8 @@
 //!   angles.
 //! * [`kinematics`]: [`WholeBodyKinematics`], the end effector's position, Jacobian and J̇q̇
 //!   over the planner's coordinates (paper eq. 1-3).
+//! * [`pose`]: [`PoseKinematics`], the tool's full pose, its 6 × 10 Jacobian and J̇q̇ over the
+//!   torso and all six arm joints, the torso's measured pitch and roll included.
 //! * [`home`]: the start configuration.
 //!
 //! Pure functions of the URDF text and plain data: no I/O but reading a configured URDF file
@@ -23,6 +25,7 @@ pub mod home;
 pub mod kinematics;
 pub mod legs;
 pub mod links;
+pub mod pose;
 pub mod robot;
 pub mod tree;
 pub mod urdf;
@@ -32,6 +35,7 @@ pub use home::home_configuration;
 pub use kinematics::WholeBodyKinematics;
 pub use legs::Legs;
 pub use links::{TCP_LINK, TORSO_LINK};
+pub use pose::{PoseKinematics, Tilt};
 pub use robot::{JointRange, RobotModel};
 pub use tree::JointTree;
 pub use urdf::{urdf_text, BUILTIN_URDF};
