@@ -78,7 +78,7 @@
       <mass value="2.064"/>
       <inertia ixx="0.0030" ixy="0" ixz="0" iyy="0.0025" iyz="0" izz="0.0030"/>
     </inertial>
-  </link>
+</link>
   <joint name="left_leg_2" type="revolute">
     <parent link="left_leg_1_link"/>
     <child link="left_leg_2_link"/>
@@ -97,7 +97,7 @@
       <mass value="3.098"/>
       <inertia ixx="0.0120" ixy="0" ixz="0" iyy="0.0120" iyz="0" izz="0.0030"/>
     </inertial>
-  </link>
+</link>
   <joint name="left_leg_3" type="revolute">
     <parent link="left_leg_2_link"/>
     <child link="left_leg_3_link"/>
@@ -116,7 +116,7 @@
       <mass value="0.572"/>
       <inertia ixx="0.0019" ixy="0" ixz="0" iyy="0.0019" iyz="0" izz="0.0002"/>
     </inertial>
-  </link>
+</link>
   <joint name="left_leg_4" type="continuous">
     <parent link="left_leg_3_link"/>
     <child link="left_wheel"/>
@@ -161,7 +161,7 @@
       <mass value="2.064"/>
       <inertia ixx="0.0030" ixy="0" ixz="0" iyy="0.0025" iyz="0" izz="0.0030"/>
     </inertial>
-  </link>
+</link>
   <joint name="right_leg_2" type="revolute">
     <parent link="right_leg_1_link"/>
     <child link="right_leg_2_link"/>
@@ -180,7 +180,7 @@
       <mass value="3.098"/>
       <inertia ixx="0.0120" ixy="0" ixz="0" iyy="0.0120" iyz="0" izz="0.0030"/>
     </inertial>
-  </link>
+</link>
   <joint name="right_leg_3" type="revolute">
     <parent link="right_leg_2_link"/>
     <child link="right_leg_3_link"/>
@@ -199,7 +199,7 @@
       <mass value="0.572"/>
       <inertia ixx="0.0019" ixy="0" ixz="0" iyy="0.0019" iyz="0" izz="0.0002"/>
     </inertial>
-  </link>
+</link>
   <joint name="right_leg_4" type="continuous">
     <parent link="right_leg_3_link"/>
     <child link="right_wheel"/>
@@ -260,6 +260,10 @@
       <mass value="0.71"/>
       <inertia ixx="0.0004" ixy="0" ixz="0" iyy="0.0004" iyz="0" izz="0.0003"/>
     </inertial>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.045"/></geometry>
+    </collision>
   </link>
   <joint name="joint2" type="revolute">
     <parent link="link1"/>
@@ -279,6 +283,10 @@
       <mass value="1.16"/>
       <inertia ixx="0.00103" ixy="0" ixz="0" iyy="0.0122" iyz="0" izz="0.0121"/>
     </inertial>
+    <collision>
+      <origin xyz="0.1425 0 0" rpy="0 1.5708 0"/>
+      <geometry><cylinder radius="0.03" length="0.285"/></geometry>
+    </collision>
   </link>
   <joint name="joint3" type="revolute">
     <parent link="link2"/>
@@ -298,6 +306,10 @@
       <mass value="0.5"/>
       <inertia ixx="0.00251" ixy="0" ixz="0" iyy="0.000264" iyz="0" izz="0.00247"/>
     </inertial>
+    <collision>
+      <origin xyz="-0.011 -0.1254 0" rpy="1.5708 0 0"/>
+      <geometry><cylinder radius="0.025" length="0.2517"/></geometry>
+    </collision>
   </link>
   <joint name="joint4" type="revolute">
     <parent link="link3"/>
@@ -317,6 +329,10 @@
       <mass value="0.38"/>
       <inertia ixx="0.0003" ixy="0" ixz="0" iyy="0.0003" iyz="0" izz="0.0002"/>
     </inertial>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.035"/></geometry>
+    </collision>
   </link>
   <joint name="joint5" type="revolute">
     <parent link="link4"/>
@@ -336,6 +352,10 @@
       <mass value="0.383"/>
       <inertia ixx="0.000294" ixy="0" ixz="0" iyy="0.000177" iyz="0" izz="0.000285"/>
     </inertial>
+    <collision>
+      <origin xyz="0 -0.0455 0" rpy="1.5708 0 0"/>
+      <geometry><cylinder radius="0.03" length="0.091"/></geometry>
+    </collision>
   </link>
   <joint name="joint6" type="revolute">
     <parent link="link5"/>
@@ -368,6 +388,10 @@
       <mass value="0.5"/>
       <inertia ixx="0.0005" ixy="0" ixz="0" iyy="0.0005" iyz="0" izz="0.0003"/>
     </inertial>
+    <collision>
+      <origin xyz="0 0 0.06" rpy="0 0 0"/>
+      <geometry><box size="0.06 0.08 0.12"/></geometry>
+    </collision>
   </link>
   <joint name="tcp_joint" type="fixed">
     <parent link="gripper_base"/>

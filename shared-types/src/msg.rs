@@ -69,6 +69,9 @@ pub mod robot_flags {
     pub const BASE_FAULT: u32 = 1 << 5;
     /// A feedback stream is older than its limit: the state is partly stale; the base is stopped.
     pub const FEEDBACK_STALE: u32 = 1 << 6;
+    /// An arm link touches the torso, a leg, a wheel or the ground ([`RobotState::arm_contact`]
+    /// says which). The robot goes on following commands: a fault of the run, not of the robot.
+    pub const ARM_CONTACT: u32 = 1 << 7;
 
     /// Every fault bit: a state with any of them set comes from a robot that is not following
     /// commands.
@@ -97,7 +100,7 @@ pub mod feedback_stream {
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[repr(C)]
-#[type_name("tita::RobotState.v4")]
+#[type_name("tita::RobotState.v5")]
 pub struct RobotState {
     /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
@@ -152,10 +155,45 @@ pub struct RobotState {
     /// is, and flags `FEEDBACK_STALE` when an age exceeds its configured limit, s.
     pub feedback_age_s: [f64; feedback_stream::COUNT],
     /// `robot_flags` bits: 1 watchdog hold, 2 fallen, 4 left wheel contact, 8 right wheel
-    /// contact, 16 arm fault, 32 base fault, 64 feedback stale, bit set.
+    /// contact, 16 arm fault, 32 base fault, 64 feedback stale, 128 arm contact, bit set.
     pub flags: u32,
-    /// Reserved, zero, dimensionless.
-    pub reserved: u32,
+    /// Which arm link touched what, see `ArmContact::to_wire`: 0 none; else the low 16 bits are
+    /// 1 + the arm link's index in the URDF's links (file order), the high 16 bits 1 + the index
+    /// of the link it touched, 0 for the ground, dimensionless.
+    pub arm_contact: u32,
+}
+
+/// What an arm link touched: [`RobotState::arm_contact`] decoded. Links are indices into the
+/// URDF's `<link>` elements in file order (`tita_model::JointTree::links`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ArmContact {
+    /// The arm link in contact.
+    pub arm_link: u16,
+    /// The robot link it touched; `None` for the ground.
+    pub touched_link: Option<u16>,
+}
+
+impl ArmContact {
+    /// The wire value; `None` when an index does not fit (65535 links or more).
+    pub fn to_wire(self) -> Option<u32> {
+        let arm = u32::from(self.arm_link.checked_add(1)?);
+        let touched = match self.touched_link {
+            Some(l) => u32::from(l.checked_add(1)?),
+            None => 0,
+        };
+        Some(arm | touched << 16)
+    }
+
+    /// Decodes [`RobotState::arm_contact`]; `None` for no contact (0) and for a value whose
+    /// arm link is missing (a malformed state).
+    pub fn from_wire(v: u32) -> Option<Self> {
+        let arm = (v & 0xFFFF) as u16;
+        let touched = (v >> 16) as u16;
+        Some(Self {
+            arm_link: arm.checked_sub(1)?,
+            touched_link: touched.checked_sub(1),
+        })
+    }
 }
 
 /// How the planner solved a cycle. Stored as `u32` in the payloads.
@@ -234,7 +272,7 @@ impl TaskMode {
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[repr(C)]
-#[type_name("tita::WholeBodyCommand.v4")]
+#[type_name("tita::WholeBodyCommand.v5")]
 pub struct WholeBodyCommand {
     /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
@@ -314,7 +352,7 @@ pub mod task_options {
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[repr(C)]
-#[type_name("tita::Task.v4")]
+#[type_name("tita::Task.v5")]
 pub struct Task {
     /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
@@ -538,7 +576,7 @@ pub mod bound_bits {
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[repr(C)]
-#[type_name("tita::PlannerStatus.v4")]
+#[type_name("tita::PlannerStatus.v5")]
 pub struct PlannerStatus {
     /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
@@ -644,11 +682,32 @@ mod tests {
     use super::*;
     use core::mem::{align_of, size_of};
 
+    #[test]
+    fn arm_contact_round_trips_and_zero_is_none() {
+        assert_eq!(ArmContact::from_wire(0), None);
+        for (arm_link, touched_link) in [(0, None), (12, Some(0)), (65534, Some(65534))] {
+            let c = ArmContact {
+                arm_link,
+                touched_link,
+            };
+            let wire = c.to_wire().expect("fits");
+            assert_ne!(wire, 0);
+            assert_eq!(ArmContact::from_wire(wire), Some(c));
+        }
+        let too_many = ArmContact {
+            arm_link: u16::MAX,
+            touched_link: None,
+        };
+        assert_eq!(too_many.to_wire(), None);
+        // A touched link without an arm link is malformed.
+        assert_eq!(ArmContact::from_wire(5 << 16), None);
+    }
+
     /// A layout change must be deliberate: update these numbers together with
     /// `PROTOCOL_VERSION` and the type names.
     #[test]
     fn layouts_are_pinned() {
-        assert_eq!(PROTOCOL_VERSION, 4);
+        assert_eq!(PROTOCOL_VERSION, 5);
         assert_eq!((size_of::<Header>(), align_of::<Header>()), (24, 8));
         assert_eq!(
             (size_of::<RobotState>(), align_of::<RobotState>()),

@@ -5,6 +5,7 @@
 //!
 //! * [`world`]: the Rapier world built from the URDF (multibody joints, ground, gravity).
 //! * [`sensors`]: what the robot measures, and the [`shared_types::msg::RobotState`] it reports.
+//! * [`contact`]: the arm touching the torso, a leg, a wheel or the ground.
 //! * validation, the watchdog and the base reference shaping come from the `robot-side` crate,
 //!   shared with every robot side; [`Simulator`] implements its `RobotSide` trait.
 //! * [`dynamics`]: the mass matrix, bias forces and accelerations Rapier computes at a state.
@@ -38,6 +39,7 @@
 
 pub mod arm;
 pub mod balance;
+pub mod contact;
 pub mod dynamics;
 pub mod error;
 pub mod identify;

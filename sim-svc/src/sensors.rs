@@ -7,7 +7,7 @@
 
 use rapier3d::glamx::{DMat3, DQuat, DVec3, EulerRot};
 use rapier3d::prelude::*;
-use shared_types::msg::{robot_flags, RobotState};
+use shared_types::msg::{robot_flags, ArmContact, RobotState};
 use shared_types::{N_ARM, N_LEG};
 
 use crate::world::{link_velocity, SimRobot, World};
@@ -52,6 +52,8 @@ pub struct Measurement {
     pub wheel_contact: [bool; 2],
     /// The torso box touches the ground.
     pub torso_contact: bool,
+    /// The first arm link found touching the robot or the ground.
+    pub arm_contact: Option<ArmContact>,
 }
 
 impl Measurement {
@@ -70,6 +72,7 @@ impl Measurement {
             com_velocity: DVec3::ZERO,
             wheel_contact: [false; 2],
             torso_contact: false,
+            arm_contact: None,
         }
     }
 
@@ -150,6 +153,7 @@ impl Measurement {
             self.wheel_contact[side] = touching(model.ground_collider, model.wheel_colliders[side]);
         }
         self.torso_contact = touching(model.ground_collider, model.torso_collider);
+        self.arm_contact = model.arm_contacts.first_contact(phys);
     }
 
     /// Tool centre point in the world, m.
@@ -192,6 +196,10 @@ pub fn fill_state(
     if m.wheel_contact[1] {
         flags |= robot_flags::RIGHT_WHEEL_CONTACT;
     }
+    out.arm_contact = 0;
+    if let Some(wire) = m.arm_contact.and_then(ArmContact::to_wire) {
+        flags |= robot_flags::ARM_CONTACT;
+        out.arm_contact = wire;
+    }
     out.flags = flags;
-    out.reserved = 0;
 }

@@ -16,6 +16,7 @@ use shared_types::config::Config;
 use shared_types::joints::{ARM_JOINTS, LEG_JOINTS};
 use tita_model::{TCP_LINK, TORSO_LINK};
 
+use crate::contact::{BodyCollider, ContactWatch};
 use crate::error::SimError;
 
 /// The link the simulator adds as the multibody's root ([`with_floating_base`]).
@@ -106,6 +107,8 @@ pub struct SimRobot {
     pub torso_collider: ColliderHandle,
     /// Left, right.
     pub wheel_colliders: [ColliderHandle; 2],
+    /// The arm's colliders against the ground and the rest of the robot ([`ContactWatch`]).
+    pub arm_contacts: ContactWatch,
     pub total_mass_kg: f64,
 }
 
@@ -397,6 +400,31 @@ impl World {
         };
         let wheel_colliders = [wheel_collider(0)?, wheel_collider(1)?];
 
+        // The arm is what J1 moves; everything else of the robot is what it must not touch.
+        // Links are named by their place in the URDF as written (the floating base is not one).
+        let urdf_links = tita_model::JointTree::from_urdf_str(urdf_text)?.links;
+        let (mut arm_colliders, mut other_colliders) = (Vec::new(), Vec::new());
+        for (i, body) in bodies.iter().enumerate() {
+            let Some(urdf_link) = urdf_links.iter().position(|l| *l == body.name) else {
+                continue;
+            };
+            let urdf_link = u16::try_from(urdf_link)
+                .map_err(|_| SimError::Model("more than 65535 links".into()))?;
+            for c in &handles.links[i].colliders {
+                let entry = BodyCollider {
+                    urdf_link,
+                    body_handle: body.handle,
+                    collider: c.handle,
+                };
+                if arm_subtree[0].contains(&i) {
+                    arm_colliders.push(entry);
+                } else {
+                    other_colliders.push(entry);
+                }
+            }
+        }
+        let arm_contacts = ContactWatch::new(arm_colliders, other_colliders, ground_collider);
+
         let model = SimRobot {
             torso,
             legs,
@@ -410,6 +438,7 @@ impl World {
             ground_collider,
             torso_collider,
             wheel_colliders,
+            arm_contacts,
             total_mass_kg,
             bodies,
         };

@@ -56,6 +56,8 @@ fn lockstep_runs_are_reproducible() {
     );
     assert_eq!(results[0], results[1]);
     assert_eq!(results[0]["verdict"], "pass", "{}", results[0]["problems"]);
+    // The paper's reach: the arm touches nothing.
+    assert_eq!(results[0]["faults"]["arm_contact_cycles"], 0);
 }
 
 /// A second run in a domain in use is refused at once, naming the domain and the process

@@ -152,3 +152,32 @@ fn an_interrupted_run_is_reported_as_interrupted() {
     let cycles = v["cycles"].as_u64().expect("cycles");
     assert!((100..10_000).contains(&cycles), "{cycles} cycles");
 }
+
+/// A reach to a target below the planner's floor drives the gripper into the front of the
+/// torso (J4..J6 held): the simulator measures the contact and the run fails naming it.
+#[test]
+fn an_arm_touching_the_torso_fails_the_run_by_name() {
+    let dir = scratch("arm-contact");
+    let out = tita_run_to(
+        &dir,
+        &format!("e2e{}-contact", std::process::id()),
+        &["reach", "--target", "0.7,0,0.05"],
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    let v = tests::result_json(&dir);
+    assert_eq!(v["verdict"], "fail");
+    let contact = &v["faults"]["first_arm_contact"];
+    assert_eq!(contact["touched"], "base_link", "{contact}");
+    assert_eq!(contact["arm_link"], "gripper_base", "{contact}");
+    // Measured: the first contact at 2.41 s, 212 cycles in contact.
+    let cycles = v["faults"]["arm_contact_cycles"].as_u64().expect("cycles");
+    assert!(cycles > 0, "{v}");
+    let failures: Vec<String> = serde_json::from_value(v["failures"].clone()).expect("failures");
+    assert!(
+        failures
+            .iter()
+            .any(|f| f.starts_with("arm touched base_link at ") && f.contains("gripper_base")),
+        "{failures:?}"
+    );
+}

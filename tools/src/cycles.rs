@@ -51,6 +51,8 @@ pub struct CycleRecord {
     /// The fault bits of the state (`robot_flags::ARM_FAULT`, `BASE_FAULT`,
     /// `FEEDBACK_STALE`): the robot side is not following commands.
     pub faults: u32,
+    /// `RobotState::arm_contact`: which arm link touched what (0: nothing).
+    pub arm_contact: u32,
 }
 
 impl CycleRecord {
@@ -74,6 +76,7 @@ impl CycleRecord {
             joint_limit_violation: false,
             fallen: false,
             faults: 0,
+            arm_contact: 0,
         }
     }
 }
@@ -118,6 +121,7 @@ pub fn record(
         joint_limit_violation: violation,
         fallen: state.flags & robot_flags::FALLEN != 0,
         faults: state.flags & robot_flags::FAULTS & !robot_flags::FALLEN,
+        arm_contact: state.arm_contact,
     }
 }
 
@@ -195,6 +199,7 @@ pub(crate) mod tests {
             joint_limit_violation: false,
             fallen: false,
             faults: 0,
+            arm_contact: 0,
         }
     }
 

@@ -12,7 +12,9 @@ use serde::Serialize;
 use shared_types::config::{Config, VerdictConfig};
 
 use super::steps::StepReport;
-use shared_types::msg::{robot_flags, task_flags, CycleMode, PlannerStatus, RobotState, TaskState};
+use shared_types::msg::{
+    robot_flags, task_flags, ArmContact, CycleMode, PlannerStatus, RobotState, TaskState,
+};
 
 use crate::cycles::CycleRecord;
 
@@ -182,16 +184,31 @@ pub struct RobotSideSummary {
 
 /// Cycles in which the robot side flagged a fault (the bridge: the arm's or the base's error,
 /// stale feedback; it then stops the base and freezes the arm).
-#[derive(Debug, Clone, Copy, Serialize, PartialEq, Default)]
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
 pub struct FaultSummary {
     pub arm_fault_cycles: u64,
     pub base_fault_cycles: u64,
     pub stale_feedback_cycles: u64,
+    /// Cycles in which an arm link touched the torso, a leg, a wheel or the ground.
+    pub arm_contact_cycles: u64,
+    /// The first of those contacts.
+    pub first_arm_contact: Option<ArmContactReport>,
     /// Robot time of the first faulted cycle since the run's start, s.
     pub first_fault_s: Option<f64>,
     /// Periods in which the bridge held the base at zero twist and froze the arm for a fault
     /// (its own count, `robot-bridge --stats-json`; `None` without a bridge).
     pub safety_stop_periods: Option<u64>,
+}
+
+/// An arm contact, by the links' URDF names.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ArmContactReport {
+    /// Robot time since the run's start, s.
+    pub time_s: f64,
+    /// The arm link in contact.
+    pub arm_link: String,
+    /// What it touched: a link of the robot, or `ground`.
+    pub touched: String,
 }
 
 /// What the QP dump (`tita run --dump-qp`) holds.
@@ -350,6 +367,8 @@ pub struct RunContext {
     pub silence_limit_ms: f64,
     /// Which degraded outcomes fail the run too.
     pub verdict: VerdictConfig,
+    /// The URDF's links in file order: the names of the links an arm contact gives by index.
+    pub link_names: Vec<String>,
 }
 
 /// Attitude maxima ignore the first this many seconds of a run (settling after the start), s.
@@ -382,6 +401,13 @@ impl RunContext {
             csv_path: String::new(),
             silence_limit_ms: silence_limit_s * 1e3,
             verdict: cfg.verdict,
+            // The services have read the same URDF before any state arrives; should it be
+            // unreadable here, a contact names its links by index instead.
+            link_names: tita_model::urdf_text(cfg.model.urdf_path())
+                .ok()
+                .and_then(|text| tita_model::JointTree::from_urdf_str(&text).ok())
+                .map(|tree| tree.links)
+                .unwrap_or_default(),
         }
     }
 }
@@ -475,6 +501,17 @@ fn problems(s: &RunSummary, ctx: &RunContext) -> (Vec<Problem>, bool) {
                 "{what} reported by the robot side ({n} cycles{from})"
             )));
         }
+    }
+    if let Some(c) = &f.first_arm_contact {
+        let touched = if c.touched == "ground" {
+            "the ground".to_owned()
+        } else {
+            c.touched.clone()
+        };
+        p.push(Problem::failing(format!(
+            "arm touched {touched} at {:.2} s ({}; {} cycles in contact)",
+            c.time_s, c.arm_link, f.arm_contact_cycles
+        )));
     }
     let r = &s.robot;
     if r.commands_rejected > 0 {
@@ -665,6 +702,23 @@ impl RunStats {
             f.base_fault_cycles += u64::from(r.faults & robot_flags::BASE_FAULT != 0);
             f.stale_feedback_cycles += u64::from(r.faults & robot_flags::FEEDBACK_STALE != 0);
         }
+        if let Some(c) = ArmContact::from_wire(r.arm_contact) {
+            let f = &mut self.faults;
+            f.arm_contact_cycles += 1;
+            if f.first_arm_contact.is_none() {
+                let name = |link: u16| {
+                    ctx.link_names
+                        .get(usize::from(link))
+                        .cloned()
+                        .unwrap_or_else(|| format!("URDF link {link}"))
+                };
+                f.first_arm_contact = Some(ArmContactReport {
+                    time_s: r.time_s - t_start,
+                    arm_link: name(c.arm_link),
+                    touched: c.touched_link.map_or_else(|| "ground".to_owned(), name),
+                });
+            }
+        }
         if !r.answered {
             self.unanswered += 1;
             return;
@@ -757,7 +811,7 @@ impl RunStats {
                     .bridge
                     .as_ref()
                     .and_then(|b| b["fault_periods"].as_u64()),
-                ..self.faults
+                ..self.faults.clone()
             },
             robot_side: end.robot_side.clone(),
             ee: EeSummary {
@@ -871,6 +925,9 @@ mod tests {
             csv_path: String::new(),
             silence_limit_ms: 50.0,
             verdict: Config::default().verdict,
+            link_names: tita_model::JointTree::from_urdf_str(tita_model::BUILTIN_URDF)
+                .expect("the built-in URDF")
+                .links,
         }
     }
 
@@ -952,6 +1009,44 @@ mod tests {
                 s.problems
             );
         }
+    }
+
+    /// An arm contact fails a run that did everything else right, named by the links' URDF
+    /// names, from its first cycle.
+    #[test]
+    fn an_arm_contact_fails_the_run_by_name() {
+        let target = [2.0, 0.0, 0.8];
+        let mut records: Vec<CycleRecord> = (0..4000)
+            .map(|k| record(k as f64 * 1e-3, target, target))
+            .collect();
+        let ctx = context("reach", "lockstep", Some(target), 1000.0, 0.2);
+        let clean = summarize(&records, &ctx, &end(4.0, RobotSummary::default())).expect("summary");
+        assert!(!clean.problems.iter().any(|p| p.contains("arm touched")));
+        assert_eq!(clean.faults.arm_contact_cycles, 0);
+        let link = |name: &str| {
+            ctx.link_names
+                .iter()
+                .position(|l| l == name)
+                .and_then(|i| u16::try_from(i).ok())
+                .expect("a link of the built-in URDF")
+        };
+        let on_torso = ArmContact {
+            arm_link: link("link3"),
+            touched_link: Some(link("base_link")),
+        };
+        let on_floor = ArmContact {
+            arm_link: link("gripper_base"),
+            touched_link: None,
+        };
+        for r in &mut records[3210..3330] {
+            r.arm_contact = on_torso.to_wire().expect("fits");
+        }
+        records[3500].arm_contact = on_floor.to_wire().expect("fits");
+        let s = summarize(&records, &ctx, &end(4.0, RobotSummary::default())).expect("summary");
+        assert_eq!(s.verdict, "fail");
+        let named = "arm touched base_link at 3.21 s (link3; 121 cycles in contact)";
+        assert!(s.failures.iter().any(|p| p == named), "{:?}", s.failures);
+        assert_eq!(s.faults.arm_contact_cycles, 121);
     }
 
     /// The plan arrives at 1 s and the EE stays 2 mm below: judged (and failed, by name) when
