@@ -37,11 +37,6 @@ impl ContactWatch {
         }
     }
 
-    /// Number of arm colliders watched.
-    pub fn arm_colliders(&self) -> usize {
-        self.arm.len()
-    }
-
     /// A collider's pose in the world: its body's pose composed with its place on the body.
     fn pose<'w>(physics: &'w PhysicsWorld, c: &BodyCollider) -> Option<(Pose, &'w dyn Shape)> {
         let body = physics.bodies.get(c.body_handle)?;

@@ -16,15 +16,11 @@ use crate::robot::RobotModel;
 /// The 3 x 7 EE Jacobian.
 pub type Jacobian = SMatrix<f64, 3, NQ>;
 
-/// Index of each generalized coordinate in q.
+/// Index of each generalized coordinate in q: the whole arm's first five, then J2, J3.
 pub mod coord {
-    pub const X: usize = 0;
-    pub const Y: usize = 1;
-    pub const Z: usize = 2;
-    pub const YAW: usize = 3;
-    pub const J1: usize = 4;
-    pub const J2: usize = 5;
-    pub const J3: usize = 6;
+    pub use crate::pose::coord::{J1, X, Y, YAW, Z};
+    pub const J2: usize = J1 + 1;
+    pub const J3: usize = J1 + 2;
 }
 
 /// EE kinematics at one configuration.
