@@ -19,11 +19,12 @@ use planner_svc::plant::RepeatedReach;
 use planner_svc::qp::active_set::ActiveSetSolver;
 use planner_svc::qp::interior_point::ClarabelSolver;
 use planner_svc::qp::solver::QpSolver;
-use planner_svc::qp::{hard_structure, CycleState, Formulation};
+use planner_svc::qp::{hard_structure, CycleState, Formulation, ToolTask};
 use planner_svc::trajectory::{ee_reference, MinimumJerk};
 use planner_svc::Planner;
 use shared_types::clock::NoClock;
 use shared_types::config::Config;
+use shared_types::NQ;
 use tita_model::BUILTIN_URDF;
 
 /// Plant time of a reach before the plant restarts, s.
@@ -71,7 +72,8 @@ fn bench(c: &mut Criterion) {
     g.bench_function("build_hard", |b| {
         b.iter(|| {
             let bounds = formulation.direction_bounds(black_box(&state));
-            formulation.fill_hard(&state, &ee, &accel_ref, &bounds, &mut qp);
+            let task = ToolTask::position(&ee.jacobian, &ee.jdot_qd, &accel_ref);
+            formulation.fill_hard(&state, &task, &bounds, &mut qp);
         })
     });
     // The solve is timed on the hard problem the planner itself built in its last cycle (its
@@ -84,7 +86,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("solve_hard", |b| {
         b.iter(|| solver.solve(black_box(&qp)).expect("solve"))
     });
-    let mut active_set = ActiveSetSolver::new(&qp, &cfg.planner.solver).expect("solver");
+    let mut active_set = ActiveSetSolver::<NQ>::new(&qp, &cfg.planner.solver).expect("solver");
     let report = active_set.solve(&qp).expect("solve");
     assert!(report.outcome.is_success(), "{:?}", report.outcome);
     g.bench_function("solve_hard_active_set", |b| {

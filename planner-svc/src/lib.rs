@@ -5,6 +5,8 @@
 //! `tita_model`'s.
 //!
 //! * [`trajectory`]: the minimum-jerk EE trajectory and the PD reference (eq. 5/10).
+//! * [`orientation`]: the tool's orientation task (beyond the paper): its error on SO(3) with a
+//!   per-axis mask, the minimum-jerk reference between orientations, the PD reference.
 //! * [`qp`]: the QP (eq. 6-13), its bounds, its solvers (dense active set, Clarabel as reference
 //!   and fallback), a KKT check, a serialisable instance record.
 //! * [`planner`]: one cycle from state to command, with modes and the braking fallback.
@@ -22,6 +24,7 @@
 
 pub mod lifecycle;
 pub mod node;
+pub mod orientation;
 pub mod planner;
 pub mod plant;
 pub mod qp;

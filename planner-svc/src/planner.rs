@@ -17,7 +17,7 @@ use crate::qp::record::{QpKind, QpRecord};
 use crate::qp::solver::{QpSolver, SolveReport, SolverError};
 use crate::qp::{
     dir, hard_structure, soft_structure, CycleState, DirectionBounds, DirectionLimits, Formulation,
-    QpParams, HARD_FIRST_BOUND, N_DIR, SOFT_FIRST_BOUND,
+    QpParams, ToolTask, HARD_FIRST_BOUND, N_DIR, SOFT_FIRST_BOUND,
 };
 use crate::reach::ReachableHeights;
 use crate::stream::{StreamLimits, TargetTracker};
@@ -244,6 +244,7 @@ impl PlannerParams {
                 limits,
                 epsilon: p.epsilon,
                 height_approach_s: p.height_approach_s,
+                joint_approach_s: 0.0,
                 posture_weight: p.posture_weight,
                 posture_kp: p.posture_kp,
                 posture_kd: p.posture_kd,
@@ -283,9 +284,9 @@ pub struct Planner {
     params: PlannerParams,
     formulation: Formulation,
     hard_qp: DenseQp,
-    hard: CycleSolver,
+    hard: CycleSolver<NQ>,
     soft_qp: DenseQp,
-    soft: CycleSolver,
+    soft: CycleSolver<NQ>,
     /// Outcome of the hard and the soft solve of the last cycle (`None`: not solved).
     last_solves: [Option<SolverOutcome>; 2],
     task: Option<ActiveTask>,
@@ -326,14 +327,14 @@ impl Planner {
         };
         let ee0 = kin.evaluate(&q0, &[0.0; NQ]);
         let bounds0 = formulation.direction_bounds(&rest);
+        let task0 = ToolTask::position(&ee0.jacobian, &ee0.jdot_qd, &Vector3::zeros());
         let (mut hard_qp, hp, ha) = hard_structure();
-        formulation.fill_hard(&rest, &ee0, &Vector3::zeros(), &bounds0, &mut hard_qp);
+        formulation.fill_hard(&rest, &task0, &bounds0, &mut hard_qp);
         let hard = CycleSolver::new(&hard_qp, hp, ha, &cfg.planner.solver)?;
         let (mut soft_qp, sp, sa) = soft_structure();
         formulation.fill_soft(
             &rest,
-            &ee0,
-            &Vector3::zeros(),
+            &task0,
             &bounds0,
             params.relaxed_ee_weight,
             &mut soft_qp,
@@ -429,7 +430,7 @@ impl Planner {
     }
 
     /// The solvers of the hard and the soft problem.
-    pub fn solvers(&self) -> [&CycleSolver; 2] {
+    pub fn solvers(&self) -> [&CycleSolver<NQ>; 2] {
         [&self.hard, &self.soft]
     }
 
@@ -682,12 +683,13 @@ impl Planner {
             qdd_prev: self.qdd_prev,
         };
         let bounds = self.formulation.direction_bounds(&state);
+        let task_rows = ToolTask::position(&ee.jacobian, &ee.jdot_qd, &accel_ref);
 
         let mut iterations = 0;
         let mut solve_ns = 0;
         self.last_solves = [None; 2];
         let last_solves = &mut self.last_solves;
-        let mut timed_solve = |solver: &mut CycleSolver,
+        let mut timed_solve = |solver: &mut CycleSolver<NQ>,
                                qp: &DenseQp,
                                kind: QpKind|
          -> Result<SolveReport, PlannerError> {
@@ -701,15 +703,14 @@ impl Planner {
         let (mode, outcome, solution) = match task.mode {
             EeTaskMode::Hard | EeTaskMode::Auto => {
                 self.formulation
-                    .fill_hard(&state, &ee, &accel_ref, &bounds, &mut self.hard_qp);
+                    .fill_hard(&state, &task_rows, &bounds, &mut self.hard_qp);
                 let r = timed_solve(&mut self.hard, &self.hard_qp, QpKind::Hard)?;
                 if r.outcome.is_success() {
                     (CycleMode::Hard, r.outcome, Some(copy7(self.hard.x())))
                 } else if task.mode == EeTaskMode::Auto {
                     self.formulation.fill_soft(
                         &state,
-                        &ee,
-                        &accel_ref,
+                        &task_rows,
                         &bounds,
                         self.params.relaxed_ee_weight,
                         &mut self.soft_qp,
@@ -724,8 +725,7 @@ impl Planner {
             EeTaskMode::Soft => {
                 self.formulation.fill_soft(
                     &state,
-                    &ee,
-                    &accel_ref,
+                    &task_rows,
                     &bounds,
                     self.params.soft_ee_weight,
                     &mut self.soft_qp,

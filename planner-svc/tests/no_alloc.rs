@@ -16,6 +16,7 @@ use planner_svc::qp::solver::QpSolver;
 use planner_svc::{Planner, StreamTarget, TaskRequest};
 use shared_types::config::{Config, EeTaskMode, SolverBackend};
 use shared_types::msg::{CycleMode, TaskKind};
+use shared_types::NQ;
 
 struct Counting;
 
@@ -250,7 +251,7 @@ fn clarabel_solve_alone_makes_the_same_allocations() {
 fn active_set_solve_alone_allocates_nothing() {
     let cfg = Config::default();
     let (mut qp, _, _) = test_problem();
-    let mut solver = ActiveSetSolver::new(&qp, &cfg.planner.solver).expect("solver");
+    let mut solver = ActiveSetSolver::<NQ>::new(&qp, &cfg.planner.solver).expect("solver");
     reset();
     let n = 1000;
     for k in 0..n {

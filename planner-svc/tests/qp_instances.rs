@@ -30,6 +30,7 @@ use planner_svc::reach::paper_reach_target;
 use planner_svc::{Planner, TaskRequest};
 use shared_types::config::{Config, EeTaskMode};
 use shared_types::msg::{CycleMode, SolverOutcome, TaskKind};
+use shared_types::NQ;
 use tita_model::home_configuration;
 use tita_model::kinematics::coord;
 use tita_model::BUILTIN_URDF;
@@ -320,8 +321,10 @@ fn active_set_agrees_with_kkt_and_clarabel_on_planner_instances() {
     let natural = collect();
     let constructed = constructed_infeasible(&natural, 10);
     let (mut ref_hard, mut ref_soft) = reference_solvers();
-    let mut as_hard = ActiveSetSolver::new(&hard_structure().0, &cfg.planner.solver).expect("as");
-    let mut as_soft = ActiveSetSolver::new(&soft_structure().0, &cfg.planner.solver).expect("as");
+    let mut as_hard =
+        ActiveSetSolver::<NQ>::new(&hard_structure().0, &cfg.planner.solver).expect("as");
+    let mut as_soft =
+        ActiveSetSolver::<NQ>::new(&soft_structure().0, &cfg.planner.solver).expect("as");
     let mut st = SolverStats::default();
     let mut failures = Vec::new();
     let total = natural.len() + constructed.len();
@@ -512,8 +515,10 @@ fn clarabel_settings_survey() {
     let cfg = Config::default();
     let natural = collect();
     let exact: Vec<Option<Vec<f64>>> = {
-        let mut h = ActiveSetSolver::new(&hard_structure().0, &cfg.planner.solver).expect("as");
-        let mut s = ActiveSetSolver::new(&soft_structure().0, &cfg.planner.solver).expect("as");
+        let mut h =
+            ActiveSetSolver::<NQ>::new(&hard_structure().0, &cfg.planner.solver).expect("as");
+        let mut s =
+            ActiveSetSolver::<NQ>::new(&soft_structure().0, &cfg.planner.solver).expect("as");
         natural
             .iter()
             .map(|i| {

@@ -1,7 +1,8 @@
 //! A dense dual active-set QP solver (Goldfarb & Idnani, "A numerically stable dual method for
 //! solving strictly convex quadratic programs", Math. Programming 27, 1983) for the planner's
-//! problems: 7 variables, up to 4 equalities (EE task eq. 8-9 and rolling eq. 12) and one
-//! acceleration interval per bounded direction (eq. 11, 13 and the braking/velocity bounds).
+//! problems: `N` variables (7 for the paper's problem, 10 for the whole arm), a few equalities
+//! (the EE task of eq. 8-9, the orientation task, rolling eq. 12) and one acceleration interval
+//! per bounded direction (eq. 11, 13 and the braking/velocity bounds).
 //!
 //! The method starts from the unconstrained minimum of ½ xᵀPx + cᵀx (P is positive definite:
 //! the posture weights are), takes the equalities into the active set first, then repeatedly
@@ -11,11 +12,11 @@
 //! normals). Each interval enters as one constraint with a side (l ≤ cᵀx or cᵀx ≤ u): at most
 //! one side is active, and the solver never sees the pair of opposite rows as two constraints.
 //!
-//! Linear algebra: nalgebra's fixed-size `SMatrix<f64, 7, 7>` (Cholesky of P, the factor
+//! Linear algebra: nalgebra's fixed-size `SMatrix<f64, N, N>` (Cholesky of P, the factor
 //! J = L⁻ᵀ updated by Givens reflections, the triangular R of the active normals), all on the
 //! stack: the shapes are known at compile time, so nothing allocates and the loops unroll.
 //! nalgebra is already the planner's algebra type; faer's dense routines work on heap-allocated,
-//! dynamically sized matrices and pay off for far larger problems than 7 × 7.
+//! dynamically sized matrices and pay off for far larger problems than 10 × 10.
 
 // The factor updates index several arrays in step, as the paper writes them.
 #![allow(clippy::needless_range_loop)]
@@ -23,18 +24,17 @@
 use nalgebra::{Cholesky, SMatrix, SVector};
 use shared_types::config::SolverConfig;
 use shared_types::msg::SolverOutcome;
-use shared_types::NQ;
+use shared_types::N_ARM;
 
 use super::problem::DenseQp;
 use super::solver::{QpSolver, SolveReport, SolverError};
-use super::N_DIR;
 
-/// Variables (the planner's generalized accelerations).
-pub const N: usize = NQ;
-/// Largest number of equality rows.
-pub const MAX_EQ: usize = 4;
-/// Largest number of intervals (one per direction; room for every row unpaired).
-pub const MAX_INTERVALS: usize = 2 * N_DIR;
+/// Largest number of equality rows: the tool's position and orientation (3 + 3), rolling, and
+/// one to spare.
+pub const MAX_EQ: usize = 8;
+/// Largest number of intervals: one per bounded direction of the whole arm (forward, height,
+/// yaw, J1..J6), with room for every row unpaired.
+pub const MAX_INTERVALS: usize = 2 * (3 + N_ARM);
 /// Largest number of constraint rows of a [`DenseQp`].
 pub const MAX_ROWS: usize = MAX_EQ + 2 * MAX_INTERVALS;
 
@@ -42,8 +42,8 @@ pub const MAX_ROWS: usize = MAX_EQ + 2 * MAX_INTERVALS;
 /// below which the normal counts as dependent on them.
 const DEPENDENT_REL: f64 = 1e-11;
 
-type Mat = SMatrix<f64, N, N>;
-type Vector = SVector<f64, N>;
+type Mat<const N: usize> = SMatrix<f64, N, N>;
+type Vector<const N: usize> = SVector<f64, N>;
 
 /// Which side of an interval a constraint is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -102,17 +102,18 @@ impl ActiveSetOutcome {
 
 /// One interval l ≤ cᵀx ≤ u and the [`DenseQp`] rows it came from.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Bound {
-    c: Vector,
+struct Bound<const N: usize> {
+    c: Vector<N>,
     lo: f64,
     hi: f64,
     upper_row: usize,
     lower_row: Option<usize>,
 }
 
-/// The Goldfarb-Idnani solver, with fixed-capacity storage for problems of one shape.
+/// The Goldfarb-Idnani solver for problems of `N` variables, with fixed-capacity storage for
+/// problems of one shape.
 #[derive(Debug, Clone)]
-pub struct ActiveSetSolver {
+pub struct ActiveSetSolver<const N: usize> {
     max_iter: u32,
     feas_tol: f64,
     // Shape fixed at construction.
@@ -120,14 +121,14 @@ pub struct ActiveSetSolver {
     n_eq: usize,
     n_bounds: usize,
     // The problem.
-    g: Mat,
-    a: Vector,
-    eq: [Vector; MAX_EQ],
+    g: Mat<N>,
+    a: Vector<N>,
+    eq: [Vector<N>; MAX_EQ],
     eq_rhs: [f64; MAX_EQ],
-    bounds: [Bound; MAX_INTERVALS],
+    bounds: [Bound<N>; MAX_INTERVALS],
     // The iteration.
-    j: Mat,
-    r: Mat,
+    j: Mat<N>,
+    r: Mat<N>,
     active: [Constraint; N],
     u: [f64; N],
     q: usize,
@@ -138,8 +139,8 @@ pub struct ActiveSetSolver {
     outcome: ActiveSetOutcome,
 }
 
-impl ActiveSetSolver {
-    /// A solver for problems shaped like `qp` (7 variables, its rows paired into intervals as
+impl<const N: usize> ActiveSetSolver<N> {
+    /// A solver for problems shaped like `qp` (`N` variables, its rows paired into intervals as
     /// [`DenseQp::intervals`] reads them).
     pub fn new(qp: &DenseQp, cfg: &SolverConfig) -> Result<Self, SolverError> {
         let n_bounds = qp.intervals().count();
@@ -154,7 +155,7 @@ impl ActiveSetSolver {
             });
         }
         let empty = Bound {
-            c: Vector::zeros(),
+            c: Vector::<N>::zeros(),
             lo: 0.0,
             hi: 0.0,
             upper_row: 0,
@@ -166,13 +167,13 @@ impl ActiveSetSolver {
             m: qp.m(),
             n_eq: qp.n_eq,
             n_bounds,
-            g: Mat::zeros(),
-            a: Vector::zeros(),
-            eq: [Vector::zeros(); MAX_EQ],
+            g: Mat::<N>::zeros(),
+            a: Vector::<N>::zeros(),
+            eq: [Vector::<N>::zeros(); MAX_EQ],
             eq_rhs: [0.0; MAX_EQ],
             bounds: [empty; MAX_INTERVALS],
-            j: Mat::zeros(),
-            r: Mat::zeros(),
+            j: Mat::<N>::zeros(),
+            r: Mat::<N>::zeros(),
             active: [Constraint::Equality(0); N],
             u: [0.0; N],
             q: 0,
@@ -231,13 +232,13 @@ impl ActiveSetSolver {
     }
 
     /// d = Jᵀ n.
-    fn coordinates(&self, normal: &Vector) -> Vector {
+    fn coordinates(&self, normal: &Vector<N>) -> Vector<N> {
         self.j.tr_mul(normal)
     }
 
     /// The primal step direction z = J₂ d₂ (columns q.. of J).
-    fn primal_direction(&self, d: &Vector) -> Vector {
-        let mut z = Vector::zeros();
+    fn primal_direction(&self, d: &Vector<N>) -> Vector<N> {
+        let mut z = Vector::<N>::zeros();
         for k in self.q..N {
             z.axpy(d[k], &self.j.column(k), 1.0);
         }
@@ -245,7 +246,7 @@ impl ActiveSetSolver {
     }
 
     /// The dual step direction r = R⁻¹ d₁ over the active set.
-    fn dual_direction(&self, d: &Vector) -> [f64; N] {
+    fn dual_direction(&self, d: &Vector<N>) -> [f64; N] {
         let mut r = [0.0; N];
         for i in (0..self.q).rev() {
             let mut s = d[i];
@@ -260,7 +261,7 @@ impl ActiveSetSolver {
     /// Adds the constraint whose coordinates are `d` (= Jᵀ n) to the factorisation: Givens
     /// reflections on J zero d below position q, d's head becomes R's new column. Returns
     /// `false` if the normal is dependent on the active ones.
-    fn add(&mut self, mut d: Vector, c: Constraint) -> bool {
+    fn add(&mut self, mut d: Vector<N>, c: Constraint) -> bool {
         if self.q >= N {
             return false;
         }
@@ -337,7 +338,7 @@ impl ActiveSetSolver {
     }
 
     /// The most violated inactive bound: (bound, side, violation).
-    fn most_violated(&self, x: &Vector) -> Option<(usize, Side)> {
+    fn most_violated(&self, x: &Vector<N>) -> Option<(usize, Side)> {
         let mut best: Option<(usize, Side)> = None;
         let mut worst = 0.0;
         for (i, b) in self.bounds[..self.n_bounds].iter().enumerate() {
@@ -369,15 +370,15 @@ impl ActiveSetSolver {
     }
 
     /// The Goldfarb-Idnani iteration; leaves x and the active set with their multipliers.
-    fn iterate(&mut self, x: &mut Vector, iterations: &mut u32) -> ActiveSetOutcome {
+    fn iterate(&mut self, x: &mut Vector<N>, iterations: &mut u32) -> ActiveSetOutcome {
         let Some(chol) = Cholesky::new(self.g) else {
             return ActiveSetOutcome::NumericalTrouble(Trouble::NotPositiveDefinite);
         };
-        let Some(l_inv) = chol.l().solve_lower_triangular(&Mat::identity()) else {
+        let Some(l_inv) = chol.l().solve_lower_triangular(&Mat::<N>::identity()) else {
             return ActiveSetOutcome::NumericalTrouble(Trouble::NotPositiveDefinite);
         };
         self.j = l_inv.transpose();
-        self.r = Mat::zeros();
+        self.r = Mat::<N>::zeros();
         self.q = 0;
         self.u = [0.0; N];
         self.bound_active = [None; MAX_INTERVALS];
@@ -482,8 +483,8 @@ impl ActiveSetSolver {
 
 /// Applies the Givens reflection [[cc, ss], [ss, −cc]] to columns `a` and `b` of `m` over
 /// `rows` (the update of Goldfarb & Idnani's section 4, in the form that saves a multiply).
-fn reflect_columns(
-    m: &mut Mat,
+fn reflect_columns<const N: usize>(
+    m: &mut Mat<N>,
     a: usize,
     b: usize,
     cc: f64,
@@ -498,10 +499,10 @@ fn reflect_columns(
     }
 }
 
-impl QpSolver for ActiveSetSolver {
+impl<const N: usize> QpSolver for ActiveSetSolver<N> {
     fn solve(&mut self, qp: &DenseQp) -> Result<SolveReport, SolverError> {
         let finite = self.load(qp)?;
-        let mut x = Vector::zeros();
+        let mut x = Vector::<N>::zeros();
         let mut iterations = 0;
         self.outcome = if finite {
             self.iterate(&mut x, &mut iterations)
@@ -552,6 +553,9 @@ mod tests {
     use crate::qp::kkt::KktResiduals;
     use shared_types::config::Config;
 
+    /// The paper's problem size.
+    const N: usize = shared_types::NQ;
+
     fn cfg() -> SolverConfig {
         Config::default().planner.solver
     }
@@ -578,7 +582,7 @@ mod tests {
             qp.b[up] = if d == 0 { 0.3 } else { 0.2 };
             qp.b[down] = 1.0;
         }
-        let mut s = ActiveSetSolver::new(&qp, &cfg()).expect("solver");
+        let mut s = ActiveSetSolver::<N>::new(&qp, &cfg()).expect("solver");
         let rep = s.solve(&qp).expect("solve");
         assert_eq!(s.outcome(), ActiveSetOutcome::Solved);
         assert_eq!(rep.outcome, SolverOutcome::Solved);
@@ -609,7 +613,7 @@ mod tests {
         qp.a[(2, 1)] = -1.0;
         qp.b[1] = 2.0;
         qp.b[2] = 0.0;
-        let mut s = ActiveSetSolver::new(&qp, &cfg()).expect("solver");
+        let mut s = ActiveSetSolver::<N>::new(&qp, &cfg()).expect("solver");
         let rep = s.solve(&qp).expect("solve");
         assert_eq!(rep.outcome, SolverOutcome::PrimalInfeasible);
         assert_eq!(s.outcome(), ActiveSetOutcome::Infeasible { rows: 0b011 });
@@ -620,7 +624,7 @@ mod tests {
         let mut qp = DenseQp::zeros(N, 2, 0);
         qp.a[(0, 0)] = 1.0;
         qp.a[(1, 0)] = -1.0;
-        let mut s = ActiveSetSolver::new(&qp, &cfg()).expect("solver");
+        let mut s = ActiveSetSolver::<N>::new(&qp, &cfg()).expect("solver");
         s.solve(&qp).expect("solve");
         assert_eq!(
             s.outcome(),
@@ -652,12 +656,12 @@ mod tests {
         }
         let mut c = cfg();
         c.active_set_max_iter = 2;
-        let mut s = ActiveSetSolver::new(&qp, &c).expect("solver");
+        let mut s = ActiveSetSolver::<N>::new(&qp, &c).expect("solver");
         let rep = s.solve(&qp).expect("solve");
         assert_eq!(s.outcome(), ActiveSetOutcome::IterationCap);
         assert_eq!(rep.outcome, SolverOutcome::MaxIterations);
         c.active_set_max_iter = 3;
-        let mut s = ActiveSetSolver::new(&qp, &c).expect("solver");
+        let mut s = ActiveSetSolver::<N>::new(&qp, &c).expect("solver");
         s.solve(&qp).expect("solve");
         assert_eq!(s.outcome(), ActiveSetOutcome::Solved);
         for (got, want) in s.x().iter().zip([1.0, 1.0, 1.0, 5.0]) {
@@ -673,7 +677,7 @@ mod tests {
             qp.c[i] = 1.0;
         }
         qp.a[(0, 0)] = 1.0;
-        let mut s = ActiveSetSolver::new(&qp, &cfg()).expect("solver");
+        let mut s = ActiveSetSolver::<N>::new(&qp, &cfg()).expect("solver");
         s.solve(&qp).expect("solve");
         assert_eq!(s.outcome(), ActiveSetOutcome::Solved);
         assert_eq!(s.x()[0], 0.0);
@@ -687,7 +691,7 @@ mod tests {
     fn too_large_problems_are_refused() {
         let qp = DenseQp::zeros(N, MAX_EQ + 1, MAX_EQ + 1);
         assert!(matches!(
-            ActiveSetSolver::new(&qp, &cfg()),
+            ActiveSetSolver::<N>::new(&qp, &cfg()),
             Err(SolverError::Capacity { .. })
         ));
     }

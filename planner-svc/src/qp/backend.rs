@@ -12,16 +12,16 @@ use super::interior_point::ClarabelSolver;
 use super::problem::{DenseQp, Pattern};
 use super::solver::{QpSolver, SolveReport, SolverError};
 
-/// The configured backend with its Clarabel fallback.
+/// The configured backend with its Clarabel fallback, for problems of `N` variables.
 #[derive(Debug)]
-pub struct CycleSolver {
-    active_set: Option<ActiveSetSolver>,
+pub struct CycleSolver<const N: usize> {
+    active_set: Option<ActiveSetSolver<N>>,
     clarabel: ClarabelSolver,
     used: SolverBackend,
     fallbacks: u64,
 }
 
-impl CycleSolver {
+impl<const N: usize> CycleSolver<N> {
     /// Both solvers for problems shaped like `representative`, whose numbers also set
     /// Clarabel's equilibration (see [`ClarabelSolver::new`]).
     pub fn new(
@@ -66,7 +66,7 @@ impl CycleSolver {
     }
 }
 
-impl QpSolver for CycleSolver {
+impl<const N: usize> QpSolver for CycleSolver<N> {
     fn solve(&mut self, qp: &DenseQp) -> Result<SolveReport, SolverError> {
         let mut iterations = 0;
         if let Some(s) = &mut self.active_set {
