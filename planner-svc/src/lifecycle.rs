@@ -188,6 +188,8 @@ impl Default for TaskQueue {
 
 impl TaskQueue {
     /// Appends `spec`; `Err` (and nothing queued) when full.
+    // The refused spec comes back by value: boxing it would allocate on the real-time path.
+    #[allow(clippy::result_large_err)]
     pub fn push(&mut self, spec: TaskSpec) -> Result<(), TaskSpec> {
         if self.len == QUEUE_CAPACITY {
             return Err(spec);
@@ -238,6 +240,7 @@ mod tests {
                 duration_s: 0.0,
                 mode: None,
                 sent_s: None,
+                orientation: None,
             },
             start_state_seq: 0,
             tolerance_m: 0.001,

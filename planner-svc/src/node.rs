@@ -19,6 +19,7 @@ use shared_types::msg::{
     TaskReason, TaskState, WholeBodyCommand,
 };
 use shared_types::NQ;
+use tita_model::pose::Tilt;
 
 use crate::lifecycle::{SettleRule, TaskEvents, TaskLife, TaskQueue, TaskSpec, QUEUE_CAPACITY};
 
@@ -80,6 +81,10 @@ pub fn planner_input(s: &RobotState, yaw: &mut YawUnwrap) -> PlannerInput {
             s.arm_qd_radps[1],
             s.arm_qd_radps[2],
         ],
+        tilt: Tilt {
+            pitch_rad: s.torso_rpy_rad[1],
+            roll_rad: s.torso_rpy_rad[0],
+        },
     }
 }
 
@@ -136,6 +141,7 @@ pub fn task_request(t: &Task) -> Result<TaskRequest, TaskRejection> {
         duration_s: t.duration_s,
         mode: Some(mode),
         sent_s: sent_s(&t.header),
+        orientation: None,
     })
 }
 
@@ -420,6 +426,7 @@ impl PlannerNode {
             duration_s: 0.0,
             mode: None,
             sent_s: None,
+            orientation: None,
         };
         match self.last_ee_m {
             Some(ee) => self.check_distance(&request, ee),

@@ -3,12 +3,21 @@
 //! wake on a state → EE kinematics and reference → bounds → QP (hard / soft / relaxed) →
 //! integrate (eq. 7) → command. A cycle whose solve fails never publishes the solver's output:
 //! it brakes with bounded deceleration and says so.
+//!
+//! [`Planner`] is generic over its problem: `Planner<7, 6>` ([`Planner::new`]) plans the
+//! paper's 7 coordinates (torso x, y, z, yaw and J1..J3, J4..J6 held) for the tool's position;
+//! `Planner<10, 9>` ([`Planner::whole_arm`], beyond the paper) plans all six arm joints for the
+//! tool's position and, when a task gives one, its orientation ([`crate::orientation`]).
 
-use nalgebra::Vector3;
-use shared_types::config::{Config, EeTaskMode};
+use nalgebra::{Rotation3, SMatrix, Vector3};
+use shared_types::config::{Config, EeTaskMode, OrientationMode};
 use shared_types::msg::{task_flags, CycleMode, SolverOutcome, TaskKind, WholeBodyCommand};
 use shared_types::{NQ, N_ARM};
 
+use crate::orientation::{
+    masked_goal, orientation_error, orientation_reference, OrientationGains, OrientationMask,
+    OrientationSample, OrientationTrajectory,
+};
 use crate::qp::backend::CycleSolver;
 use crate::qp::bounds::Interval;
 use crate::qp::dump::CycleProblems;
@@ -16,14 +25,15 @@ use crate::qp::problem::DenseQp;
 use crate::qp::record::{QpKind, QpRecord};
 use crate::qp::solver::{QpSolver, SolveReport, SolverError};
 use crate::qp::{
-    dir, hard_structure, soft_structure, CycleState, DirectionBounds, DirectionLimits, Formulation,
-    QpParams, ToolTask, HARD_FIRST_BOUND, N_DIR, SOFT_FIRST_BOUND,
+    dir, hard_first_bound, CycleState, DirectionBounds, DirectionLimits, Formulation, QpParams,
+    ToolTask, NQ_ARM, N_DIR, N_DIR_ARM, SOFT_FIRST_BOUND,
 };
 use crate::reach::ReachableHeights;
 use crate::stream::{StreamLimits, TargetTracker};
 use crate::trajectory::{ee_reference, EeReferenceGains, EeSample, MinimumJerk};
 use shared_types::clock::{MonotonicClock, NoClock};
-use tita_model::kinematics::{coord, WholeBodyKinematics};
+use tita_model::kinematics::WholeBodyKinematics;
+use tita_model::pose::{coord, PoseKinematics, Tilt, NQ_POSE};
 use tita_model::robot::PostureMismatch;
 use tita_model::{ModelError, RobotModel};
 
@@ -42,17 +52,36 @@ pub enum PlannerError {
     NonFiniteTarget([f64; 3]),
     #[error("task duration {0} s is negative or not finite")]
     BadDuration(f64),
+    #[error("task orientation is not a finite rotation")]
+    NonFiniteOrientation,
+    #[error(
+        "task asks for an orientation, which the paper's problem (J1..J3, J4..J6 held) cannot \
+         plan; the whole arm's problem can"
+    )]
+    OrientationNeedsWholeArm,
 }
 
 /// The state a cycle plans from.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PlannerInput {
+pub struct PlannerInput<const N: usize = NQ> {
     /// Robot clock of the state, s.
     pub time_s: f64,
-    /// Generalized coordinates [x, y, z, yaw, J1, J2, J3].
-    pub q: [f64; NQ],
+    /// Generalized coordinates [x, y, z, yaw, J1, ..]: J1..J3 (the paper's problem) or J1..J6.
+    pub q: [f64; N],
     /// Their velocities.
-    pub qd: [f64; NQ],
+    pub qd: [f64; N],
+    /// The torso's measured pitch and roll: they place the arm in the whole arm's problem; the
+    /// paper's takes the torso level.
+    pub tilt: Tilt,
+}
+
+/// The tool orientation a task asks for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ToolOrientation {
+    /// The tool frame's orientation in the world.
+    pub rotation: Rotation3<f64>,
+    /// The rotations about the tool's axes that count (the others are free).
+    pub mask: OrientationMask,
 }
 
 /// An order to the planner.
@@ -69,6 +98,8 @@ pub struct TaskRequest {
     /// When the sender sent it, on the sender's clock (any origin; a `Task`'s header stamp),
     /// s; `None` unknown. A stream's speed is estimated over these intervals.
     pub sent_s: Option<f64>,
+    /// The tool's orientation (whole arm only); `None` leaves it free.
+    pub orientation: Option<ToolOrientation>,
 }
 
 /// A running stream's next target (see [`Planner::stream_target`]).
@@ -84,12 +115,12 @@ pub struct StreamTarget {
 
 /// What one cycle produced.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CycleOutput {
+pub struct CycleOutput<const N: usize = NQ, const D: usize = N_DIR> {
     /// The accelerations applied (the QP's solution, or the braking fallback).
-    pub qdd: [f64; NQ],
+    pub qdd: [f64; N],
     /// Predicted position and velocity after the period, eq. (7).
-    pub q_next: [f64; NQ],
-    pub qd_next: [f64; NQ],
+    pub q_next: [f64; N],
+    pub qd_next: [f64; N],
     pub mode: CycleMode,
     /// Outcome of the solve whose result was used (or of the last one tried).
     pub outcome: SolverOutcome,
@@ -104,9 +135,12 @@ pub struct CycleOutput {
     pub active_upper: u32,
     pub bound_conflicts: u32,
     /// The intervals the QP was given (for independent checks).
-    pub bounds: DirectionBounds,
+    pub bounds: DirectionBounds<N, D>,
     pub ee_desired_m: [f64; 3],
     pub ee_position_m: [f64; 3],
+    /// The measured tool orientation's error against the reference, about the axes the task's
+    /// mask controls (0 without an orientation task), rad.
+    pub orientation_error_rad: f64,
     pub progress: f64,
 }
 
@@ -131,10 +165,22 @@ enum EeSource {
     Stream(TargetTracker),
 }
 
+/// A task's orientation reference.
+#[derive(Debug, Clone, Copy)]
+struct Turn {
+    trajectory: OrientationTrajectory,
+    mask: OrientationMask,
+    /// What the task asked for.
+    target: Rotation3<f64>,
+    /// Robot time the trajectory starts at (a stand keeps the running task's), s.
+    start_time_s: f64,
+}
+
 #[derive(Debug, Clone, Copy)]
 struct ActiveTask {
     id: u64,
     source: EeSource,
+    turn: Option<Turn>,
     /// What the task asked for (a stand: where it holds; a stream: its newest target), m.
     target_m: Vector3<f64>,
     start_time_s: f64,
@@ -166,12 +212,29 @@ impl ActiveTask {
             EeSource::Stream(s) => s.goal_m(),
         }
     }
+
+    /// The orientation reference at robot time `time_s`.
+    fn turn_reference(&self, time_s: f64) -> Option<(OrientationSample, OrientationMask)> {
+        self.turn
+            .map(|t| (t.trajectory.sample(time_s - t.start_time_s), t.mask))
+    }
+}
+
+/// The orientation task's parameters (`planner.orientation`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OrientationParams {
+    pub gains: OrientationGains,
+    pub mode: OrientationMode,
+    pub weight: f64,
+    pub relaxed_weight: f64,
+    pub mean_speed_radps: f64,
 }
 
 /// The planner's own parameters, derived from the configuration and the model.
 #[derive(Debug, Clone, PartialEq)]
-pub struct PlannerParams {
-    pub qp: QpParams,
+pub struct PlannerParams<const N: usize = NQ, const D: usize = N_DIR> {
+    pub qp: QpParams<N, D>,
+    pub orientation: OrientationParams,
     pub gains: EeReferenceGains,
     pub soft_ee_weight: f64,
     pub relaxed_ee_weight: f64,
@@ -196,47 +259,68 @@ pub struct PlannerParams {
 const MAX_LENGTHENINGS: usize = 40;
 const LENGTHENING: f64 = 1.2;
 
-impl PlannerParams {
-    /// From the configuration; joint ranges from the model (URDF).
+impl PlannerParams<NQ, N_DIR> {
+    /// The paper's problem's, from the configuration; joint ranges from the model (URDF).
     pub fn new(cfg: &Config, model: &RobotModel) -> Self {
+        Self::from_config(cfg, model)
+    }
+}
+
+impl PlannerParams<NQ_ARM, N_DIR_ARM> {
+    /// The whole arm's problem's, from the configuration; joint ranges from the model (URDF).
+    pub fn whole_arm(cfg: &Config, model: &RobotModel) -> Self {
+        Self::from_config(cfg, model)
+    }
+}
+
+impl<const N: usize, const D: usize> PlannerParams<N, D> {
+    /// The arm joints the problem plans (J1..J3 or J1..J6).
+    const ARM_JOINTS: usize = N - 4;
+
+    /// From the configuration (the first `N` of its per-coordinate arrays, the first `N − 4`
+    /// of its per-joint ones); joint ranges from the model (URDF).
+    fn from_config(cfg: &Config, model: &RobotModel) -> Self {
         let r = &cfg.robot;
         let p = &cfg.planner;
-        let arm = |i: usize| {
-            Some(Interval::new(
-                model.arm_ranges[i].lower_rad,
-                model.arm_ranges[i].upper_rad,
-            ))
-        };
-        let limits = DirectionLimits {
-            position: [
-                None,
-                Some(Interval::new(r.height_range_m[0], r.height_range_m[1])),
-                None,
-                arm(0),
-                arm(1),
-                arm(2),
-            ],
-            velocity: [
-                r.max_forward_speed_mps,
-                r.max_height_rate_mps,
-                r.max_yaw_rate_radps,
-                r.max_arm_speed_radps[0],
-                r.max_arm_speed_radps[1],
-                r.max_arm_speed_radps[2],
-            ],
-            accel: [
-                r.max_forward_accel_mps2,
-                r.max_height_accel_mps2,
-                r.max_yaw_accel_radps2,
-                r.max_arm_accel_radps2[0],
-                r.max_arm_accel_radps2[1],
-                r.max_arm_accel_radps2[2],
-            ],
+        let height = Interval::new(r.height_range_m[0], r.height_range_m[1]);
+        let mut limits = DirectionLimits {
+            position: [None; D],
+            velocity: [0.0; D],
+            accel: [0.0; D],
             braking_fraction: r.braking_fraction,
         };
-        let mut q_nominal = [0.0; NQ];
+        limits.position[dir::HEIGHT] = Some(height);
+        let torso = [
+            (
+                dir::FORWARD,
+                r.max_forward_speed_mps,
+                r.max_forward_accel_mps2,
+            ),
+            (dir::HEIGHT, r.max_height_rate_mps, r.max_height_accel_mps2),
+            (dir::YAW, r.max_yaw_rate_radps, r.max_yaw_accel_radps2),
+        ];
+        for (d, v, a) in torso {
+            limits.velocity[d] = v;
+            limits.accel[d] = a;
+        }
+        for k in 0..Self::ARM_JOINTS {
+            let d = dir::J1 + k;
+            let range = model.arm_ranges[k];
+            limits.position[d] = Some(Interval::new(range.lower_rad, range.upper_rad));
+            limits.velocity[d] = r.max_arm_speed_radps[k];
+            limits.accel[d] = r.max_arm_accel_radps2[k];
+        }
+        let mut q_nominal = [0.0; N];
         q_nominal[coord::Z] = r.nominal_height_m;
-        q_nominal[coord::J1..=coord::J3].copy_from_slice(&r.arm_home_rad);
+        for k in 0..Self::ARM_JOINTS {
+            q_nominal[coord::J1 + k] = if k < 3 {
+                r.arm_home_rad[k]
+            } else {
+                r.arm_hold_j456_rad[k - 3]
+            };
+        }
+        let first = |v: &[f64]| -> [f64; N] { std::array::from_fn(|i| v[i]) };
+        let o = &p.orientation;
         Self {
             qp: QpParams {
                 dt_s: cfg.timing.dt_s,
@@ -244,12 +328,25 @@ impl PlannerParams {
                 limits,
                 epsilon: p.epsilon,
                 height_approach_s: p.height_approach_s,
-                joint_approach_s: 0.0,
-                posture_weight: p.posture_weight,
-                posture_kp: p.posture_kp,
-                posture_kd: p.posture_kd,
+                // The paper's problem holds J4..J6 and keeps its joint bounds as they were.
+                joint_approach_s: if N > NQ { o.joint_approach_s } else { 0.0 },
+                posture_weight: first(&p.posture_weight),
+                posture_kp: first(&p.posture_kp),
+                posture_kd: first(&p.posture_kd),
                 q_nominal,
-                redundancy_weight: p.redundancy_weight,
+                redundancy_weight: first(&p.redundancy_weight),
+            },
+            orientation: OrientationParams {
+                gains: OrientationGains {
+                    kp: o.kp,
+                    kd: o.kd,
+                    error_max_rad: o.error_max_rad,
+                    feedback_max_radps2: o.feedback_max_radps2,
+                },
+                mode: o.mode,
+                weight: o.weight,
+                relaxed_weight: o.relaxed_weight,
+                mean_speed_radps: o.mean_speed_radps,
             },
             gains: EeReferenceGains {
                 kp: p.ee_kp,
@@ -277,34 +374,82 @@ impl PlannerParams {
     }
 }
 
-/// The whole-body planner.
+/// The tool's state at one cycle, over the problem's `N` coordinates.
+#[derive(Debug, Clone, Copy)]
+struct ToolState<const N: usize> {
+    position_m: Vector3<f64>,
+    velocity_mps: Vector3<f64>,
+    linear_jacobian: SMatrix<f64, 3, N>,
+    linear_jdot_qd: Vector3<f64>,
+    /// The angular part (the whole arm's problem only).
+    angular: Option<ToolAngular<N>>,
+}
+
+/// The tool's orientation, angular velocity, angular Jacobian rows and angular J̇q̇.
+#[derive(Debug, Clone, Copy)]
+struct ToolAngular<const N: usize> {
+    rotation: Rotation3<f64>,
+    velocity_radps: Vector3<f64>,
+    jacobian: SMatrix<f64, 3, N>,
+    jdot_qd: Vector3<f64>,
+}
+
+/// The whole-body planner over `N` coordinates and `D` bounded directions (see the module doc).
 #[derive(Debug)]
-pub struct Planner {
+pub struct Planner<const N: usize = NQ, const D: usize = N_DIR> {
+    /// The paper's kinematics (J4..J6 held): reachable heights, and the tool of `Planner<7, 6>`.
     kin: WholeBodyKinematics,
-    params: PlannerParams,
-    formulation: Formulation,
+    /// The whole arm's kinematics: the tool of `Planner<10, 9>`.
+    pose: PoseKinematics,
+    params: PlannerParams<N, D>,
+    formulation: Formulation<N, D>,
     hard_qp: DenseQp,
-    hard: CycleSolver<NQ>,
+    hard: CycleSolver<N>,
     soft_qp: DenseQp,
-    soft: CycleSolver<NQ>,
+    soft: CycleSolver<N>,
     /// Outcome of the hard and the soft solve of the last cycle (`None`: not solved).
     last_solves: [Option<SolverOutcome>; 2],
     task: Option<ActiveTask>,
     pending: Option<TaskRequest>,
     /// The running stream's newest target, for the next cycle.
     stream_update: Option<StreamTarget>,
-    qdd_prev: [f64; NQ],
+    qdd_prev: [f64; N],
     counters: CycleCounters,
     ee_offset_m: Vector3<f64>,
     reach: ReachableHeights,
 }
 
-impl Planner {
-    /// A planner for the configuration and URDF text; builds both solvers once.
+impl Planner<NQ, N_DIR> {
+    /// The paper's planner (7 coordinates, J4..J6 held) for the configuration and URDF text;
+    /// builds both solvers once.
     pub fn new(cfg: &Config, urdf: &str) -> Result<Self, PlannerError> {
         let model = RobotModel::from_urdf_str(urdf)?;
-        model.check_postures(&cfg.robot)?;
         let params = PlannerParams::new(cfg, &model);
+        Self::build(cfg, model, params)
+    }
+}
+
+impl Planner<NQ_ARM, N_DIR_ARM> {
+    /// The whole arm's planner (10 coordinates, the tool's position and orientation) for the
+    /// configuration and URDF text; builds both solvers once.
+    pub fn whole_arm(cfg: &Config, urdf: &str) -> Result<Self, PlannerError> {
+        let model = RobotModel::from_urdf_str(urdf)?;
+        let params = PlannerParams::whole_arm(cfg, &model);
+        Self::build(cfg, model, params)
+    }
+}
+
+impl<const N: usize, const D: usize> Planner<N, D> {
+    /// Whether this planner plans the tool's orientation (the whole arm's problem).
+    pub const PLANS_ORIENTATION: bool = N == NQ_POSE;
+
+    fn build(
+        cfg: &Config,
+        model: RobotModel,
+        params: PlannerParams<N, D>,
+    ) -> Result<Self, PlannerError> {
+        model.check_postures(&cfg.robot)?;
+        let pose = PoseKinematics::new(model.clone());
         let kin = WholeBodyKinematics::new(model, params.hold_j456_rad);
         let position = &params.qp.limits.position;
         let range = |i: usize| position[i].unwrap_or(Interval::new(0.0, 0.0));
@@ -319,19 +464,43 @@ impl Planner {
         let formulation = Formulation::new(params.qp.clone());
         // The solvers are built from the problems of the robot standing at rest at home (a
         // representative problem sets Clarabel's equilibration; an all-zero one would not).
-        let q0 = tita_model::home_configuration(&cfg.robot);
+        let q0 = params.qp.q_nominal;
+        let mut home = [0.0; N];
+        home[..NQ].copy_from_slice(&tita_model::home_configuration(&cfg.robot));
+        home[NQ..].copy_from_slice(&q0[NQ..]);
         let rest = CycleState {
-            q: q0,
-            qd: [0.0; NQ],
-            qdd_prev: [0.0; NQ],
+            q: home,
+            qd: [0.0; N],
+            qdd_prev: [0.0; N],
         };
-        let ee0 = kin.evaluate(&q0, &[0.0; NQ]);
+        let input = PlannerInput {
+            time_s: 0.0,
+            q: home,
+            qd: [0.0; N],
+            tilt: Tilt::default(),
+        };
+        let tool0 = Self::tool_state(&kin, &pose, &input);
         let bounds0 = formulation.direction_bounds(&rest);
-        let task0 = ToolTask::position(&ee0.jacobian, &ee0.jdot_qd, &Vector3::zeros());
-        let (mut hard_qp, hp, ha) = hard_structure();
+        let mut task0 = ToolTask::position(
+            &tool0.linear_jacobian,
+            &tool0.linear_jdot_qd,
+            &Vector3::zeros(),
+        );
+        if let Some(a) = &tool0.angular {
+            task0 = task0.with_orientation(
+                &a.jacobian,
+                &a.jdot_qd,
+                &a.rotation,
+                OrientationMask::ALL,
+                &Vector3::zeros(),
+                params.orientation.mode == OrientationMode::Hard,
+                params.orientation.relaxed_weight,
+            );
+        }
+        let (mut hard_qp, hp, ha) = Formulation::<N, D>::hard_structure();
         formulation.fill_hard(&rest, &task0, &bounds0, &mut hard_qp);
         let hard = CycleSolver::new(&hard_qp, hp, ha, &cfg.planner.solver)?;
-        let (mut soft_qp, sp, sa) = soft_structure();
+        let (mut soft_qp, sp, sa) = Formulation::<N, D>::soft_structure();
         formulation.fill_soft(
             &rest,
             &task0,
@@ -342,6 +511,7 @@ impl Planner {
         let soft = CycleSolver::new(&soft_qp, sp, sa, &cfg.planner.solver)?;
         Ok(Self {
             kin,
+            pose,
             params,
             formulation,
             hard_qp,
@@ -352,11 +522,50 @@ impl Planner {
             task: None,
             pending: None,
             stream_update: None,
-            qdd_prev: [0.0; NQ],
+            qdd_prev: [0.0; N],
             counters: CycleCounters::default(),
             ee_offset_m: Vector3::zeros(),
             reach,
         })
+    }
+
+    /// The tool's state at `input`: the paper's position kinematics for 7 coordinates, the
+    /// whole arm's pose kinematics (with the measured tilt) for 10.
+    fn tool_state(
+        kin: &WholeBodyKinematics,
+        pose: &PoseKinematics,
+        input: &PlannerInput<N>,
+    ) -> ToolState<N> {
+        let copy = |v: &[f64; N]| -> [f64; NQ_POSE] {
+            std::array::from_fn(|i| v.get(i).copied().unwrap_or(0.0))
+        };
+        let columns = |m: &dyn Fn(usize, usize) -> f64| SMatrix::<f64, 3, N>::from_fn(m);
+        if Self::PLANS_ORIENTATION {
+            let e = pose.evaluate(&copy(&input.q), &copy(&input.qd), input.tilt);
+            ToolState {
+                position_m: e.position_m,
+                velocity_mps: e.twist.fixed_rows::<3>(0).into_owned(),
+                linear_jacobian: columns(&|r, c| e.jacobian[(r, c)]),
+                linear_jdot_qd: e.jdot_qd.fixed_rows::<3>(0).into_owned(),
+                angular: Some(ToolAngular {
+                    rotation: e.rotation,
+                    velocity_radps: e.twist.fixed_rows::<3>(3).into_owned(),
+                    jacobian: columns(&|r, c| e.jacobian[(3 + r, c)]),
+                    jdot_qd: e.jdot_qd.fixed_rows::<3>(3).into_owned(),
+                }),
+            }
+        } else {
+            let q: [f64; NQ] = std::array::from_fn(|i| input.q[i]);
+            let qd: [f64; NQ] = std::array::from_fn(|i| input.qd[i]);
+            let e = kin.evaluate(&q, &qd);
+            ToolState {
+                position_m: e.position_m,
+                velocity_mps: e.velocity_mps,
+                linear_jacobian: columns(&|r, c| e.jacobian[(r, c)]),
+                linear_jdot_qd: e.jdot_qd,
+                angular: None,
+            }
+        }
     }
 
     /// The kinematic model.
@@ -365,7 +574,7 @@ impl Planner {
     }
 
     /// The parameters in use.
-    pub fn params(&self) -> &PlannerParams {
+    pub fn params(&self) -> &PlannerParams<N, D> {
         &self.params
     }
 
@@ -391,6 +600,12 @@ impl Planner {
     /// target's closest reachable point), m.
     pub fn task_target_and_goal_m(&self) -> Option<([f64; 3], [f64; 3])> {
         self.task.map(|t| (t.target_m.into(), t.goal_m().into()))
+    }
+
+    /// The orientation the running task asked for and its mask (`None`: the orientation is
+    /// free).
+    pub fn task_orientation(&self) -> Option<(Rotation3<f64>, OrientationMask)> {
+        self.task.and_then(|t| t.turn).map(|t| (t.target, t.mask))
     }
 
     /// Duration of the running task's trajectory (0 while it follows a stream), s.
@@ -430,19 +645,21 @@ impl Planner {
     }
 
     /// The solvers of the hard and the soft problem.
-    pub fn solvers(&self) -> [&CycleSolver<NQ>; 2] {
+    pub fn solvers(&self) -> [&CycleSolver<N>; 2] {
         [&self.hard, &self.soft]
     }
 
     /// Records of the QPs the last cycle solved (hard, then soft; a relaxed cycle has both),
     /// labelled `cycle`. Allocates: the real-time path uses [`crate::qp::dump`] instead.
     pub fn last_qp_records(&self, cycle: u64) -> Vec<QpRecord> {
-        let mut copy = CycleProblems::new();
+        let mut copy = CycleProblems::of::<N, D>();
         self.copy_last_problems(cycle, &mut copy);
         copy.records().collect()
     }
 
-    /// Copies the problems of the last cycle and their solutions into `out` (no allocation).
+    /// Copies the problems of the last cycle and their solutions into `out` (no allocation),
+    /// which must have this planner's shapes ([`CycleProblems::of`]); a problem of another shape
+    /// is left out (its outcome `None`).
     pub fn copy_last_problems(&self, cycle: u64, out: &mut CycleProblems) {
         out.cycle = cycle;
         let solved = [
@@ -450,6 +667,10 @@ impl Planner {
             (&self.soft_qp, &self.soft, &mut out.soft),
         ];
         for ((qp, solver, dst), outcome) in solved.into_iter().zip(self.last_solves) {
+            if dst.qp.a.shape() != qp.a.shape() || dst.x.len() != N {
+                dst.outcome = None;
+                continue;
+            }
             dst.qp.p.copy_from(&qp.p);
             dst.qp.c.copy_from(&qp.c);
             dst.qp.a.copy_from(&qp.a);
@@ -457,13 +678,13 @@ impl Planner {
             dst.qp.n_eq = qp.n_eq;
             dst.outcome = outcome;
             dst.solver = solver.used();
-            dst.x = copy7(solver.x());
+            dst.x.copy_from_slice(&solver.x()[..N]);
         }
     }
 
     /// Sets the accelerations the next cycle treats as q̈_pre (eq. 13), e.g. when a restarted
     /// planner picks up a moving robot.
-    pub fn set_previous_accel(&mut self, qdd: [f64; NQ]) {
+    pub fn set_previous_accel(&mut self, qdd: [f64; N]) {
         self.qdd_prev = qdd;
     }
 
@@ -490,14 +711,64 @@ impl Planner {
         if !(task.duration_s.is_finite() && task.duration_s >= 0.0) {
             return Err(PlannerError::BadDuration(task.duration_s));
         }
+        if let Some(o) = &task.orientation {
+            if !Self::PLANS_ORIENTATION {
+                return Err(PlannerError::OrientationNeedsWholeArm);
+            }
+            if !o.rotation.matrix().iter().all(|v| v.is_finite()) {
+                return Err(PlannerError::NonFiniteOrientation);
+            }
+        }
         Ok(())
+    }
+
+    /// The orientation reference of a task starting at `time_s`: toward the task's orientation
+    /// from the running task's orientation reference (continuous) or, without one, from the
+    /// measured `rotation`; a stand keeps the running task's. Lasts at least `duration_s`, and
+    /// long enough to turn at `planner.orientation.mean_speed_radps`.
+    fn plan_turn(
+        &self,
+        req: &TaskRequest,
+        rotation: Option<Rotation3<f64>>,
+        time_s: f64,
+        duration_s: f64,
+    ) -> Option<Turn> {
+        let running = self.task.and_then(|t| t.turn);
+        let Some(asked) = req.orientation else {
+            return if req.kind == TaskKind::Stand {
+                running
+            } else {
+                None
+            };
+        };
+        let now = running.map(|t| t.trajectory.sample(time_s - t.start_time_s));
+        let (start, w0, a0) = match (now, rotation) {
+            (Some(s), _) => (s.rotation, s.angular_velocity_radps, s.angular_accel_radps2),
+            (None, Some(r)) => (r, Vector3::zeros(), Vector3::zeros()),
+            (None, None) => return None,
+        };
+        let goal = masked_goal(&start, &asked.rotation, asked.mask);
+        let angle = (goal * start.transpose()).angle();
+        let duration = duration_s.max(angle / self.params.orientation.mean_speed_radps);
+        Some(Turn {
+            trajectory: OrientationTrajectory::from_moving(start, w0, a0, goal, duration),
+            mask: asked.mask,
+            target: asked.rotation,
+            start_time_s: time_s,
+        })
     }
 
     /// Starts `req` at `time_s`. From rest (the first task) its trajectory starts at the
     /// measured EE `ee_m`; a task that replaces a running one starts from that one's reference
     /// (position, velocity and acceleration), so the reference stays continuous, and its
     /// duration is lengthened until its jerk is within `task.max_ee_jerk_mps3`.
-    fn start_task(&mut self, req: TaskRequest, ee_m: Vector3<f64>, time_s: f64) {
+    fn start_task(
+        &mut self,
+        req: TaskRequest,
+        ee_m: Vector3<f64>,
+        rotation: Option<Rotation3<f64>>,
+        time_s: f64,
+    ) {
         let mut flags = 0;
         let from = match &self.task {
             Some(t) => t.reference(time_s),
@@ -526,9 +797,11 @@ impl Planner {
                 self.stream_update = None;
                 let tracker =
                     TargetTracker::new(&from, goal, time_s, req.sent_s, self.params.stream);
+                let turn = self.plan_turn(&req, rotation, time_s, traj.min_duration_s);
                 self.task = Some(ActiveTask {
                     id: req.id,
                     source: EeSource::Stream(tracker),
+                    turn,
                     target_m: Vector3::from(req.target_m),
                     start_time_s: time_s,
                     mode: req.mode.unwrap_or(self.params.default_mode),
@@ -550,10 +823,18 @@ impl Planner {
                 (requested, goal, duration)
             }
         };
-        let trajectory = self.plan_from(&from, goal, duration);
+        let mut trajectory = self.plan_from(&from, goal, duration);
+        let turn = self.plan_turn(&req, rotation, time_s, trajectory.duration_s());
+        if let Some(t) = &turn {
+            // A turn longer than the move: the move takes as long.
+            if t.trajectory.duration_s() > trajectory.duration_s() && req.duration_s <= 0.0 {
+                trajectory = self.plan_from(&from, goal, t.trajectory.duration_s());
+            }
+        }
         self.task = Some(ActiveTask {
             id: req.id,
             source: EeSource::Trajectory(trajectory),
+            turn,
             target_m: target,
             start_time_s: time_s,
             mode: req.mode.unwrap_or(self.params.default_mode),
@@ -621,16 +902,16 @@ impl Planner {
     }
 
     /// Runs one cycle (solve time not measured).
-    pub fn step(&mut self, input: &PlannerInput) -> Result<CycleOutput, PlannerError> {
+    pub fn step(&mut self, input: &PlannerInput<N>) -> Result<CycleOutput<N, D>, PlannerError> {
         self.step_timed(input, &NoClock)
     }
 
     /// Runs one cycle, timing the solves with `clock`.
     pub fn step_timed(
         &mut self,
-        input: &PlannerInput,
+        input: &PlannerInput<N>,
         clock: &dyn MonotonicClock,
-    ) -> Result<CycleOutput, PlannerError> {
+    ) -> Result<CycleOutput<N, D>, PlannerError> {
         if let Some(i) = input
             .q
             .iter()
@@ -640,9 +921,13 @@ impl Planner {
         {
             return Err(PlannerError::NonFiniteState(i));
         }
-        let ee = self.kin.evaluate(&input.q, &input.qd);
+        if !(input.tilt.pitch_rad.is_finite() && input.tilt.roll_rad.is_finite()) {
+            return Err(PlannerError::NonFiniteState(2 * N + 1));
+        }
+        let ee = Self::tool_state(&self.kin, &self.pose, input);
+        let rotation = ee.angular.map(|a| a.rotation);
         if let Some(req) = self.pending.take() {
-            self.start_task(req, ee.position_m, input.time_s);
+            self.start_task(req, ee.position_m, rotation, input.time_s);
         }
         self.take_stream_update(input.time_s);
         let desired = self.task.as_mut().map(|t| t.advance(input.time_s));
@@ -658,8 +943,10 @@ impl Planner {
                         duration_s: 0.0,
                         mode: None,
                         sent_s: None,
+                        orientation: None,
                     },
                     ee.position_m,
+                    rotation,
                     input.time_s,
                 );
                 let t = self.task.ok_or(PlannerError::NonFiniteState(0))?;
@@ -683,13 +970,31 @@ impl Planner {
             qdd_prev: self.qdd_prev,
         };
         let bounds = self.formulation.direction_bounds(&state);
-        let task_rows = ToolTask::position(&ee.jacobian, &ee.jdot_qd, &accel_ref);
+        let mut task_rows = ToolTask::position(&ee.linear_jacobian, &ee.linear_jdot_qd, &accel_ref);
+        let mut orientation_error_rad = 0.0;
+        if let (Some((sample, mask)), Some(a)) = (task.turn_reference(input.time_s), &ee.angular) {
+            let o = &self.params.orientation;
+            let omega = &a.velocity_radps;
+            let accel = orientation_reference(&sample, &a.rotation, omega, mask, &o.gains);
+            let hard = o.mode == OrientationMode::Hard;
+            let weight = if hard { o.relaxed_weight } else { o.weight };
+            task_rows = task_rows.with_orientation(
+                &a.jacobian,
+                &a.jdot_qd,
+                &a.rotation,
+                mask,
+                &accel,
+                hard,
+                weight,
+            );
+            orientation_error_rad = orientation_error(&a.rotation, &sample.rotation, mask).norm();
+        }
 
         let mut iterations = 0;
         let mut solve_ns = 0;
         self.last_solves = [None; 2];
         let last_solves = &mut self.last_solves;
-        let mut timed_solve = |solver: &mut CycleSolver<NQ>,
+        let mut timed_solve = |solver: &mut CycleSolver<N>,
                                qp: &DenseQp,
                                kind: QpKind|
          -> Result<SolveReport, PlannerError> {
@@ -700,13 +1005,28 @@ impl Planner {
             last_solves[kind as usize] = Some(r.outcome);
             Ok(r)
         };
+        // The mode, the outcome, and the solution with the problem it came from.
         let (mode, outcome, solution) = match task.mode {
             EeTaskMode::Hard | EeTaskMode::Auto => {
                 self.formulation
                     .fill_hard(&state, &task_rows, &bounds, &mut self.hard_qp);
-                let r = timed_solve(&mut self.hard, &self.hard_qp, QpKind::Hard)?;
+                let mut r = timed_solve(&mut self.hard, &self.hard_qp, QpKind::Hard)?;
+                let mut mode = CycleMode::Hard;
+                if !r.outcome.is_success() && task_rows.has_hard_orientation() {
+                    // The orientation gives way first: the position stays an equality, the
+                    // orientation becomes a cost (the cycle counts as relaxed).
+                    let weighted = task_rows.orientation_weighted(self.params.orientation.weight);
+                    self.formulation
+                        .fill_hard(&state, &weighted, &bounds, &mut self.hard_qp);
+                    r = timed_solve(&mut self.hard, &self.hard_qp, QpKind::Hard)?;
+                    mode = CycleMode::Relaxed;
+                }
                 if r.outcome.is_success() {
-                    (CycleMode::Hard, r.outcome, Some(copy7(self.hard.x())))
+                    (
+                        mode,
+                        r.outcome,
+                        Some((first_n(self.hard.x()), QpKind::Hard)),
+                    )
                 } else if task.mode == EeTaskMode::Auto {
                     self.formulation.fill_soft(
                         &state,
@@ -716,7 +1036,10 @@ impl Planner {
                         &mut self.soft_qp,
                     );
                     let r = timed_solve(&mut self.soft, &self.soft_qp, QpKind::Soft)?;
-                    let x = r.outcome.is_success().then(|| copy7(self.soft.x()));
+                    let x = r
+                        .outcome
+                        .is_success()
+                        .then(|| (first_n(self.soft.x()), QpKind::Soft));
                     (CycleMode::Relaxed, r.outcome, x)
                 } else {
                     (CycleMode::Hard, r.outcome, None)
@@ -731,42 +1054,45 @@ impl Planner {
                     &mut self.soft_qp,
                 );
                 let r = timed_solve(&mut self.soft, &self.soft_qp, QpKind::Soft)?;
-                let x = r.outcome.is_success().then(|| copy7(self.soft.x()));
+                let x = r
+                    .outcome
+                    .is_success()
+                    .then(|| (first_n(self.soft.x()), QpKind::Soft));
                 (CycleMode::Soft, r.outcome, x)
             }
         };
 
-        let (qdd, mode) = match solution {
-            Some(x) => {
+        let (qdd, mode, solved_by) = match solution {
+            Some((x, kind)) => {
                 match mode {
                     CycleMode::Relaxed => self.counters.relaxed += 1,
                     _ => self.counters.solved += 1,
                 }
-                (x, mode)
+                (x, mode, Some(kind))
             }
             None => {
                 self.counters.failed += 1;
-                (self.braking_accel(&state, &bounds), CycleMode::Fallback)
+                let brake = self.braking_accel(&state, &bounds);
+                (brake, CycleMode::Fallback, None)
             }
         };
 
         let dt = self.params.qp.dt_s;
-        let mut q_next = [0.0; NQ];
-        let mut qd_next = [0.0; NQ];
-        for i in 0..NQ {
+        let mut q_next = [0.0; N];
+        let mut qd_next = [0.0; N];
+        for i in 0..N {
             qd_next[i] = input.qd[i] + qdd[i] * dt;
             q_next[i] = input.q[i] + qd_next[i] * dt;
         }
 
         // Active bounds from the multipliers of the solution used (none for the fallback).
         let (mut active_lower, mut active_upper) = (0, 0);
-        let used = match mode {
-            CycleMode::Hard => Some((&self.hard, HARD_FIRST_BOUND)),
-            CycleMode::Soft | CycleMode::Relaxed => Some((&self.soft, SOFT_FIRST_BOUND)),
-            CycleMode::Fallback | CycleMode::Idle => None,
-        };
+        let used = solved_by.map(|kind| match kind {
+            QpKind::Hard => (&self.hard, hard_first_bound(N)),
+            QpKind::Soft => (&self.soft, SOFT_FIRST_BOUND),
+        });
         if let Some((solver, first)) = used {
-            for d in 0..N_DIR {
+            for d in 0..D {
                 if solver.row_active(first + 2 * d) {
                     active_upper |= 1 << d;
                 }
@@ -790,6 +1116,7 @@ impl Planner {
             bounds,
             ee_desired_m: desired.position_m.into(),
             ee_position_m: ee.position_m.into(),
+            orientation_error_rad,
             progress: desired.progress,
         })
     }
@@ -797,7 +1124,7 @@ impl Planner {
     /// The safe command of a failed cycle: every coordinate brakes toward rest with at most the
     /// braking deceleration; the torso's forward, height and yaw accelerations swing there at
     /// most ε per cycle (eq. 13 keeps holding), the lateral one keeps the wheels rolling.
-    fn braking_accel(&self, s: &CycleState, bounds: &DirectionBounds) -> [f64; NQ] {
+    fn braking_accel(&self, s: &CycleState<N>, bounds: &DirectionBounds<N, D>) -> [f64; N] {
         let p = &self.params.qp;
         let dt = p.dt_s;
         let brake = |d: usize| p.limits.braking_fraction * p.limits.accel[d];
@@ -815,7 +1142,7 @@ impl Planner {
             p.epsilon[0],
         );
         let a_lat = -v_lat / dt;
-        let mut qdd = [0.0; NQ];
+        let mut qdd = [0.0; N];
         qdd[coord::X] = cos_a * a_fwd - sin_a * a_lat;
         qdd[coord::Y] = sin_a * a_fwd + cos_a * a_lat;
         qdd[coord::Z] = ramp(
@@ -828,33 +1155,31 @@ impl Planner {
             s.qdd_prev[coord::YAW],
             p.epsilon[2],
         );
-        for (k, d) in [
-            (coord::J1, dir::J1),
-            (coord::J2, dir::J2),
-            (coord::J3, dir::J3),
-        ] {
-            qdd[k] = toward_rest(s.qd[k], brake(d));
+        for j in 0..N - coord::J1 {
+            qdd[coord::J1 + j] = toward_rest(s.qd[coord::J1 + j], brake(dir::J1 + j));
         }
         qdd
     }
 
     /// The command for the robot side (header left for the service to fill): the integrated
     /// references and what the TITA base and the PiPER arm accept.
-    pub fn command(&self, out: &CycleOutput, answers_state_seq: u64) -> WholeBodyCommand {
+    /// The paper's problem sends J4..J6 at their hold.
+    pub fn command(&self, out: &CycleOutput<N, D>, answers_state_seq: u64) -> WholeBodyCommand {
         let heading = out.q_next[coord::YAW];
         let (sin_a, cos_a) = heading.sin_cos();
+        let planned = N - coord::J1;
         let mut arm_q = [0.0; N_ARM];
         let mut arm_qd = [0.0; N_ARM];
         let mut arm_qdd = [0.0; N_ARM];
-        arm_q[..3].copy_from_slice(&out.q_next[coord::J1..=coord::J3]);
-        arm_q[3..].copy_from_slice(&self.params.hold_j456_rad);
-        arm_qd[..3].copy_from_slice(&out.qd_next[coord::J1..=coord::J3]);
-        arm_qdd[..3].copy_from_slice(&out.qdd[coord::J1..=coord::J3]);
+        arm_q[..planned].copy_from_slice(&out.q_next[coord::J1..]);
+        arm_q[planned..].copy_from_slice(&self.params.hold_j456_rad[planned - 3..]);
+        arm_qd[..planned].copy_from_slice(&out.qd_next[coord::J1..]);
+        arm_qdd[..planned].copy_from_slice(&out.qdd[coord::J1..]);
         WholeBodyCommand {
             answers_state_seq,
-            q: out.q_next,
-            qd: out.qd_next,
-            qdd: out.qdd,
+            q: first_n(&out.q_next),
+            qd: first_n(&out.qd_next),
+            qdd: first_n(&out.qdd),
             forward_speed_mps: cos_a * out.qd_next[coord::X] + sin_a * out.qd_next[coord::Y],
             forward_accel_mps2: cos_a * out.qdd[coord::X] + sin_a * out.qdd[coord::Y],
             yaw_rate_radps: out.qd_next[coord::YAW],
@@ -870,8 +1195,7 @@ impl Planner {
     }
 }
 
-fn copy7(x: &[f64]) -> [f64; NQ] {
-    let mut a = [0.0; NQ];
-    a.copy_from_slice(&x[..NQ]);
-    a
+/// The first `M` entries of `x`.
+fn first_n<const M: usize>(x: &[f64]) -> [f64; M] {
+    std::array::from_fn(|i| x[i])
 }

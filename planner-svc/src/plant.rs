@@ -6,42 +6,45 @@ use shared_types::config::RobotConfig;
 use shared_types::msg::TaskKind;
 use shared_types::NQ;
 use tita_model::home_configuration;
+use tita_model::pose::Tilt;
 
 use crate::planner::{CycleOutput, Planner, PlannerError, PlannerInput, TaskRequest};
 use crate::reach::paper_reach_target;
 
-/// The plant's state.
+/// The plant's state over `N` coordinates (the paper's 7 or the whole arm's 10); its torso
+/// stays level.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct KinematicPlant {
+pub struct KinematicPlant<const N: usize = NQ> {
     pub time_s: f64,
-    pub q: [f64; NQ],
-    pub qd: [f64; NQ],
+    pub q: [f64; N],
+    pub qd: [f64; N],
     dt_s: f64,
 }
 
-impl KinematicPlant {
+impl<const N: usize> KinematicPlant<N> {
     /// At rest at `q`, time zero.
-    pub fn at_rest(q: [f64; NQ], dt_s: f64) -> Self {
+    pub fn at_rest(q: [f64; N], dt_s: f64) -> Self {
         Self {
             time_s: 0.0,
             q,
-            qd: [0.0; NQ],
+            qd: [0.0; N],
             dt_s,
         }
     }
 
     /// What the planner sees.
-    pub fn input(&self) -> PlannerInput {
+    pub fn input(&self) -> PlannerInput<N> {
         PlannerInput {
             time_s: self.time_s,
             q: self.q,
             qd: self.qd,
+            tilt: Tilt::default(),
         }
     }
 
     /// Advances one period with the cycle's accelerations.
-    pub fn apply(&mut self, out: &CycleOutput) {
-        for i in 0..NQ {
+    pub fn apply<const D: usize>(&mut self, out: &CycleOutput<N, D>) {
+        for i in 0..N {
             self.qd[i] += out.qdd[i] * self.dt_s;
             self.q[i] += self.qd[i] * self.dt_s;
         }
@@ -75,6 +78,7 @@ impl RepeatedReach {
             duration_s: 0.0,
             mode: None,
             sent_s: None,
+            orientation: None,
         };
         Self {
             planner,

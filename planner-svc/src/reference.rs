@@ -136,6 +136,7 @@ impl ReferenceTracker {
                 time_s: measured.time_s,
                 q,
                 qd,
+                tilt: measured.tilt,
             },
             false,
         )
@@ -308,6 +309,7 @@ mod tests {
             time_s: 0.0,
             q: [q0; NQ],
             qd: [0.0; NQ],
+            tilt: Default::default(),
         }
     }
 

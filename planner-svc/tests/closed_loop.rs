@@ -50,6 +50,7 @@ fn run(cfg: &Config, kind: TaskKind, target: [f64; 3], mode: EeTaskMode, seconds
             duration_s: 0.0,
             mode: Some(mode),
             sent_s: None,
+            orientation: None,
         })
         .expect("task");
     let model = planner.kinematics().model().clone();
@@ -400,6 +401,7 @@ fn solutions_satisfy_kkt_conditions() {
                 duration_s: 0.0,
                 mode: Some(mode),
                 sent_s: None,
+                orientation: None,
             })
             .expect("task");
         let mut checked = 0;

@@ -98,6 +98,7 @@ fn reaching(
             duration_s: 0.0,
             mode: Some(mode),
             sent_s: None,
+            orientation: None,
         })
         .expect("task");
     (planner, plant)
@@ -152,6 +153,60 @@ const SCENARIOS: [([f64; 3], EeTaskMode); 3] = [
     ([1.0, 0.0, 2.0], EeTaskMode::Auto),
     ([1.0, 1.0, 0.6], EeTaskMode::Soft),
 ];
+
+/// The whole arm's planner (10 variables, orientation rows) allocates nothing per cycle either:
+/// a tool-down reach, and one whose orientation lies beyond the wrist's range (relaxed cycles).
+#[test]
+fn whole_arm_planner_cycle_allocates_nothing() {
+    use nalgebra::Rotation3;
+    use planner_svc::orientation::OrientationMask;
+    use planner_svc::planner::ToolOrientation;
+    let cfg = Config::default();
+    let down = Rotation3::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+    for (target, expect_relaxed) in [([0.86, 0.0, 0.48], false), ([0.86, 0.0, 0.73], true)] {
+        let mut planner = Planner::whole_arm(&cfg, tita_model::BUILTIN_URDF).expect("planner");
+        let mut q0 = [0.0; planner_svc::qp::NQ_ARM];
+        q0[..NQ].copy_from_slice(&tita_model::home_configuration(&cfg.robot));
+        let mut plant = KinematicPlant::at_rest(q0, cfg.timing.dt_s);
+        planner
+            .set_task(TaskRequest {
+                id: 1,
+                kind: TaskKind::Reach,
+                target_m: target,
+                duration_s: 3.0,
+                mode: None,
+                sent_s: None,
+                orientation: Some(ToolOrientation {
+                    rotation: down,
+                    mask: OrientationMask::POINT,
+                }),
+            })
+            .expect("task");
+        for _ in 0..10 {
+            let o = planner.step(&plant.input()).expect("cycle");
+            plant.apply(&o);
+        }
+        reset();
+        let mut relaxed = 0;
+        for _ in 0..5000 {
+            COUNTING.with(|c| c.set(true));
+            let o = planner.step(&plant.input());
+            COUNTING.with(|c| c.set(false));
+            let o = o.expect("cycle");
+            relaxed += (o.mode == CycleMode::Relaxed) as u32;
+            plant.apply(&o);
+        }
+        println!(
+            "whole arm {target:?}: {} allocations in 5000 cycles ({relaxed} relaxed, {} \
+             handed to Clarabel)",
+            allocs(),
+            planner.counters().solver_fallbacks
+        );
+        assert_eq!(relaxed > 0, expect_relaxed, "{target:?}");
+        assert_eq!(planner.counters().solver_fallbacks, 0, "{target:?}");
+        assert_eq!(allocs(), 0, "{target:?}");
+    }
+}
 
 /// The default backend: nothing allocates in a cycle, except inside Clarabel when the
 /// active-set solver hands a solve over (counted; its allocations are bounded as below).
@@ -323,6 +378,7 @@ fn a_streamed_target_allocates_nothing() {
             duration_s: 0.0,
             mode: None,
             sent_s: None,
+            orientation: None,
         })
         .expect("task");
     for _ in 0..10 {

@@ -125,6 +125,7 @@ fn collect() -> Vec<Instance> {
                 duration_s: 0.0,
                 mode: Some(mode),
                 sent_s: None,
+                orientation: None,
             })
             .expect("task");
         for _ in 0..(seconds / cfg.timing.dt_s).round() as usize {
@@ -454,6 +455,7 @@ fn dumped_record_resolves_to_the_same_x() {
             duration_s: 0.0,
             mode: None,
             sent_s: None,
+            orientation: None,
         })
         .expect("task");
     let mut lines = Vec::new();

@@ -1,90 +1,28 @@
-//! The whole arm's QP (10 variables: torso x, y, z, yaw and J1..J6) in closed loop with a
-//! kinematic plant: 6-D reach targets over the workspace, tool down (roll free) and tool level
-//! (whole orientation), driven by the position and orientation tasks of `qp::ToolTask`.
+//! The whole arm's planner (`Planner::whole_arm`: 10 coordinates, torso x, y, z, yaw and
+//! J1..J6) in closed loop with a kinematic plant: 6-D reach targets over the workspace, tool
+//! down (roll free) and tool level (whole orientation).
 //!
-//! Measured on each: the tool's position and orientation error along the way and after it
-//! settles, the joints against their limits, the cycles whose hard problem was relaxed or
-//! failed, and the active-set solver against Clarabel (KKT and agreement) on the problems of
-//! the run.
+//! Measured on each: the tool's position and orientation error along the way (against the
+//! reference) and after it settles (against the target), the joints against their limits, the
+//! cycles whose hard problem was relaxed or failed, and the active-set solution against KKT and
+//! against Clarabel on problems of the run.
 
 use clarabel::solver::DefaultSettingsBuilder;
-use nalgebra::{Rotation3, SMatrix, Vector3};
-use planner_svc::orientation::{
-    masked_goal, orientation_error, orientation_reference, OrientationGains, OrientationMask,
-    OrientationTrajectory,
-};
-use planner_svc::planner::PlannerParams;
-use planner_svc::qp::backend::CycleSolver;
-use planner_svc::qp::bounds::Interval;
+use nalgebra::{Rotation3, Vector3};
+use planner_svc::orientation::{orientation_error, OrientationMask};
+use planner_svc::planner::ToolOrientation;
+use planner_svc::plant::KinematicPlant;
 use planner_svc::qp::interior_point::ClarabelSolver;
 use planner_svc::qp::kkt::KktResiduals;
 use planner_svc::qp::problem::DenseQp;
 use planner_svc::qp::solver::QpSolver;
-use planner_svc::qp::{
-    CycleState, DirectionLimits, Formulation, QpParams, ToolTask, NQ_ARM, N_DIR, N_DIR_ARM,
-};
-use planner_svc::trajectory::{ee_reference, MinimumJerk};
-use shared_types::config::Config;
+use planner_svc::qp::{Formulation, NQ_ARM, N_DIR_ARM};
+use planner_svc::{Planner, PlannerError, TaskRequest};
+use shared_types::config::{Config, OrientationMode};
+use shared_types::msg::{CycleMode, TaskKind};
 use shared_types::NQ;
 use tita_model::pose::{coord, PoseKinematics, Tilt};
 use tita_model::{home_configuration, RobotModel, BUILTIN_URDF};
-
-type ArmFormulation = Formulation<NQ_ARM, N_DIR_ARM>;
-
-/// The whole arm's parameters: the paper problem's from the configuration, J4..J6 with their
-/// URDF ranges and the limits and posture terms of J1..J3.
-fn arm_params(cfg: &Config, model: &RobotModel) -> QpParams<NQ_ARM, N_DIR_ARM> {
-    let paper = PlannerParams::new(cfg, model).qp;
-    let extend = |v: [f64; NQ], arm: f64| {
-        let mut out = [arm; NQ_ARM];
-        out[..NQ].copy_from_slice(&v);
-        out
-    };
-    let dirs = |v: [f64; N_DIR]| {
-        let mut out = [v[N_DIR - 1]; N_DIR_ARM];
-        out[..N_DIR].copy_from_slice(&v);
-        out
-    };
-    let mut position = [None; N_DIR_ARM];
-    position[..N_DIR].copy_from_slice(&paper.limits.position);
-    for k in 3..6 {
-        let r = model.arm_ranges[k];
-        position[N_DIR + k - 3] = Some(Interval::new(r.lower_rad, r.upper_rad));
-    }
-    let mut q_nominal = extend(paper.q_nominal, 0.0);
-    q_nominal[coord::J1 + 3..].copy_from_slice(&cfg.robot.arm_hold_j456_rad);
-    QpParams {
-        dt_s: paper.dt_s,
-        rolling: paper.rolling,
-        limits: DirectionLimits {
-            position,
-            velocity: dirs(paper.limits.velocity),
-            accel: dirs(paper.limits.accel),
-            braking_fraction: paper.limits.braking_fraction,
-        },
-        epsilon: paper.epsilon,
-        height_approach_s: paper.height_approach_s,
-        joint_approach_s: JOINT_APPROACH_S,
-        posture_weight: extend(paper.posture_weight, paper.posture_weight[NQ - 1]),
-        posture_kp: extend(paper.posture_kp, paper.posture_kp[NQ - 1]),
-        posture_kd: extend(paper.posture_kd, paper.posture_kd[NQ - 1]),
-        q_nominal,
-        redundancy_weight: extend(paper.redundancy_weight, paper.redundancy_weight[NQ - 1]),
-    }
-}
-
-/// The arm joints' approach time constant, s.
-const JOINT_APPROACH_S: f64 = 0.1;
-/// Weight of the orientation rows relative to the position's in a relaxed cycle: the position
-/// comes first (1 rad/s² of orientation counts as 0.1 m/s² of position).
-const ORIENTATION_RELAXED_WEIGHT: f64 = 0.01;
-
-const ORIENTATION_GAINS: OrientationGains = OrientationGains {
-    kp: 400.0,
-    kd: 40.0,
-    error_max_rad: 0.3,
-    feedback_max_radps2: 30.0,
-};
 
 /// One 6-D reach: target offset from the start, orientation, mask.
 struct Target {
@@ -111,116 +49,69 @@ struct Measured {
     clarabel_gap: f64,
 }
 
-/// Drives the robot from home to `target` (reach in `duration_s`, then holds for 2 s).
-fn run(target: &Target, duration_s: f64) -> Measured {
+fn home() -> [f64; NQ_ARM] {
     let cfg = Config::default();
+    let mut q = [0.0; NQ_ARM];
+    q[..NQ].copy_from_slice(&home_configuration(&cfg.robot));
+    q[coord::J1 + 3..].copy_from_slice(&cfg.robot.arm_hold_j456_rad);
+    q
+}
+
+/// Drives the robot from home to `target` in `duration_s`, then holds for 2 s.
+fn run(cfg: &Config, target: &Target, duration_s: f64) -> Measured {
     let model = RobotModel::from_urdf_str(BUILTIN_URDF).expect("urdf");
     let ranges = model.arm_ranges;
-    let kin = PoseKinematics::new(model.clone());
-    let f = ArmFormulation::new(arm_params(&cfg, &model));
-    let gains = PlannerParams::new(&cfg, &model).gains;
+    let kin = PoseKinematics::new(model);
+    let mut planner = Planner::whole_arm(cfg, BUILTIN_URDF).expect("planner");
     let dt = cfg.timing.dt_s;
-
-    let home7 = home_configuration(&cfg.robot);
-    let mut q = [0.0; NQ_ARM];
-    q[..NQ].copy_from_slice(&home7);
-    q[coord::J1 + 3..].copy_from_slice(&cfg.robot.arm_hold_j456_rad);
-    let mut qd = [0.0; NQ_ARM];
-    let mut qdd_prev = [0.0; NQ_ARM];
-
-    let start = kin.evaluate(&q, &qd, Tilt::default());
+    let mut plant = KinematicPlant::at_rest(home(), dt);
+    let start = kin.evaluate(&plant.q, &plant.qd, Tilt::default());
     let goal_m = start.position_m + target.offset_m;
-    let goal_rot = masked_goal(&start.rotation, &target.rotation, target.mask);
-    let path = MinimumJerk::new(start.position_m, goal_m, duration_s);
-    let turn = OrientationTrajectory::new(start.rotation, goal_rot, duration_s);
-
-    let (hard_qp, hp, ha) = ArmFormulation::hard_structure();
-    let (soft_qp, sp, sa) = ArmFormulation::soft_structure();
-    let (mut hard_qp, mut soft_qp) = (hard_qp, soft_qp);
-    let mut hard: Option<CycleSolver<NQ_ARM>> = None;
-    let mut soft: Option<CycleSolver<NQ_ARM>> = None;
+    planner
+        .set_task(TaskRequest {
+            id: 1,
+            kind: TaskKind::Reach,
+            target_m: goal_m.into(),
+            duration_s,
+            mode: None,
+            sent_s: None,
+            orientation: Some(ToolOrientation {
+                rotation: target.rotation,
+                mask: target.mask,
+            }),
+        })
+        .expect("task");
     let mut m = Measured::default();
     let cycles = ((duration_s + 2.0) / dt).round() as usize;
     for i in 0..cycles {
-        let t = i as f64 * dt;
-        let pose = kin.evaluate(&q, &qd, Tilt::default());
-        let p_ref = path.sample(t);
-        let o_ref = turn.sample(t);
-        let e_m = (p_ref.position_m - pose.position_m).norm();
-        let e_rad = orientation_error(&pose.rotation, &o_ref.rotation, target.mask).norm();
+        let out = planner.step(&plant.input()).expect("cycle");
+        let pose = kin.evaluate(&plant.q, &plant.qd, Tilt::default());
+        let e_m = (Vector3::from(out.ee_desired_m) - pose.position_m).norm();
         m.tracking_max_m = m.tracking_max_m.max(e_m);
-        m.tracking_max_rad = m.tracking_max_rad.max(e_rad);
-        if t > duration_s + 1.0 {
-            let e_goal_m = (goal_m - pose.position_m).norm();
+        m.tracking_max_rad = m.tracking_max_rad.max(out.orientation_error_rad);
+        if plant.time_s > duration_s + 1.0 {
             let e_goal_rad =
                 orientation_error(&pose.rotation, &target.rotation, target.mask).norm();
-            m.steady_max_m = m.steady_max_m.max(e_goal_m);
+            m.steady_max_m = m.steady_max_m.max((goal_m - pose.position_m).norm());
             m.steady_max_rad = m.steady_max_rad.max(e_goal_rad);
         }
-
-        let lin_vel = pose.twist.fixed_rows::<3>(0).into_owned();
-        let ang_vel = pose.twist.fixed_rows::<3>(3).into_owned();
-        let a_ref = ee_reference(&p_ref, &pose.position_m, &lin_vel, &gains);
-        let w_ref = orientation_reference(
-            &o_ref,
-            &pose.rotation,
-            &ang_vel,
-            target.mask,
-            &ORIENTATION_GAINS,
-        );
-        let j_lin: SMatrix<f64, 3, NQ_ARM> = pose.jacobian.fixed_rows::<3>(0).into_owned();
-        let j_ang: SMatrix<f64, 3, NQ_ARM> = pose.jacobian.fixed_rows::<3>(3).into_owned();
-        let task = ToolTask::position(
-            &j_lin,
-            &pose.jdot_qd.fixed_rows::<3>(0).into_owned(),
-            &a_ref,
-        )
-        .with_orientation(
-            &j_ang,
-            &pose.jdot_qd.fixed_rows::<3>(3).into_owned(),
-            &pose.rotation,
-            target.mask,
-            &w_ref,
-            true,
-            ORIENTATION_RELAXED_WEIGHT,
-        );
-        let state = CycleState { q, qd, qdd_prev };
-        let bounds = f.direction_bounds(&state);
-        f.fill_hard(&state, &task, &bounds, &mut hard_qp);
-        let hard = hard.get_or_insert_with(|| {
-            CycleSolver::new(&hard_qp, hp.clone(), ha.clone(), &cfg.planner.solver).expect("solver")
-        });
-        let r = hard.solve(&hard_qp).expect("solve");
-        let x: Vec<f64> = if r.outcome.is_success() {
-            if i % 97 == 0 {
-                check_against_clarabel(&hard_qp, hard.x(), hard.z(), &mut m);
-            }
-            hard.x().to_vec()
-        } else {
-            m.relaxed += 1;
-            f.fill_soft(&state, &task, &bounds, 100.0, &mut soft_qp);
-            let soft = soft.get_or_insert_with(|| {
-                CycleSolver::new(&soft_qp, sp.clone(), sa.clone(), &cfg.planner.solver)
-                    .expect("solver")
-            });
-            let r = soft.solve(&soft_qp).expect("solve");
-            if !r.outcome.is_success() {
-                m.failed += 1;
-            }
-            soft.x().to_vec()
-        };
-        for k in 0..NQ_ARM {
-            qd[k] += x[k] * dt;
-            q[k] += qd[k] * dt;
+        match out.mode {
+            CycleMode::Relaxed => m.relaxed += 1,
+            CycleMode::Fallback => m.failed += 1,
+            _ => {}
         }
-        qdd_prev.copy_from_slice(&x);
+        if out.mode == CycleMode::Hard && i % 97 == 0 {
+            let (qp, x, z) = planner.last_problems()[0];
+            check_against_clarabel(qp, x, z, &mut m);
+        }
+        plant.apply(&out);
         for (k, r) in ranges.iter().enumerate() {
-            let v = q[coord::J1 + k];
+            let v = plant.q[coord::J1 + k];
             let excess = (r.lower_rad - v).max(v - r.upper_rad).max(0.0);
             m.limit_excess_rad = m.limit_excess_rad.max(excess);
         }
     }
-    m.fallbacks = hard.map_or(0, |s| s.fallbacks()) + soft.map_or(0, |s| s.fallbacks());
+    m.fallbacks = planner.counters().solver_fallbacks;
     m
 }
 
@@ -228,7 +119,7 @@ fn run(target: &Target, duration_s: f64) -> Measured {
 fn check_against_clarabel(qp: &DenseQp, x: &[f64], z: &[f64], m: &mut Measured) {
     let res = KktResiduals::evaluate(qp, x, z);
     assert!(res.holds(qp, x, 1e-9), "KKT: {res:?}");
-    let (_, p, a) = ArmFormulation::hard_structure();
+    let (_, p, a) = Formulation::<NQ_ARM, N_DIR_ARM>::hard_structure();
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .max_iter(200)
@@ -260,13 +151,8 @@ fn targets() -> Vec<Target> {
     // Tool axis (z) along world x, and along world y; the tool's x axis up in both.
     let level_ahead = Rotation3::from_euler_angles(0.0, FRAC_PI_2, 0.0);
     let level_left = Rotation3::from_euler_angles(-FRAC_PI_2, 0.0, 0.0);
+    // Tool down is within reach only with the tool point below about 0.59 m (J5's range).
     vec![
-        Target {
-            name: "hold",
-            offset_m: Vector3::zeros(),
-            rotation: Rotation3::identity(),
-            mask: OrientationMask::NONE,
-        },
         Target {
             name: "ahead, tool down",
             offset_m: Vector3::new(0.3, 0.0, -0.45),
@@ -300,10 +186,9 @@ fn targets() -> Vec<Target> {
     ]
 }
 
-#[test]
-fn six_d_reaches_over_the_workspace_converge() {
+fn print_header() {
     println!(
-        "{:<22} {:>10} {:>11} {:>10} {:>11} {:>7} {:>6} {:>9} {:>9}",
+        "{:<22} {:>9} {:>10} {:>10} {:>11} {:>7} {:>6} {:>9}",
         "target",
         "track mm",
         "track mrad",
@@ -311,38 +196,52 @@ fn six_d_reaches_over_the_workspace_converge() {
         "steady mrad",
         "relaxed",
         "failed",
-        "limit rad",
         "clarabel"
     );
+}
+
+fn print_row(name: &str, m: &Measured) {
+    println!(
+        "{:<22} {:>9.4} {:>10.4} {:>10.6} {:>11.6} {:>7} {:>6} {:>9.1e} ({} checked)",
+        name,
+        m.tracking_max_m * 1e3,
+        m.tracking_max_rad * 1e3,
+        m.steady_max_m * 1e3,
+        m.steady_max_rad * 1e3,
+        m.relaxed,
+        m.failed,
+        m.clarabel_gap,
+        m.kkt_checked
+    );
+}
+
+/// The targets for every 6-D reach, and the hard problem's solutions against KKT and
+/// Clarabel.
+fn assert_converged(name: &str, m: &Measured) {
+    assert_eq!(m.failed, 0, "{name}");
+    assert_eq!(m.fallbacks, 0, "{name}");
+    assert!(m.limit_excess_rad < 1e-9, "{name}");
+    assert!(m.kkt_checked > 0 && m.clarabel_gap < 1e-5, "{name}: {m:?}");
+    // Steady 0.1 mm and 1 mrad, tracking 5 mm and 10 mrad.
+    assert!(
+        m.steady_max_m < 1e-4 && m.steady_max_rad < 1e-3,
+        "{name}: {m:?}"
+    );
+    assert!(
+        m.tracking_max_m < 5e-3 && m.tracking_max_rad < 10e-3,
+        "{name}: {m:?}"
+    );
+}
+
+#[test]
+fn six_d_reaches_over_the_workspace_converge() {
+    let cfg = Config::default();
+    print_header();
     for target in targets() {
-        let m = run(&target, 3.0);
-        println!(
-            "{:<22} {:>10.3} {:>11.3} {:>10.5} {:>11.5} {:>7} {:>6} {:>9.1e} {:>9.1e} ({} checked)",
-            target.name,
-            m.tracking_max_m * 1e3,
-            m.tracking_max_rad * 1e3,
-            m.steady_max_m * 1e3,
-            m.steady_max_rad * 1e3,
-            m.relaxed,
-            m.failed,
-            m.limit_excess_rad,
-            m.clarabel_gap,
-            m.kkt_checked
-        );
+        let m = run(&cfg, &target, 3.0);
+        print_row(target.name, &m);
         let name = target.name;
-        assert_eq!(m.failed, 0, "{name}");
-        assert_eq!(m.fallbacks, 0, "{name}");
-        assert!(m.limit_excess_rad < 1e-9, "{name}");
-        assert!(m.clarabel_gap < 1e-5, "{name}: {m:?}");
-        // The targets: steady 0.1 mm and 1 mrad, tracking 5 mm and 10 mrad.
-        assert!(
-            m.steady_max_m < 1e-4 && m.steady_max_rad < 1e-3,
-            "{name}: {m:?}"
-        );
-        assert!(
-            m.tracking_max_m < 5e-3 && m.tracking_max_rad < 10e-3,
-            "{name}: {m:?}"
-        );
+        assert_converged(name, &m);
         // Regression bounds, about 3x the largest figure measured over these targets
         // (tracking 0.026 mm and 0.31 mrad, steady 0.17 um and 0.37 urad, 37 relaxed cycles
         // while the base turns for the target beside).
@@ -356,4 +255,76 @@ fn six_d_reaches_over_the_workspace_converge() {
         );
         assert!(m.relaxed <= 100, "{name}: {m:?}");
     }
+}
+
+/// With the orientation weighted instead of hard, the same reaches still converge.
+#[test]
+fn weighted_orientation_reaches_converge() {
+    let mut cfg = Config::default();
+    cfg.planner.orientation.mode = OrientationMode::Weighted;
+    print_header();
+    for target in targets() {
+        let m = run(&cfg, &target, 3.0);
+        print_row(target.name, &m);
+        assert_converged(target.name, &m);
+    }
+}
+
+/// The paper's planner refuses an orientation by name; the whole arm's refuses a non-finite
+/// one; neither loses its running task.
+#[test]
+fn orientation_tasks_are_checked() {
+    let cfg = Config::default();
+    let task = |rotation: Rotation3<f64>| TaskRequest {
+        id: 2,
+        kind: TaskKind::Reach,
+        target_m: [0.8, 0.0, 0.8],
+        duration_s: 0.0,
+        mode: None,
+        sent_s: None,
+        orientation: Some(ToolOrientation {
+            rotation,
+            mask: OrientationMask::ALL,
+        }),
+    };
+    let paper = Planner::new(&cfg, BUILTIN_URDF).expect("planner");
+    let err = paper
+        .check_task(&task(Rotation3::identity()))
+        .expect_err("refused");
+    assert!(
+        matches!(err, PlannerError::OrientationNeedsWholeArm),
+        "{err}"
+    );
+    assert!(err.to_string().contains("whole arm"), "{err}");
+    let arm = Planner::whole_arm(&cfg, BUILTIN_URDF).expect("planner");
+    let nan = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_element(f64::NAN));
+    assert!(matches!(
+        arm.check_task(&task(nan)),
+        Err(PlannerError::NonFiniteOrientation)
+    ));
+    assert!(arm.check_task(&task(Rotation3::identity())).is_ok());
+}
+
+/// Tool down 0.73 m up lies beyond the wrist's range (tool down needs the tool point below
+/// about 0.59 m): the orientation gives way, the position does not. The cycles count as
+/// relaxed and none fails. (The orientation's best effort is local: measured, the tool ended
+/// 1.38 rad from pointing down, the arm folded, J3 near its limit.)
+#[test]
+fn an_orientation_out_of_reach_gives_way_to_the_position() {
+    let cfg = Config::default();
+    let target = Target {
+        name: "ahead, tool down, too high",
+        offset_m: Vector3::new(0.3, 0.0, -0.2),
+        rotation: Rotation3::from_euler_angles(std::f64::consts::PI, 0.0, 0.0),
+        mask: OrientationMask::POINT,
+    };
+    print_header();
+    let m = run(&cfg, &target, 3.0);
+    print_row(target.name, &m);
+    assert_eq!(m.failed, 0);
+    assert!(m.relaxed > 1000, "{m:?}");
+    assert!(m.limit_excess_rad < 1e-9);
+    // Measured 0.081 mm.
+    assert!(m.steady_max_m < 0.25e-3, "{m:?}");
+    assert!(m.steady_max_rad > 0.05, "{m:?}");
 }

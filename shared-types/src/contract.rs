@@ -92,12 +92,10 @@ pub struct CommandLimits {
 type Field = (&'static str, f64, f64, f64);
 
 impl CommandLimits {
-    /// From the configuration, the URDF's arm joints and the wheel radius. J4..J6 speeds come
-    /// from the URDF, their accelerations from the largest J1..J3 limit (the configuration plans
-    /// J1..J3 only).
+    /// From the configuration, the URDF's arm joints and the wheel radius (each joint's speed
+    /// the lower of the configured and the URDF's).
     pub fn new(cfg: &Config, arm: &[ArmJointLimits; N_ARM], wheel_radius_m: f64) -> Self {
         let r = &cfg.robot;
-        let max_acc = r.max_arm_accel_radps2.iter().copied().fold(0.0, f64::max);
         Self {
             forward_speed_mps: r.max_forward_speed_mps,
             forward_accel_mps2: r.max_forward_accel_mps2,
@@ -111,19 +109,9 @@ impl CommandLimits {
             arm_lower_rad: arm.map(|j| j.lower_rad),
             arm_upper_rad: arm.map(|j| j.upper_rad),
             arm_speed_radps: std::array::from_fn(|i| {
-                if i < 3 {
-                    arm[i].velocity_radps.min(r.max_arm_speed_radps[i])
-                } else {
-                    arm[i].velocity_radps
-                }
+                arm[i].velocity_radps.min(r.max_arm_speed_radps[i])
             }),
-            arm_accel_radps2: std::array::from_fn(|i| {
-                if i < 3 {
-                    r.max_arm_accel_radps2[i]
-                } else {
-                    max_acc
-                }
-            }),
+            arm_accel_radps2: r.max_arm_accel_radps2,
             tolerance_rel: cfg.contract.tolerance_rel,
             margins: cfg.contract.clone(),
         }

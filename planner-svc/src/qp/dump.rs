@@ -17,7 +17,7 @@ use shared_types::NQ;
 
 use super::problem::DenseQp;
 use super::record::{QpKind, QpRecord};
-use super::{hard_structure, soft_structure};
+use super::{Formulation, N_DIR};
 
 /// One of a cycle's two problems as solved.
 #[derive(Debug, Clone, PartialEq)]
@@ -26,7 +26,8 @@ pub struct SolvedProblem {
     /// `None`: the cycle did not solve this problem.
     pub outcome: Option<SolverOutcome>,
     pub solver: SolverBackend,
-    pub x: [f64; NQ],
+    /// The solution, one entry per variable (allocated with the problem).
+    pub x: Vec<f64>,
 }
 
 /// The problems one planner cycle solved (hard, then soft), allocated once and overwritten.
@@ -39,18 +40,23 @@ pub struct CycleProblems {
 }
 
 impl CycleProblems {
-    /// Zero problems of the planner's shapes.
+    /// Zero problems of the paper's shapes.
     pub fn new() -> Self {
+        Self::of::<NQ, N_DIR>()
+    }
+
+    /// Zero problems of the shapes of [`Formulation<N, D>`].
+    pub fn of<const N: usize, const D: usize>() -> Self {
         let empty = |qp: DenseQp| SolvedProblem {
+            x: vec![0.0; qp.n()],
             qp,
             outcome: None,
             solver: SolverBackend::ActiveSet,
-            x: [0.0; NQ],
         };
         Self {
             cycle: 0,
-            hard: empty(hard_structure().0),
-            soft: empty(soft_structure().0),
+            hard: empty(Formulation::<N, D>::hard_structure().0),
+            soft: empty(Formulation::<N, D>::soft_structure().0),
         }
     }
 
@@ -89,12 +95,19 @@ pub struct DumpReceiver {
 
 /// A pool of `capacity` (at least 1) preallocated cycle copies between a sender and a receiver.
 pub fn dump_queue(capacity: usize) -> (DumpSender, DumpReceiver) {
+    dump_queue_of::<NQ, N_DIR>(capacity)
+}
+
+/// [`dump_queue`] for the problems of [`Formulation<N, D>`].
+pub fn dump_queue_of<const N: usize, const D: usize>(
+    capacity: usize,
+) -> (DumpSender, DumpReceiver) {
     let capacity = capacity.max(1);
     let (free_tx, free_rx) = sync_channel(capacity);
     let (full_tx, full_rx) = sync_channel(capacity);
     for _ in 0..capacity {
         // Cannot fail: the channel has room for the whole pool and its receiver is alive.
-        let _ = free_tx.try_send(Box::new(CycleProblems::new()));
+        let _ = free_tx.try_send(Box::new(CycleProblems::of::<N, D>()));
     }
     (
         DumpSender {

@@ -236,6 +236,21 @@ impl<const N: usize> ToolTask<N> {
         }
         self
     }
+
+    /// Whether an orientation row is an equality of the hard problem.
+    pub fn has_hard_orientation(&self) -> bool {
+        (3..MAX_TASK_ROWS).any(|k| self.hard[k] && self.jacobian[k].iter().any(|&v| v != 0.0))
+    }
+
+    /// The same task with its orientation rows as costs of weight `weight` (the position's
+    /// rows unchanged): what a cycle tries when the hard problem with both is infeasible.
+    pub fn orientation_weighted(mut self, weight: f64) -> Self {
+        for k in 3..MAX_TASK_ROWS {
+            self.hard[k] = false;
+            self.weight[k] = weight;
+        }
+        self
+    }
 }
 
 /// Builds the per-cycle QPs of `N` variables and `D` bounded directions (the paper's: 7 and 6;

@@ -152,11 +152,13 @@ pub struct RobotConfig {
     pub max_forward_speed_mps: f64,
     pub max_height_rate_mps: f64,
     pub max_yaw_rate_radps: f64,
-    pub max_arm_speed_radps: [f64; 3],
+    /// J1..J6 (the paper's problem plans J1..J3 and holds J4..J6), rad/s.
+    pub max_arm_speed_radps: [f64; crate::N_ARM],
     pub max_forward_accel_mps2: f64,
     pub max_height_accel_mps2: f64,
     pub max_yaw_accel_radps2: f64,
-    pub max_arm_accel_radps2: [f64; 3],
+    /// J1..J6, rad/s².
+    pub max_arm_accel_radps2: [f64; crate::N_ARM],
     pub braking_fraction: f64,
 }
 
@@ -191,15 +193,88 @@ pub struct PlannerConfig {
     pub ee_feedback_accel_max_mps2: f64,
     pub epsilon: [f64; 3],
     pub height_approach_s: f64,
-    pub posture_weight: [f64; 7],
-    pub posture_kp: [f64; 7],
-    pub posture_kd: [f64; 7],
-    pub redundancy_weight: [f64; 7],
+    /// Per coordinate x, y, z, yaw, J1..J6 (the paper's problem uses the first seven); likewise
+    /// the posture gains and the redundancy weight.
+    pub posture_weight: [f64; NQ_WHOLE_ARM],
+    pub posture_kp: [f64; NQ_WHOLE_ARM],
+    pub posture_kd: [f64; NQ_WHOLE_ARM],
+    pub redundancy_weight: [f64; NQ_WHOLE_ARM],
     pub soft_ee_weight: f64,
     pub relaxed_ee_weight: f64,
+    pub orientation: OrientationConfig,
     pub reference: ReferenceConfig,
     pub trajectory: TrajectoryConfig,
     pub solver: SolverConfig,
+}
+
+/// Generalized coordinates of the whole arm's problem: torso x, y, z, yaw and J1..J6.
+pub const NQ_WHOLE_ARM: usize = 4 + crate::N_ARM;
+
+/// How the orientation task enters the QP, `planner.orientation.mode`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OrientationMode {
+    /// Equalities of the hard problem, relaxed with the position (their weight
+    /// `relaxed_weight` relative to the position's).
+    Hard,
+    /// A cost of weight `weight` in every problem.
+    Weighted,
+}
+
+/// `[planner.orientation]`: the tool's orientation task of the whole arm's problem.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OrientationConfig {
+    pub mode: OrientationMode,
+    /// PD reference: stiffness 1/s², damping 1/s.
+    pub kp: f64,
+    pub kd: f64,
+    /// Orientation error fed to the PD, at most, rad.
+    pub error_max_rad: f64,
+    /// Norm of the feedback angular acceleration, at most, rad/s².
+    pub feedback_max_radps2: f64,
+    /// Weight of the orientation rows in `weighted` mode.
+    pub weight: f64,
+    /// Weight of the orientation rows relative to the position's in a relaxed cycle.
+    pub relaxed_weight: f64,
+    /// Mean angular speed of a turn when the task gives no duration, rad/s.
+    pub mean_speed_radps: f64,
+    /// Time constant of the arm joints' approach to their limits, s (0: none).
+    pub joint_approach_s: f64,
+}
+
+impl OrientationConfig {
+    fn validate(&self, dt_s: f64) -> Result<(), ConfigError> {
+        positive("planner.orientation.kp", self.kp)?;
+        positive("planner.orientation.kd", self.kd)?;
+        sampled_loop(
+            "planner.orientation.kp",
+            self.kp,
+            self.kd,
+            dt_s,
+            "with planner.orientation.kd, too fast for timing.dt_s: kp dt^2 + 2 kd dt must be \
+             at most 2, half the sampled loop's stability limit",
+        )?;
+        positive("planner.orientation.error_max_rad", self.error_max_rad)?;
+        positive(
+            "planner.orientation.feedback_max_radps2",
+            self.feedback_max_radps2,
+        )?;
+        positive("planner.orientation.weight", self.weight)?;
+        positive("planner.orientation.relaxed_weight", self.relaxed_weight)?;
+        positive(
+            "planner.orientation.mean_speed_radps",
+            self.mean_speed_radps,
+        )?;
+        if !(0.0..=10.0).contains(&self.joint_approach_s) {
+            return invalid(
+                "planner.orientation.joint_approach_s",
+                self.joint_approach_s,
+                "must be in [0, 10] s (0: no approach bound)",
+            );
+        }
+        Ok(())
+    }
 }
 
 /// What a planner cycle starts from, `planner.reference.source`.
@@ -567,6 +642,7 @@ impl PlannerConfig {
                 );
             }
         }
+        p.orientation.validate(dt_s)?;
         p.reference.validate(dt_s)?;
         positive(
             "planner.trajectory.mean_speed_mps",
@@ -1006,20 +1082,36 @@ mod tests {
                 &["planner.reference.max_divergence"],
             ),
             (
-                "[planner]\nredundancy_weight = [1e-6, -1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6]\n",
+                "[planner]\nredundancy_weight = [1e-6, -1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6]\n",
                 &["planner.redundancy_weight"],
             ),
             (
-                "[planner]\nposture_weight = [1e-3, 1e-3, 0.0, 1e-3, 1e-2, 1e-2, 1e-2]\n",
+                "[planner]\nposture_weight = [1e-3, 1e-3, 0.0, 1e-3, 1e-2, 1e-2, 1e-2, 1e-2, 1e-2, 1e-2]\n",
                 &["planner.posture_weight"],
             ),
             ("[planner]\nee_kd = -1.0\n", &["planner.ee_kd"]),
+            (
+                "[planner.orientation]\nkd = 1500.0\n",
+                &["planner.orientation.kp", "planner.orientation.kd"],
+            ),
+            (
+                "[planner.orientation]\nrelaxed_weight = 0.0\n",
+                &["planner.orientation.relaxed_weight"],
+            ),
+            (
+                "[planner.orientation]\nmode = \"firm\"\n",
+                &["planner.orientation.mode"],
+            ),
+            (
+                "[planner]\nposture_kp = [0.0, 0.0, 4.0, 0.0, 1.0, 1.0, 1.0]\n",
+                &["planner.posture_kp"],
+            ),
             (
                 "[planner]\nsoft_ee_weight = 0.0\n",
                 &["planner.soft_ee_weight"],
             ),
             (
-                "[robot]\nmax_arm_accel_radps2 = [10.0, -10.0, 10.0]\n",
+                "[robot]\nmax_arm_accel_radps2 = [10.0, -10.0, 10.0, 10.0, 10.0, 10.0]\n",
                 &["robot.max_arm_accel_radps2"],
             ),
             (
@@ -1084,7 +1176,7 @@ mod tests {
                 &["planner.soft_ee_weight", "planner.posture_weight"],
             ),
             (
-                "[planner]\nposture_weight = [1e-3, 1e-3, 1e-2, 1e-3, 1e-2, 1e-2, 1e-12]\n",
+                "[planner]\nposture_weight = [1e-3, 1e-3, 1e-2, 1e-3, 1e-2, 1e-2, 1e-2, 1e-2, 1e-2, 1e-12]\n",
                 &["planner.relaxed_ee_weight", "planner.posture_weight"],
             ),
             (
@@ -1194,7 +1286,7 @@ mod tests {
                 &["planner.ee_kp", "planner.ee_kd", "timing.dt_s"],
             ),
             (
-                "[planner]\nposture_kd = [1.0, 1.0, 4.0, 1.0, 2.0, 2.0, 1500.0]\n",
+                "[planner]\nposture_kd = [1.0, 1.0, 4.0, 1.0, 2.0, 2.0, 2.0, 2.0, 2.0, 1500.0]\n",
                 &["planner.posture_kp", "planner.posture_kd"],
             ),
         ]);
