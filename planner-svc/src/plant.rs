@@ -8,7 +8,13 @@ use shared_types::NQ;
 use tita_model::home_configuration;
 use tita_model::pose::Tilt;
 
-use crate::planner::{CycleOutput, Planner, PlannerError, PlannerInput, TaskRequest};
+use nalgebra::Rotation3;
+
+use crate::orientation::OrientationMask;
+use crate::planner::{
+    CycleOutput, Planner, PlannerError, PlannerInput, TaskRequest, ToolOrientation,
+};
+use crate::qp::N_DIR;
 use crate::reach::paper_reach_target;
 
 /// The plant's state over `N` coordinates (the paper's 7 or the whole arm's 10); its torso
@@ -55,22 +61,35 @@ impl<const N: usize> KinematicPlant<N> {
 /// The paper's reach driven by the kinematic plant and restarted from the home configuration
 /// every `reach_cycles` cycles, so that a long measurement covers the moving, braking and
 /// holding phases over and over instead of timing a robot at rest (benchmarks, `tita jitter`).
+///
+/// With the whole arm's planner the reach is 6-D: the paper's target, the tool level and
+/// pointing ahead (its z axis along world x, the whole orientation held).
 #[derive(Debug)]
-pub struct RepeatedReach {
-    planner: Planner,
-    plant: KinematicPlant,
-    q0: [f64; NQ],
+pub struct RepeatedReach<const N: usize = NQ, const D: usize = N_DIR> {
+    planner: Planner<N, D>,
+    plant: KinematicPlant<N>,
+    q0: [f64; N],
     task: TaskRequest,
     reach_cycles: u64,
     cycle: u64,
-    last_qdd: [f64; NQ],
+    last_qdd: [f64; N],
 }
 
-impl RepeatedReach {
-    /// Reaches of `reach_s` seconds of plant time each, from [`home_configuration`].
-    pub fn new(planner: Planner, robot: &RobotConfig, dt_s: f64, reach_s: f64) -> Self {
-        let q0 = home_configuration(robot);
-        let start_ee_m: [f64; 3] = planner.kinematics().ee_position(&q0).into();
+impl<const N: usize, const D: usize> RepeatedReach<N, D> {
+    /// Reaches of `reach_s` seconds of plant time each, from [`home_configuration`] (J4..J6 at
+    /// their hold).
+    pub fn new(planner: Planner<N, D>, robot: &RobotConfig, dt_s: f64, reach_s: f64) -> Self {
+        let home = home_configuration(robot);
+        let start_ee_m: [f64; 3] = planner.kinematics().ee_position(&home).into();
+        let q0: [f64; N] = std::array::from_fn(|i| {
+            home.get(i)
+                .copied()
+                .unwrap_or_else(|| robot.arm_hold_j456_rad[i - NQ])
+        });
+        let orientation = Planner::<N, D>::PLANS_ORIENTATION.then(|| ToolOrientation {
+            rotation: Rotation3::from_euler_angles(0.0, std::f64::consts::FRAC_PI_2, 0.0),
+            mask: OrientationMask::ALL,
+        });
         let task = TaskRequest {
             id: 1,
             kind: TaskKind::Reach,
@@ -78,7 +97,7 @@ impl RepeatedReach {
             duration_s: 0.0,
             mode: None,
             sent_s: None,
-            orientation: None,
+            orientation,
         };
         Self {
             planner,
@@ -87,16 +106,16 @@ impl RepeatedReach {
             task,
             reach_cycles: ((reach_s / dt_s).round() as u64).max(1),
             cycle: 0,
-            last_qdd: [0.0; NQ],
+            last_qdd: [0.0; N],
         }
     }
 
     /// One planner cycle from the plant's state (solves timed with `clock`); the plant then
     /// advances by its output.
-    pub fn step(&mut self, clock: &dyn MonotonicClock) -> Result<CycleOutput, PlannerError> {
+    pub fn step(&mut self, clock: &dyn MonotonicClock) -> Result<CycleOutput<N, D>, PlannerError> {
         if self.cycle.is_multiple_of(self.reach_cycles) {
             self.plant = KinematicPlant::at_rest(self.q0, self.plant.dt_s);
-            self.planner.set_previous_accel([0.0; NQ]);
+            self.planner.set_previous_accel([0.0; N]);
             self.planner.set_task(self.task)?;
         }
         self.cycle += 1;
@@ -106,11 +125,11 @@ impl RepeatedReach {
         Ok(out)
     }
 
-    pub fn planner(&self) -> &Planner {
+    pub fn planner(&self) -> &Planner<N, D> {
         &self.planner
     }
 
-    pub fn plant(&self) -> &KinematicPlant {
+    pub fn plant(&self) -> &KinematicPlant<N> {
         &self.plant
     }
 
@@ -120,7 +139,7 @@ impl RepeatedReach {
     }
 
     /// The last cycle's accelerations (q̈_pre of the next cycle).
-    pub fn last_qdd(&self) -> [f64; NQ] {
+    pub fn last_qdd(&self) -> [f64; N] {
         self.last_qdd
     }
 }

@@ -98,6 +98,38 @@ fn qp_times_every_cycle() {
     assert!(v["solver_fallbacks"].as_u64().is_some(), "{v}");
     // Real-time settings are opt-in for qp.
     assert_eq!(v["rt"]["pinned"], false);
+    assert_eq!(v["problem"], "paper");
+    // The synthetic workload of the cycle's median length, timed as often (its figures are
+    // for the reader: no timing threshold here).
+    assert!(
+        v["synthetic_us"]["p50"].as_f64().expect("synthetic") > 0.0,
+        "{v}"
+    );
+}
+
+/// The whole arm's planner (10 variables) over its 6-D reach: every cycle solved, none by
+/// the fallback, the problem named in the report.
+#[test]
+fn qp_times_the_whole_arm() {
+    let v = jitter(
+        &["qp", "--cycles", "3000", "--problem", "whole-arm"],
+        "qp-whole-arm",
+    );
+    check_common(
+        &v,
+        "qp",
+        &["compute_us", "solve_us"],
+        &["wake_us", "e2e_us"],
+    );
+    assert_eq!(v["problem"], "whole-arm");
+    assert_eq!(v["cycles"], 3000);
+    let m = &v["cycle_modes"];
+    assert_eq!(m["fallback"], 0, "{v}");
+    assert_eq!(
+        m["hard"].as_u64().expect("hard") + m["relaxed"].as_u64().expect("relaxed"),
+        3000
+    );
+    assert_eq!(v["solver_fallbacks"], 0, "{v}");
 }
 
 #[test]
@@ -191,6 +223,7 @@ fn bad_options_are_refused() {
         &["loop", "--duration", "-1"],
         &["baseline", "--budget-ratio", "2"],
         &["loop", "--cycles", "5", "--duration", "1"],
+        &["qp", "--problem", "seven"],
     ] {
         let out = Command::new(env!("CARGO_BIN_EXE_tita"))
             .arg("jitter")

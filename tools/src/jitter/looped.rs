@@ -8,7 +8,7 @@ use anyhow::Result;
 use clap::Args;
 
 use super::timer::run_paced;
-use super::workload::ReachWorkload;
+use super::workload::{ProblemArgs, ReachWorkload};
 use super::{apply_rt, Length, MeasureArgs, PacingArgs, RtArgs};
 
 #[derive(Debug, Args)]
@@ -19,6 +19,8 @@ pub struct LoopArgs {
     pacing: PacingArgs,
     #[command(flatten)]
     rt: RtArgs,
+    #[command(flatten)]
+    problem: ProblemArgs,
 }
 
 pub fn run(args: &LoopArgs, config: Option<&Path>) -> Result<()> {
@@ -29,7 +31,7 @@ pub fn run(args: &LoopArgs, config: Option<&Path>) -> Result<()> {
         .measure
         .length(Length::Cycles(10_000))?
         .cycles_at(period_ns);
-    let mut work = ReachWorkload::new(config)?;
+    let mut work = ReachWorkload::new(config, &args.problem)?;
     // Settings first (mlockall then covers the planner's memory), a warm-up cycle second, so
     // that the first measured cycle does not pay for first-touch page faults.
     let rt = apply_rt(&args.rt.paced_request());

@@ -2,6 +2,11 @@
 //! back to back over the states of repeated paper reaches, each cycle timed into a preallocated
 //! histogram. No pacing and no IPC: what the cycle itself costs. A cycle longer than the period
 //! counts as a (compute) miss.
+//!
+//! Then, in the same run, a synthetic workload of the same median length (a chain of floating
+//! point operations, no memory traffic, no branches that depend on data) is timed the same way
+//! and as often: its tail is the machine's (interrupts, the other VM's steal), so the planner's
+//! p99.9 beyond it is the planner's own.
 
 use std::path::Path;
 
@@ -13,7 +18,7 @@ use tita_ipc::monotonic_ns;
 
 use super::report::{finish, Summary};
 use super::stats::{histogram, record, Attribution, Misses, Stats};
-use super::workload::ReachWorkload;
+use super::workload::{ProblemArgs, ReachWorkload};
 use super::{apply_rt, Length, MeasureArgs, RtArgs};
 
 #[derive(Debug, Args)]
@@ -26,6 +31,8 @@ pub struct QpArgs {
     period_us: u64,
     #[command(flatten)]
     rt: RtArgs,
+    #[command(flatten)]
+    problem: ProblemArgs,
 }
 
 /// The cycles by the mode the planner used.
@@ -40,7 +47,11 @@ struct CycleModeCounts {
 /// What `qp` reports beyond the common keys.
 #[derive(Debug, Serialize)]
 struct QpDetails {
+    /// `--problem`.
+    problem: &'static str,
     solve_us: Option<Stats>,
+    /// The synthetic workload of the cycle's median length, timed as often.
+    synthetic_us: Option<Stats>,
     iterations_mean: f64,
     cycle_modes: CycleModeCounts,
     /// Solves the active-set backend handed to Clarabel.
@@ -50,7 +61,7 @@ struct QpDetails {
 pub fn run(args: &QpArgs, config: Option<&Path>) -> Result<()> {
     let budget = args.measure.budget()?;
     let length = args.measure.length(Length::Cycles(100_000))?;
-    let mut work = ReachWorkload::new(config)?;
+    let mut work = ReachWorkload::new(config, &args.problem)?;
     let mut compute = histogram()?;
     let mut solve = histogram()?;
     let rt = apply_rt(&args.rt.opt_in_request());
@@ -85,8 +96,11 @@ pub fn run(args: &QpArgs, config: Option<&Path>) -> Result<()> {
         }
         cycles += 1;
     }
+    let synthetic = time_synthetic(compute.value_at_quantile(0.5), cycles)?;
     let details = QpDetails {
+        problem: args.problem.name(),
         solve_us: Stats::of(&solve),
+        synthetic_us: Stats::of(&synthetic),
         iterations_mean: iterations as f64 / cycles.max(1) as f64,
         cycle_modes: counts,
         solver_fallbacks: work.solver_fallbacks(),
@@ -109,8 +123,43 @@ pub fn run(args: &QpArgs, config: Option<&Path>) -> Result<()> {
     };
     finish(
         &summary,
-        &[("compute", &compute), ("solve", &solve)],
+        &[
+            ("compute", &compute),
+            ("solve", &solve),
+            ("synthetic", &synthetic),
+        ],
         budget,
         args.measure.json.as_deref(),
     )
+}
+
+/// One synthetic cycle: `steps` dependent multiply-adds.
+fn spin(steps: u64) -> f64 {
+    let mut x = 1.0f64;
+    for i in 0..steps {
+        x = x.mul_add(0.999_999_999, i as f64 * 1e-12);
+    }
+    std::hint::black_box(x)
+}
+
+/// Times `cycles` synthetic cycles calibrated to `median_ns` each (from the fastest of a few
+/// calibration runs: the machine at its quietest).
+fn time_synthetic(median_ns: u64, cycles: u64) -> Result<hdrhistogram::Histogram<u64>> {
+    const CALIBRATION_STEPS: u64 = 200_000;
+    let per_step_ns = (0..20)
+        .map(|_| {
+            let t0 = monotonic_ns();
+            spin(CALIBRATION_STEPS);
+            monotonic_ns().saturating_sub(t0) as f64 / CALIBRATION_STEPS as f64
+        })
+        .fold(f64::INFINITY, f64::min)
+        .max(1e-3);
+    let steps = (median_ns as f64 / per_step_ns).round() as u64;
+    let mut h = histogram()?;
+    for _ in 0..cycles {
+        let t0 = monotonic_ns();
+        spin(steps);
+        record(&mut h, monotonic_ns().saturating_sub(t0));
+    }
+    Ok(h)
 }
