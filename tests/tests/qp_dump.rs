@@ -38,6 +38,33 @@ fn resolve(python: &Path, dump: &Path) -> Vec<Value> {
         .collect()
 }
 
+/// Checks the oracle's verdict on each record: solved records must match (active set to
+/// rounding, Clarabel to its tolerances), infeasible ones be infeasible. Returns the kinds.
+fn check_verdicts(oracle: &[Value]) -> Vec<String> {
+    let mut kinds = Vec::new();
+    for r in oracle {
+        let status = r["status"].as_str().expect("status");
+        let verdict = r["oracle"].as_str().expect("oracle verdict");
+        match status {
+            "solved" | "almost-solved" => {
+                assert_eq!(verdict, "solved", "{r}");
+                let tol = if r["solver"] == "active-set" {
+                    1e-9
+                } else {
+                    1e-5
+                };
+                let dx = num(r, &["max_abs_dx"]) / num(r, &["x_scale"]);
+                assert!(dx <= tol, "solution differs by {dx:e}: {r}");
+                assert!(num(r, &["cost_gap"]) <= tol, "cost differs: {r}");
+            }
+            "primal-infeasible" => assert_eq!(verdict, "infeasible", "{r}"),
+            other => panic!("a dumped cycle the planner did not solve cleanly: {other}: {r}"),
+        }
+        kinds.push(r["kind"].as_str().expect("kind").to_owned());
+    }
+    kinds
+}
+
 /// Runs `args` with a dump of every `EVERY`th cycle and checks it against the oracle. Returns
 /// the kinds of the records ("hard" / "soft").
 fn dump_and_resolve(python: &Path, test: &str, args: &[&str]) -> Vec<String> {
@@ -73,30 +100,7 @@ fn dump_and_resolve(python: &Path, test: &str, args: &[&str]) -> Vec<String> {
 
     let oracle = resolve(python, &dump);
     assert_eq!(oracle.len(), labels.len());
-    let mut kinds = Vec::new();
-    for r in &oracle {
-        let status = r["status"].as_str().expect("status");
-        let verdict = r["oracle"].as_str().expect("oracle verdict");
-        match status {
-            "solved" | "almost-solved" => {
-                assert_eq!(verdict, "solved", "{r}");
-                // The active-set solver is exact to rounding; Clarabel (a fallback) to its
-                // tolerances.
-                let tol = if r["solver"] == "active-set" {
-                    1e-9
-                } else {
-                    1e-5
-                };
-                let dx = num(r, &["max_abs_dx"]) / num(r, &["x_scale"]);
-                assert!(dx <= tol, "solution differs by {dx:e}: {r}");
-                assert!(num(r, &["cost_gap"]) <= tol, "cost differs: {r}");
-            }
-            "primal-infeasible" => assert_eq!(verdict, "infeasible", "{r}"),
-            other => panic!("a dumped cycle the planner did not solve cleanly: {other}: {r}"),
-        }
-        kinds.push(r["kind"].as_str().expect("kind").to_owned());
-    }
-    kinds
+    check_verdicts(&oracle)
 }
 
 #[test]
@@ -114,6 +118,81 @@ fn dumped_qps_re_solve_to_the_same_solution_with_an_independent_solver() {
         &["reach", "--duration", "3", "--mode", "soft"],
     );
     assert!(kinds.iter().all(|k| k == "soft"), "{kinds:?}");
+}
+
+/// The whole arm's planner (10 variables, the tool's position and orientation; a library type,
+/// not yet behind the service): the records of its QPs, written as `--dump-qp` writes them, over
+/// a tool-down reach (roll free: zero rows), a tool-level reach, and a tool-down reach out of
+/// the wrist's range (the orientation relaxed: the record is the cycle's second hard problem,
+/// the orientation a cost, the position still an equality), re-solved by quadprog.
+#[test]
+fn whole_arm_qps_re_solve_to_the_same_solution_with_an_independent_solver() {
+    use nalgebra::Rotation3;
+    use planner_svc::orientation::OrientationMask;
+    use planner_svc::planner::ToolOrientation;
+    use planner_svc::plant::KinematicPlant;
+    use planner_svc::{Planner, TaskRequest};
+    use shared_types::config::Config;
+    use shared_types::msg::TaskKind;
+
+    let Some(python) = quadprog() else {
+        return;
+    };
+    let cfg = Config::default();
+    let down = Rotation3::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+    let level = Rotation3::from_euler_angles(0.0, std::f64::consts::FRAC_PI_2, 0.0);
+    let reaches = [
+        ([0.86, 0.0, 0.48], down, OrientationMask::POINT),
+        ([0.86, 0.0, 0.63], level, OrientationMask::ALL),
+        ([0.86, 0.0, 0.73], down, OrientationMask::POINT),
+    ];
+    let dump = scratch("dump-whole-arm").join("qp.jsonl");
+    let mut lines = String::new();
+    for (target_m, rotation, mask) in reaches {
+        let mut planner = Planner::whole_arm(&cfg, tita_model::BUILTIN_URDF).expect("planner");
+        let mut q0 = [0.0; planner_svc::qp::NQ_ARM];
+        q0[..shared_types::NQ].copy_from_slice(&tita_model::home_configuration(&cfg.robot));
+        let mut plant = KinematicPlant::at_rest(q0, cfg.timing.dt_s);
+        planner
+            .set_task(TaskRequest {
+                id: 1,
+                kind: TaskKind::Reach,
+                target_m,
+                duration_s: 3.0,
+                mode: None,
+                sent_s: None,
+                orientation: Some(ToolOrientation { rotation, mask }),
+            })
+            .expect("task");
+        for cycle in 1..=4000u64 {
+            let out = planner.step(&plant.input()).expect("cycle");
+            plant.apply(&out);
+            if cycle % (EVERY * 3) == 0 {
+                for r in planner.last_qp_records(cycle) {
+                    lines.push_str(&r.to_json_line().expect("record"));
+                    lines.push('\n');
+                }
+            }
+        }
+    }
+    std::fs::write(&dump, &lines).expect("dump");
+    let oracle = resolve(&python, &dump);
+    assert_eq!(oracle.len(), lines.lines().count());
+    let kinds = check_verdicts(&oracle);
+    let infeasible = oracle
+        .iter()
+        .filter(|r| r["status"] == "primal-infeasible")
+        .count();
+    println!(
+        "{} records of the whole arm's QPs re-solved ({} infeasible, {} soft)",
+        oracle.len(),
+        infeasible,
+        kinds.iter().filter(|k| *k == "soft").count()
+    );
+    assert!(oracle.len() > 500);
+    // Every record has the 10 variables.
+    let first: Value = serde_json::from_str(lines.lines().next().expect("a record")).expect("json");
+    assert_eq!(first["q"].as_array().expect("q").len(), 10);
 }
 
 fn failing(cmd: &mut Command) -> String {

@@ -18,6 +18,12 @@ def solve(rec):
     q = np.array(rec["q"], dtype=float)
     rows, rhs = [], []
     for a, b in zip(rec["A_eq"], rec["b_eq"]):
+        if not any(a):
+            # A zero row (a free axis of the whole arm's orientation task): 0 = b says
+            # nothing when b is 0 and is infeasible otherwise; quadprog takes neither.
+            if b != 0.0:
+                return None, "zero equality row with a non-zero right-hand side"
+            continue
         rows.append(a)
         rhs.append(b)
     meq = len(rows)
