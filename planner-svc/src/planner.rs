@@ -416,6 +416,8 @@ pub struct Planner<const N: usize = NQ, const D: usize = N_DIR> {
     qdd_prev: [f64; N],
     counters: CycleCounters,
     ee_offset_m: Vector3<f64>,
+    /// Rotation vector turning the orientation reference (see [`Planner::set_orientation_offset`]).
+    orientation_offset: Vector3<f64>,
     reach: ReachableHeights,
 }
 
@@ -525,6 +527,7 @@ impl<const N: usize, const D: usize> Planner<N, D> {
             qdd_prev: [0.0; N],
             counters: CycleCounters::default(),
             ee_offset_m: Vector3::zeros(),
+            orientation_offset: Vector3::zeros(),
             reach,
         })
     }
@@ -693,6 +696,16 @@ impl<const N: usize, const D: usize> Planner<N, D> {
     pub fn set_ee_offset(&mut self, offset_m: Vector3<f64>) {
         if offset_m.iter().all(|v| v.is_finite()) {
             self.ee_offset_m = offset_m;
+        }
+    }
+
+    /// Turns the orientation reference of the cycles to come by the rotation vector `offset`
+    /// (world frame; the orientation's counterpart of [`Planner::set_ee_offset`], for a slow
+    /// integral of the measured orientation error); the reported error stays against the
+    /// unturned reference.
+    pub fn set_orientation_offset(&mut self, offset: Vector3<f64>) {
+        if offset.iter().all(|v| v.is_finite()) {
+            self.orientation_offset = offset;
         }
     }
 
@@ -975,7 +988,11 @@ impl<const N: usize, const D: usize> Planner<N, D> {
         if let (Some((sample, mask)), Some(a)) = (task.turn_reference(input.time_s), &ee.angular) {
             let o = &self.params.orientation;
             let omega = &a.velocity_radps;
-            let accel = orientation_reference(&sample, &a.rotation, omega, mask, &o.gains);
+            let turned = OrientationSample {
+                rotation: Rotation3::new(self.orientation_offset) * sample.rotation,
+                ..sample
+            };
+            let accel = orientation_reference(&turned, &a.rotation, omega, mask, &o.gains);
             let hard = o.mode == OrientationMode::Hard;
             let weight = if hard { o.relaxed_weight } else { o.weight };
             task_rows = task_rows.with_orientation(

@@ -181,7 +181,13 @@ impl EeCorrection {
 
     /// Integrates one period `dt_s` of the error; non-finite inputs leave it unchanged.
     pub fn update(&mut self, desired_m: &Vector3<f64>, measured_m: &Vector3<f64>, dt_s: f64) {
-        let e = desired_m - measured_m;
+        self.integrate(&(desired_m - measured_m), dt_s);
+    }
+
+    /// Integrates one period `dt_s` of the error vector `e` (any unit: the same integral serves
+    /// the orientation's rotation vector, see [`crate::Planner::set_orientation_offset`]);
+    /// a non-finite one leaves it unchanged.
+    pub fn integrate(&mut self, e: &Vector3<f64>, dt_s: f64) {
         if !e.iter().all(|v| v.is_finite()) {
             return;
         }

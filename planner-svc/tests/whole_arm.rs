@@ -328,3 +328,44 @@ fn an_orientation_out_of_reach_gives_way_to_the_position() {
     assert!(m.steady_max_m < 0.25e-3, "{m:?}");
     assert!(m.steady_max_rad > 0.05, "{m:?}");
 }
+
+/// An orientation offset turns the reference: the tool settles on the turned target exactly,
+/// while the reported error stays against the unturned reference.
+#[test]
+fn an_orientation_offset_turns_the_reference() {
+    let cfg = Config::default();
+    let model = RobotModel::from_urdf_str(BUILTIN_URDF).expect("urdf");
+    let kin = PoseKinematics::new(model);
+    let mut planner = Planner::whole_arm(&cfg, BUILTIN_URDF).expect("planner");
+    let mut plant = KinematicPlant::at_rest(home(), cfg.timing.dt_s);
+    let target = Rotation3::from_euler_angles(0.0, std::f64::consts::FRAC_PI_2, 0.0);
+    let start = kin
+        .evaluate(&plant.q, &plant.qd, Tilt::default())
+        .position_m;
+    planner
+        .set_task(TaskRequest {
+            id: 1,
+            kind: TaskKind::Reach,
+            target_m: (start + Vector3::new(0.1, 0.0, -0.1)).into(),
+            duration_s: 1.0,
+            mode: None,
+            sent_s: None,
+            orientation: Some(ToolOrientation {
+                rotation: target,
+                mask: OrientationMask::ALL,
+            }),
+        })
+        .expect("task");
+    let offset = Vector3::new(0.0, 0.01, -0.005);
+    planner.set_orientation_offset(offset);
+    let mut reported = 0.0;
+    for _ in 0..3000 {
+        let out = planner.step(&plant.input()).expect("cycle");
+        reported = out.orientation_error_rad;
+        plant.apply(&out);
+    }
+    let rotation = kin.evaluate(&plant.q, &plant.qd, Tilt::default()).rotation;
+    let turned = Rotation3::new(offset) * target;
+    assert!(orientation_error(&rotation, &turned, OrientationMask::ALL).norm() < 1e-6);
+    assert!((reported - offset.norm()).abs() < 1e-6, "{reported}");
+}

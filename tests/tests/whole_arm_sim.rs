@@ -4,7 +4,8 @@
 //! and its balance controller the torso. Of the service's corrections toward the measured
 //! robot, the two that carry over unchanged act: the base's pose feedback and the slow EE
 //! integral (through the planner's target; the service's arm correction is the paper
-//! problem's, J1..J3). Measured from the simulated robot's own joints and torso: the tool's
+//! problem's, J1..J3), and the same integral of the orientation error turns the orientation
+//! reference (`Planner::set_orientation_offset`). Measured from the simulated robot's own joints and torso: the tool's
 //! position and orientation error over the last second of a 5 s hold, the arm's contacts with
 //! the robot and the ground, the commands the robot side refused.
 //!
@@ -59,6 +60,9 @@ fn measured(s: &RobotState) -> ([f64; NQ_POSE], [f64; NQ_POSE], Tilt) {
     (q, qd, tilt)
 }
 
+/// Largest turn of the orientation reference by its integral, rad.
+const ORIENTATION_CORRECTION_MAX_RAD: f64 = 0.05;
+
 #[derive(Debug, Default)]
 struct Measured {
     steady_max_m: f64,
@@ -101,6 +105,8 @@ fn run(offset_m: Vector3<f64>, rotation: Rotation3<f64>, mask: OrientationMask) 
         yaw_rate_correction_max_radps: r.base_yaw_rate_correction_max_radps,
     };
     let mut correction = EeCorrection::new(r.ee_correction_gain, r.ee_correction_max_m);
+    let mut turn_correction =
+        EeCorrection::new(r.ee_correction_gain, ORIENTATION_CORRECTION_MAX_RAD);
     for seq in 1..=((reach_s + hold_s) / dt) as u64 {
         let (_, _, tilt) = measured(&state);
         let input = PlannerInput {
@@ -132,6 +138,9 @@ fn run(offset_m: Vector3<f64>, rotation: Rotation3<f64>, mask: OrientationMask) 
             let tool = kin.evaluate(&q, &qd, tilt).position_m;
             correction.update(&Vector3::from(out.ee_desired_m), &tool, dt);
             planner.set_ee_offset(correction.offset_m());
+            let pose = kin.evaluate(&q, &qd, tilt);
+            turn_correction.integrate(&orientation_error(&pose.rotation, &rotation, mask), dt);
+            planner.set_orientation_offset(turn_correction.offset_m());
         }
         if state.flags & robot_flags::ARM_CONTACT != 0 {
             m.contact_cycles += 1;
@@ -201,11 +210,11 @@ fn six_d_reaches_on_the_simulated_robot() {
             "{name}: the arm touched the robot or the ground"
         );
         assert_eq!((m.rejected, m.failed), (0, 0), "{name}: {m:?}");
-        // Regression bounds at 3x the measured figures (steady 0.022-0.33 mm and 0.0008-3.2
-        // mrad, the last for the high target: no integral acts on the orientation yet). The
-        // issue's 0.1 mm and 1 mrad are met by some targets only, so far.
+        // Regression bounds at about 3x the measured figures (steady 0.022-0.33 mm and
+        // 0.0009-0.43 mrad); the orientation's is also the 1 mrad, its 0.1 mm is met by
+        // some targets only so far.
         assert!(m.steady_max_m < 1e-3, "{name}: {m:?}");
-        assert!(m.steady_max_rad < 0.01, "{name}: {m:?}");
+        assert!(m.steady_max_rad < 1e-3, "{name}: {m:?}");
         assert!(m.relaxed <= 100, "{name}: {m:?}");
     }
 }
