@@ -99,8 +99,17 @@ pub fn rotation_log(r: &Rotation3<f64>) -> Vector3<f64> {
         );
     let (sin, cos) = (v.norm(), 0.5 * (m.trace() - 1.0));
     if cos < -0.9 {
-        // Near a half turn the skew part vanishes; the axis comes from the symmetric part.
-        r.scaled_axis()
+        // Near a half turn the skew part vanishes: the axis k comes from the symmetric part,
+        // (R + Rᵀ)/2 − cos θ I = (1 − cos θ) k kᵀ, through its largest diagonal entry; the
+        // skew part (sin θ k) only sets its sign.
+        let angle = sin.atan2(cos);
+        let b = (m + m.transpose()) * 0.5 - Matrix3::identity() * cos;
+        let j = (0..3)
+            .max_by(|&p, &q| b[(p, p)].total_cmp(&b[(q, q)]))
+            .unwrap_or(0);
+        let axis = b.column(j).into_owned();
+        let axis = if axis.dot(&v) < 0.0 { -axis } else { axis };
+        axis.normalize() * angle
     } else if sin == 0.0 {
         Vector3::zeros()
     } else {
@@ -119,7 +128,8 @@ fn pointing_error(a: &Vector3<f64>, b: &Vector3<f64>) -> Vector3<f64> {
     } else if a.dot(b) > 0.0 {
         Vector3::zeros()
     } else {
-        // Any axis perpendicular to a: the one nearest to world x or z.
+        // Any axis perpendicular to a: its cross product with world x, or with world z when a
+        // lies near x.
         let helper = if a.x.abs() < 0.9 {
             Vector3::x()
         } else {
@@ -342,23 +352,22 @@ mod tests {
     /// gives the desired one.
     #[test]
     fn the_log_inverts_the_exponential_at_every_angle() {
-        for &angle in &[
-            0.0,
-            1e-9,
-            1e-5,
-            0.3,
-            2.0,
-            2.8,
-            3.1,
-            std::f64::consts::PI - 1e-7,
-        ] {
-            let axis = Vector3::new(0.3, -0.5, 0.8).normalize();
-            let r = Rotation3::new(axis * angle);
-            let back = rotation_log(&r);
-            assert!(
-                (back - axis * angle).norm() < 1e-12 * (1.0 + angle * 1e3),
-                "{angle}: {back}"
-            );
+        use std::f64::consts::PI;
+        let axes = [
+            Vector3::new(0.3, -0.5, 0.8),
+            Vector3::x(),
+            Vector3::new(0.0, -1.0, 1.0),
+        ];
+        for axis in axes.map(|a| a.normalize()) {
+            for angle in [0.0, 1e-9, 1e-5, 0.3, 2.0, 2.8, 3.1, PI - 1e-7, PI] {
+                let r = Rotation3::new(axis * angle);
+                let back = rotation_log(&r);
+                // At a half turn both directions of the axis are the same rotation.
+                let err = (back - axis * angle)
+                    .norm()
+                    .min((back + axis * angle).norm());
+                assert!(err < 1e-9, "{axis} {angle}: {back}");
+            }
         }
     }
 
@@ -366,7 +375,7 @@ mod tests {
     fn the_full_error_turns_the_tool_onto_its_target() {
         let (r, d) = (rpy(0.3, -0.4, 1.2), rpy(-1.0, 0.2, -2.5));
         let e = orientation_error(&r, &d, OrientationMask::ALL);
-        assert!((Rotation3::new(e) * r).angle_to(&d) < 1e-14);
+        assert!(rotation_log(&(Rotation3::new(e) * r * d.transpose())).norm() < 1e-14);
         assert!(orientation_error(&d, &d, OrientationMask::ALL).norm() < 1e-15);
     }
 
@@ -407,15 +416,16 @@ mod tests {
         let w = rd * r(0.0).matrix().transpose();
         let omega = Vector3::new(w[(2, 1)], w[(0, 2)], w[(1, 0)]);
         assert!((omega - left_jacobian(&phi) * phid).norm() < 1e-9);
+        // Below the series' threshold: the same finite-difference check, and its first-order
+        // term J_l(φ) ≈ I + [φ]×/2.
         let tiny: Vector3<f64> = Vector3::new(1e-6, -2e-6, 0.5e-6);
-        let exact = {
-            let t = tiny.norm();
-            let k = tiny.cross_matrix();
-            Matrix3::identity()
-                + k * ((1.0 - t.cos()) / (t * t))
-                + k * k * ((t - t.sin()) / t.powi(3))
-        };
-        assert!((left_jacobian(&tiny) - exact).amax() < 1e-9);
+        let r = |t: f64| Rotation3::new(tiny + phid * t);
+        let rd = (r(h).matrix() - r(-h).matrix()) / (2.0 * h);
+        let w = rd * r(0.0).matrix().transpose();
+        let omega = Vector3::new(w[(2, 1)], w[(0, 2)], w[(1, 0)]);
+        assert!((omega - left_jacobian(&tiny) * phid).norm() < 1e-9);
+        let first = Matrix3::identity() + tiny.cross_matrix() * 0.5;
+        assert!((left_jacobian(&tiny) - first).amax() < 1e-12);
     }
 
     /// The trajectory starts and ends where it should, and its angular velocity and
@@ -439,11 +449,13 @@ mod tests {
             ),
         ] {
             let s0 = traj.sample(0.0);
-            assert!(s0.rotation.angle_to(&a) < 1e-14);
+            let gap =
+                |x: &Rotation3<f64>, y: &Rotation3<f64>| rotation_log(&(x * y.transpose())).norm();
+            assert!(gap(&s0.rotation, &a) < 1e-14);
             assert!((s0.angular_velocity_radps - start_w).norm() < 1e-12);
             assert!((s0.angular_accel_radps2 - start_a).norm() < 1e-9);
-            assert!(traj.sample(2.0).rotation.angle_to(&b) < 1e-14);
-            assert!(traj.sample(2.0 - 1e-9).rotation.angle_to(&b) < 1e-9);
+            assert!(gap(&traj.sample(2.0).rotation, &b) < 1e-14);
+            assert!(gap(&traj.sample(2.0 - 1e-9).rotation, &b) < 1e-9);
             let h = 1e-5;
             for i in 1..20 {
                 let t = 0.1 * i as f64;

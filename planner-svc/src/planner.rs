@@ -15,8 +15,8 @@ use shared_types::msg::{task_flags, CycleMode, SolverOutcome, TaskKind, WholeBod
 use shared_types::{NQ, N_ARM};
 
 use crate::orientation::{
-    masked_goal, orientation_error, orientation_reference, OrientationGains, OrientationMask,
-    OrientationSample, OrientationTrajectory,
+    masked_goal, orientation_error, orientation_reference, rotation_log, OrientationGains,
+    OrientationMask, OrientationSample, OrientationTrajectory,
 };
 use crate::qp::backend::CycleSolver;
 use crate::qp::bounds::Interval;
@@ -25,8 +25,8 @@ use crate::qp::problem::DenseQp;
 use crate::qp::record::{QpKind, QpRecord};
 use crate::qp::solver::{QpSolver, SolveReport, SolverError};
 use crate::qp::{
-    dir, hard_first_bound, CycleState, DirectionBounds, DirectionLimits, Formulation, QpParams,
-    ToolTask, NQ_ARM, N_DIR, N_DIR_ARM, SOFT_FIRST_BOUND,
+    dir, hard_first_bound, plans_orientation, CycleState, DirectionBounds, DirectionLimits,
+    Formulation, QpParams, ToolTask, NQ_ARM, N_DIR, N_DIR_ARM, SOFT_FIRST_BOUND,
 };
 use crate::reach::ReachableHeights;
 use crate::stream::{StreamLimits, TargetTracker};
@@ -54,6 +54,8 @@ pub enum PlannerError {
     BadDuration(f64),
     #[error("task orientation is not a finite rotation")]
     NonFiniteOrientation,
+    #[error("state's torso pitch or roll is not finite; cycle skipped")]
+    NonFiniteTilt,
     #[error(
         "task asks for an orientation, which the paper's problem (J1..J3, J4..J6 held) cannot \
          plan; the whole arm's problem can"
@@ -329,7 +331,11 @@ impl<const N: usize, const D: usize> PlannerParams<N, D> {
                 epsilon: p.epsilon,
                 height_approach_s: p.height_approach_s,
                 // The paper's problem holds J4..J6 and keeps its joint bounds as they were.
-                joint_approach_s: if N > NQ { o.joint_approach_s } else { 0.0 },
+                joint_approach_s: if plans_orientation(N) {
+                    o.joint_approach_s
+                } else {
+                    0.0
+                },
                 posture_weight: first(&p.posture_weight),
                 posture_kp: first(&p.posture_kp),
                 posture_kd: first(&p.posture_kd),
@@ -416,8 +422,9 @@ pub struct Planner<const N: usize = NQ, const D: usize = N_DIR> {
     qdd_prev: [f64; N],
     counters: CycleCounters,
     ee_offset_m: Vector3<f64>,
-    /// Rotation vector turning the orientation reference (see [`Planner::set_orientation_offset`]).
-    orientation_offset: Vector3<f64>,
+    /// Rotation vector turning the orientation reference, rad (see
+    /// [`Planner::set_orientation_offset`]).
+    orientation_offset_rad: Vector3<f64>,
     reach: ReachableHeights,
 }
 
@@ -443,7 +450,7 @@ impl Planner<NQ_ARM, N_DIR_ARM> {
 
 impl<const N: usize, const D: usize> Planner<N, D> {
     /// Whether this planner plans the tool's orientation (the whole arm's problem).
-    pub const PLANS_ORIENTATION: bool = N == NQ_POSE;
+    pub const PLANS_ORIENTATION: bool = plans_orientation(N);
 
     fn build(
         cfg: &Config,
@@ -527,7 +534,7 @@ impl<const N: usize, const D: usize> Planner<N, D> {
             qdd_prev: [0.0; N],
             counters: CycleCounters::default(),
             ee_offset_m: Vector3::zeros(),
-            orientation_offset: Vector3::zeros(),
+            orientation_offset_rad: Vector3::zeros(),
             reach,
         })
     }
@@ -571,7 +578,8 @@ impl<const N: usize, const D: usize> Planner<N, D> {
         }
     }
 
-    /// The kinematic model.
+    /// The paper's kinematics (J4..J6 held at `robot.arm_hold_j456_rad`, torso level): the
+    /// tool of the paper's problem; for the whole arm's, what its reachable heights come from.
     pub fn kinematics(&self) -> &WholeBodyKinematics {
         &self.kin
     }
@@ -652,7 +660,8 @@ impl<const N: usize, const D: usize> Planner<N, D> {
         [&self.hard, &self.soft]
     }
 
-    /// Records of the QPs the last cycle solved (hard, then soft; a relaxed cycle has both),
+    /// Records of the QPs the last cycle solved (hard, then soft: a cycle relaxed to the soft
+    /// problem has both; one whose orientation gave way holds its second hard problem only),
     /// labelled `cycle`. Allocates: the real-time path uses [`crate::qp::dump`] instead.
     pub fn last_qp_records(&self, cycle: u64) -> Vec<QpRecord> {
         let mut copy = CycleProblems::of::<N, D>();
@@ -703,9 +712,9 @@ impl<const N: usize, const D: usize> Planner<N, D> {
     /// (world frame; the orientation's counterpart of [`Planner::set_ee_offset`], for a slow
     /// integral of the measured orientation error); the reported error stays against the
     /// unturned reference.
-    pub fn set_orientation_offset(&mut self, offset: Vector3<f64>) {
-        if offset.iter().all(|v| v.is_finite()) {
-            self.orientation_offset = offset;
+    pub fn set_orientation_offset(&mut self, offset_rad: Vector3<f64>) {
+        if offset_rad.iter().all(|v| v.is_finite()) {
+            self.orientation_offset_rad = offset_rad;
         }
     }
 
@@ -737,8 +746,9 @@ impl<const N: usize, const D: usize> Planner<N, D> {
 
     /// The orientation reference of a task starting at `time_s`: toward the task's orientation
     /// from the running task's orientation reference (continuous) or, without one, from the
-    /// measured `rotation`; a stand keeps the running task's. Lasts at least `duration_s`, and
-    /// long enough to turn at `planner.orientation.mean_speed_radps`.
+    /// measured `rotation`; a stand keeps the running task's. Lasts `duration_s` when the task
+    /// gave its duration; otherwise at least that, and long enough to turn at
+    /// `planner.orientation.mean_speed_radps` (the move is then lengthened to match).
     fn plan_turn(
         &self,
         req: &TaskRequest,
@@ -761,8 +771,12 @@ impl<const N: usize, const D: usize> Planner<N, D> {
             (None, None) => return None,
         };
         let goal = masked_goal(&start, &asked.rotation, asked.mask);
-        let angle = (goal * start.transpose()).angle();
-        let duration = duration_s.max(angle / self.params.orientation.mean_speed_radps);
+        let angle = rotation_log(&(goal * start.transpose())).norm();
+        let duration = if req.duration_s > 0.0 {
+            duration_s
+        } else {
+            duration_s.max(angle / self.params.orientation.mean_speed_radps)
+        };
         Some(Turn {
             trajectory: OrientationTrajectory::from_moving(start, w0, a0, goal, duration),
             mask: asked.mask,
@@ -934,8 +948,10 @@ impl<const N: usize, const D: usize> Planner<N, D> {
         {
             return Err(PlannerError::NonFiniteState(i));
         }
-        if !(input.tilt.pitch_rad.is_finite() && input.tilt.roll_rad.is_finite()) {
-            return Err(PlannerError::NonFiniteState(2 * N + 1));
+        // The paper's problem takes the torso level and never reads the tilt.
+        let tilt_finite = input.tilt.pitch_rad.is_finite() && input.tilt.roll_rad.is_finite();
+        if Self::PLANS_ORIENTATION && !tilt_finite {
+            return Err(PlannerError::NonFiniteTilt);
         }
         let ee = Self::tool_state(&self.kin, &self.pose, input);
         let rotation = ee.angular.map(|a| a.rotation);
@@ -985,12 +1001,19 @@ impl<const N: usize, const D: usize> Planner<N, D> {
         let bounds = self.formulation.direction_bounds(&state);
         let mut task_rows = ToolTask::position(&ee.linear_jacobian, &ee.linear_jdot_qd, &accel_ref);
         let mut orientation_error_rad = 0.0;
+        // A task has arrived when its move and its turn have both ended.
+        let mut progress = desired.progress;
         if let (Some((sample, mask)), Some(a)) = (task.turn_reference(input.time_s), &ee.angular) {
+            progress = progress.min(sample.progress);
             let o = &self.params.orientation;
             let omega = &a.velocity_radps;
+            // R' = Exp(o) R_d turns the reference's velocity and acceleration alike.
+            let turn = Rotation3::new(self.orientation_offset_rad);
             let turned = OrientationSample {
-                rotation: Rotation3::new(self.orientation_offset) * sample.rotation,
-                ..sample
+                rotation: turn * sample.rotation,
+                angular_velocity_radps: turn * sample.angular_velocity_radps,
+                angular_accel_radps2: turn * sample.angular_accel_radps2,
+                progress: sample.progress,
             };
             let accel = orientation_reference(&turned, &a.rotation, omega, mask, &o.gains);
             let hard = o.mode == OrientationMode::Hard;
@@ -1134,7 +1157,7 @@ impl<const N: usize, const D: usize> Planner<N, D> {
             ee_desired_m: desired.position_m.into(),
             ee_position_m: ee.position_m.into(),
             orientation_error_rad,
-            progress: desired.progress,
+            progress,
         })
     }
 

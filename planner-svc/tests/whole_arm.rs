@@ -215,7 +215,7 @@ fn print_row(name: &str, m: &Measured) {
     );
 }
 
-/// The targets for every 6-D reach, and the hard problem's solutions against KKT and
+/// The whole arm's targets for every 6-D reach, and the hard problem's solutions against KKT and
 /// Clarabel.
 fn assert_converged(name: &str, m: &Measured) {
     assert_eq!(m.failed, 0, "{name}");

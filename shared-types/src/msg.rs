@@ -207,7 +207,8 @@ pub enum CycleMode {
     Hard = 1,
     /// The EE task as a weighted cost (paper section 4.1).
     Soft = 2,
-    /// `auto`: the hard problem was infeasible; the EE rows were relaxed (degraded).
+    /// The hard problem was infeasible and a task row was relaxed (degraded): in `auto`, the EE
+    /// rows; with the whole arm, first its orientation rows (in `hard` mode too).
     Relaxed = 3,
     /// The solve failed: a braking command with bounded deceleration was sent instead.
     Fallback = 4,
@@ -569,6 +570,12 @@ pub mod bound_bits {
     pub const J2: u32 = 1 << 4;
     /// Arm J3.
     pub const J3: u32 = 1 << 5;
+    /// Arm J4 (the whole arm's problem only; J(k) is bit 2 + k).
+    pub const J4: u32 = 1 << 6;
+    /// Arm J5 (the whole arm's problem only).
+    pub const J5: u32 = 1 << 7;
+    /// Arm J6 (the whole arm's problem only).
+    pub const J6: u32 = 1 << 8;
 }
 
 /// What the planner reports about every cycle.

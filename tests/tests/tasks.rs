@@ -243,9 +243,15 @@ fn a_scenario_runs_its_steps_and_reports_each() {
     assert!(worst <= 1e-3, "{worst}");
     assert!(num(r, &["ee", "tracking_error_max_m"]) <= 3e-3);
     assert!(num(r, &["torso", "velocity_error_max_mps"]) <= 0.08);
-    // The run ends 2 s after the last step settled, not at --duration's 600 s.
+    // The run ends 2 s after the last step settled, not at --duration's 600 s. In lockstep
+    // the services run on for the moment `tita` takes to stop them: 23 ms of simulated time
+    // once, with the whole test suite loading both cores.
     let last_settled = num(&steps[6], &["settled_s"]);
-    assert!((num(r, &["sim_time_s"]) - last_settled - 2.0).abs() < 0.01);
+    let after_s = num(r, &["sim_time_s"]) - last_settled;
+    assert!(
+        (after_s - 2.0).abs() < 0.1,
+        "ended {after_s} s after the last step settled"
+    );
 }
 
 #[test]

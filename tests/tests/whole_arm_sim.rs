@@ -4,10 +4,11 @@
 //! and its balance controller the torso. Of the service's corrections toward the measured
 //! robot, the two that carry over unchanged act: the base's pose feedback and the slow EE
 //! integral (through the planner's target; the service's arm correction is the paper
-//! problem's, J1..J3), and the same integral of the orientation error turns the orientation
-//! reference (`Planner::set_orientation_offset`). Measured from the simulated robot's own joints and torso: the tool's
-//! position and orientation error over the last second of a 5 s hold, the arm's contacts with
-//! the robot and the ground, the commands the robot side refused.
+//! problem's, J1..J3). The same integral of the orientation error turns the orientation
+//! reference (`Planner::set_orientation_offset`). Measured from the simulated robot's own
+//! joints and torso: the tool's position and orientation error over the last second of a 5 s
+//! hold, the arm's contacts with the robot and the ground, the commands the robot side
+//! refused.
 //!
 //! `cargo test --workspace --test whole_arm_sim -- --nocapture` prints the table.
 
@@ -150,10 +151,24 @@ fn run(offset_m: Vector3<f64>, rotation: Rotation3<f64>, mask: OrientationMask) 
             let pose = kin.evaluate(&q, &qd, tilt);
             m.steady_max_m = m.steady_max_m.max((goal_m - pose.position_m).norm());
             let e = orientation_error(&pose.rotation, &rotation, mask).norm();
+            let apart = angle_off(&pose.rotation, &rotation, mask);
+            assert!((apart - e).abs() < 1e-7, "{apart} {e}");
             m.steady_max_rad = m.steady_max_rad.max(e);
         }
     }
     m
+}
+
+/// The orientation's error measured apart from `orientation_error`: by acos, the angle between
+/// the tool's z axes (roll free) or of the rotation between the two (the whole orientation).
+fn angle_off(r: &Rotation3<f64>, target: &Rotation3<f64>, mask: OrientationMask) -> f64 {
+    if mask == OrientationMask::POINT {
+        let (a, b) = (r * Vector3::z(), target * Vector3::z());
+        a.dot(&b).clamp(-1.0, 1.0).acos()
+    } else {
+        let q = |m: &Rotation3<f64>| nalgebra::UnitQuaternion::from_rotation_matrix(m);
+        q(r).angle_to(&q(target))
+    }
 }
 
 #[test]
@@ -211,8 +226,8 @@ fn six_d_reaches_on_the_simulated_robot() {
         );
         assert_eq!((m.rejected, m.failed), (0, 0), "{name}: {m:?}");
         // Regression bounds at about 3x the measured figures (steady 0.022-0.33 mm and
-        // 0.0009-0.43 mrad); the orientation's is also the 1 mrad, its 0.1 mm is met by
-        // some targets only so far.
+        // 0.0009-0.43 mrad); the orientation's is also the whole arm's target of 1 mrad, whose
+        // 0.1 mm only some targets meet so far.
         assert!(m.steady_max_m < 1e-3, "{name}: {m:?}");
         assert!(m.steady_max_rad < 1e-3, "{name}: {m:?}");
         assert!(m.relaxed <= 100, "{name}: {m:?}");

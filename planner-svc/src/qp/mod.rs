@@ -25,8 +25,9 @@
 //!   x/cos α − y/sin α = 0, is singular at α = 0 and π/2 and constrains positions; it is kept,
 //!   cross-multiplied (x⁺ sin α⁺ − y⁺ cos α⁺ = 0), as the option `rolling = "paper"`.
 //! * one acceleration interval per bounded direction ([`bounds`]): forward (along the heading),
-//!   height, yaw, and each arm joint (J1..J3, or J1..J6). It intersects eq. (11) on the predicted position, braking-distance
-//!   bounds, velocity and acceleration limits, and the balance-continuity bound (13). Eq. (13) is
+//!   height, yaw, and each arm joint (J1..J3, or J1..J6). It intersects eq. (11) on the
+//!   predicted position, braking-distance bounds, velocity and acceleration limits, and the
+//!   balance-continuity bound (13). Eq. (13) is
 //!   applied to the forward acceleration in the heading frame rather than to world ẍ and ÿ: the
 //!   world-frame acceleration of a turning base rotates, and bounding its change fights the
 //!   rolling constraint. The lateral acceleration is fixed by the rolling constraint itself.
@@ -82,10 +83,16 @@ pub mod dir {
 /// Rows of the tool's task: position (eq. 8-9) and, in the whole arm's problem, orientation.
 pub const MAX_TASK_ROWS: usize = 6;
 
+/// Whether a problem of `n` variables is the whole arm's (it plans the tool's orientation) or
+/// the paper's: the one rule every size-dependent choice follows.
+pub const fn plans_orientation(n: usize) -> bool {
+    n > NQ
+}
+
 /// Rows of the tool's task in a problem of `n` variables: the paper's 7 carry the position, the
 /// whole arm's 10 the orientation too.
 pub const fn task_rows(n: usize) -> usize {
-    if n > NQ {
+    if plans_orientation(n) {
         MAX_TASK_ROWS
     } else {
         3
@@ -168,7 +175,8 @@ pub struct DirectionBounds<const N: usize = NQ, const D: usize = N_DIR> {
 }
 
 /// The tool's task of one cycle, row by row: row k asks `jacobian[k] · q̈ = rhs[k]`, as an
-/// equality of the hard problem (`hard[k]`) or as the cost `weight[k] (jacobian[k] · q̈ − rhs[k])²`.
+/// equality of the hard problem (`hard[k]`) or as the cost
+/// `weight[k] (jacobian[k] · q̈ − rhs[k])²`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ToolTask<const N: usize = NQ> {
     pub jacobian: [[f64; N]; MAX_TASK_ROWS],
@@ -264,7 +272,15 @@ impl<const N: usize, const D: usize> Formulation<N, D> {
     /// Rows of the tool's task in this problem.
     const TASK_ROWS: usize = task_rows(N);
 
+    /// The formulation of `params`. `N` and `D` must be the paper's (7, 6) or the whole arm's
+    /// (10, 9): checked at compile time.
     pub fn new(params: QpParams<N, D>) -> Self {
+        const {
+            assert!(
+                (N == NQ && D == N_DIR) || (N == NQ_ARM && D == N_DIR_ARM),
+                "a formulation is the paper's (7, 6) or the whole arm's (10, 9)"
+            )
+        };
         Self { params }
     }
 

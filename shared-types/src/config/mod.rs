@@ -233,7 +233,8 @@ pub struct OrientationConfig {
     pub error_max_rad: f64,
     /// Norm of the feedback angular acceleration, at most, rad/s².
     pub feedback_max_radps2: f64,
-    /// Weight of the orientation rows in `weighted` mode.
+    /// Weight of the orientation rows when they are a cost: in `weighted` mode, and in a
+    /// `hard` cycle whose orientation gave way (the position still an equality).
     pub weight: f64,
     /// Weight of the orientation rows relative to the position's in a relaxed cycle.
     pub relaxed_weight: f64,
@@ -631,6 +632,11 @@ impl PlannerConfig {
         for (key, w) in [
             ("planner.soft_ee_weight", p.soft_ee_weight),
             ("planner.relaxed_ee_weight", p.relaxed_ee_weight),
+            ("planner.orientation.weight", p.orientation.weight),
+            (
+                "planner.orientation.relaxed_weight",
+                p.relaxed_ee_weight * p.orientation.relaxed_weight,
+            ),
         ] {
             positive(key, w)?;
             if w / posture_min > EE_WEIGHT_RATIO_MAX {

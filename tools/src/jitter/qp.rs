@@ -3,10 +3,11 @@
 //! histogram. No pacing and no IPC: what the cycle itself costs. A cycle longer than the period
 //! counts as a (compute) miss.
 //!
-//! Then, in the same run, a synthetic workload of the same median length (a chain of floating
-//! point operations, no memory traffic, no branches that depend on data) is timed the same way
-//! and as often: its tail is the machine's (interrupts, the other VM's steal), so the planner's
-//! p99.9 beyond it is the planner's own.
+//! Then, right after in the same run, a synthetic workload of the same median length (a chain
+//! of floating point operations, no memory traffic, no branches that depend on data) is timed
+//! the same way and as often. Its tail is the machine's (interrupts, time the host gives to
+//! other work): where the planner's p99.9 lies close to it, the planner's tail is mostly the
+//! machine's too; beyond it, the planner's own.
 
 use std::path::Path;
 
