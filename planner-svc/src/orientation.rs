@@ -14,7 +14,7 @@
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
-use crate::trajectory::MinimumJerk;
+use crate::trajectory::{clip_norm, MinimumJerk};
 
 /// Which rotations about the tool's own axes the task controls.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -312,16 +312,6 @@ pub fn orientation_reference(
     );
     desired.angular_accel_radps2
         + clip_norm(gains.kp * e + gains.kd * ed, gains.feedback_max_radps2)
-}
-
-/// Scales `v` down to norm `max` if it is longer.
-fn clip_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
-    let n = v.norm();
-    if n > max {
-        v * (max / n)
-    } else {
-        v
-    }
 }
 
 #[cfg(test)]

@@ -15,7 +15,7 @@
 
 use nalgebra::Vector3;
 
-use crate::trajectory::{EeSample, MinimumJerk};
+use crate::trajectory::{clip_norm, EeSample, MinimumJerk};
 
 /// Limits of a streamed target's reference (`[task]` `stream_*`, `max_ee_jerk_mps3`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -322,15 +322,6 @@ impl TargetTracker {
             Some((stop, _)) => stop.goal_m(),
             None => self.stream.target_m,
         }
-    }
-}
-
-fn clip_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
-    let n = v.norm();
-    if n > max {
-        v * (max / n)
-    } else {
-        v
     }
 }
 

@@ -153,7 +153,7 @@ pub struct EeReferenceGains {
 }
 
 /// Scales `v` down to norm `max` if it is longer.
-fn clip_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
+pub(crate) fn clip_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
     let n = v.norm();
     if n > max {
         v * (max / n)

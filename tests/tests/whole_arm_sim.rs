@@ -28,32 +28,22 @@ use tita_model::{RobotModel, BUILTIN_URDF};
 /// The measured coordinates [x, y, z, yaw, J1..J6], their rates and the torso's tilt.
 fn measured(s: &RobotState) -> ([f64; NQ_POSE], [f64; NQ_POSE], Tilt) {
     let (p, v) = (s.torso_position_m, s.torso_velocity_mps);
-    let mut q = [
-        p[0],
-        p[1],
-        p[2],
-        s.torso_rpy_rad[2],
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-    ];
-    let mut qd = [
-        v[0],
-        v[1],
-        v[2],
-        s.torso_angular_velocity_radps[2],
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-    ];
-    q[4..].copy_from_slice(&s.arm_q_rad);
-    qd[4..].copy_from_slice(&s.arm_qd_radps);
+    let torso_q = [p[0], p[1], p[2], s.torso_rpy_rad[2]];
+    let torso_qd = [v[0], v[1], v[2], s.torso_angular_velocity_radps[2]];
+    let q = std::array::from_fn(|i| {
+        if i < 4 {
+            torso_q[i]
+        } else {
+            s.arm_q_rad[i - 4]
+        }
+    });
+    let qd = std::array::from_fn(|i| {
+        if i < 4 {
+            torso_qd[i]
+        } else {
+            s.arm_qd_radps[i - 4]
+        }
+    });
     let tilt = Tilt {
         pitch_rad: s.torso_rpy_rad[1],
         roll_rad: s.torso_rpy_rad[0],
@@ -136,10 +126,9 @@ fn run(offset_m: Vector3<f64>, rotation: Rotation3<f64>, mask: OrientationMask) 
         sim.fill_state(&mut state);
         if out.progress >= 1.0 {
             let (q, qd, tilt) = measured(&state);
-            let tool = kin.evaluate(&q, &qd, tilt).position_m;
-            correction.update(&Vector3::from(out.ee_desired_m), &tool, dt);
-            planner.set_ee_offset(correction.offset_m());
             let pose = kin.evaluate(&q, &qd, tilt);
+            correction.update(&Vector3::from(out.ee_desired_m), &pose.position_m, dt);
+            planner.set_ee_offset(correction.offset_m());
             turn_correction.integrate(&orientation_error(&pose.rotation, &rotation, mask), dt);
             planner.set_orientation_offset(turn_correction.offset_m());
         }
