@@ -11,15 +11,16 @@
 //! does no I/O: given the same messages it produces the same commands, which is what a replay
 //! relies on.
 
-use nalgebra::Vector3;
-use shared_types::config::{Config, EeTaskMode, PlanSource};
+use nalgebra::{Quaternion, Rotation3, UnitQuaternion, Vector3};
+use shared_types::config::{Config, EeTaskMode, PlanSource, PlannerProblem};
 use shared_types::contract::CommandLimits;
 use shared_types::msg::{
     task_flags, task_options, Header, PlannerStatus, RobotState, Task, TaskKind, TaskMode,
     TaskReason, TaskState, WholeBodyCommand,
 };
 use shared_types::NQ;
-use tita_model::pose::Tilt;
+use tita_model::kinematics::WholeBodyKinematics;
+use tita_model::pose::{Tilt, NQ_POSE};
 
 use crate::lifecycle::{SettleRule, TaskEvents, TaskLife, TaskQueue, TaskSpec, QUEUE_CAPACITY};
 
@@ -28,7 +29,11 @@ use crate::reference::{
 };
 use shared_types::clock::MonotonicClock;
 
-use crate::{Planner, PlannerError, PlannerInput, StreamTarget, TaskRequest};
+use crate::orientation::{orientation_error, OrientationMask};
+use crate::planner::{CycleCounters, ToolOrientation};
+use crate::qp::dump::{dump_queue_of, CycleProblems, DumpReceiver, DumpSender};
+use crate::qp::{NQ_ARM, N_DIR, N_DIR_ARM};
+use crate::{CycleOutput, Planner, PlannerError, PlannerInput, StreamTarget, TaskRequest};
 
 /// Keeps the planner's yaw continuous across the robot side's ±π wrap.
 #[derive(Debug, Clone, Default)]
@@ -55,32 +60,24 @@ impl YawUnwrap {
     }
 }
 
-/// The planner's view of a robot state: q = [x, y, z, yaw, J1, J2, J3] of the torso origin and
-/// the arm, q̇ their rates. The yaw rate is the world-frame z angular velocity (equal to ψ̇ for a
-/// level torso, which the robot's balance controller keeps).
-pub fn planner_input(s: &RobotState, yaw: &mut YawUnwrap) -> PlannerInput {
+/// The planner's view of a robot state: q = [x, y, z, yaw, J1, ..] of the torso origin and the
+/// arm (J1..J3 for the paper's problem, J1..J6 for the whole arm's), q̇ their rates. The yaw
+/// rate is the world-frame z angular velocity (equal to ψ̇ for a level torso, which the robot's
+/// balance controller keeps).
+pub fn planner_input<const N: usize>(s: &RobotState, yaw: &mut YawUnwrap) -> PlannerInput<N> {
     let p = &s.torso_position_m;
     let v = &s.torso_velocity_mps;
+    let base_q = [p[0], p[1], p[2], yaw.unwrap(s.torso_rpy_rad[2])];
+    let base_qd = [v[0], v[1], v[2], s.torso_angular_velocity_radps[2]];
     PlannerInput {
         time_s: s.time_s,
-        q: [
-            p[0],
-            p[1],
-            p[2],
-            yaw.unwrap(s.torso_rpy_rad[2]),
-            s.arm_q_rad[0],
-            s.arm_q_rad[1],
-            s.arm_q_rad[2],
-        ],
-        qd: [
-            v[0],
-            v[1],
-            v[2],
-            s.torso_angular_velocity_radps[2],
-            s.arm_qd_radps[0],
-            s.arm_qd_radps[1],
-            s.arm_qd_radps[2],
-        ],
+        q: std::array::from_fn(|i| base_q.get(i).copied().unwrap_or_else(|| s.arm_q_rad[i - 4])),
+        qd: std::array::from_fn(|i| {
+            base_qd
+                .get(i)
+                .copied()
+                .unwrap_or_else(|| s.arm_qd_radps[i - 4])
+        }),
         tilt: Tilt {
             pitch_rad: s.torso_rpy_rad[1],
             roll_rad: s.torso_rpy_rad[0],
@@ -108,6 +105,13 @@ pub enum TaskRejection {
     },
     #[error("the queue holds {QUEUE_CAPACITY} tasks already")]
     QueueFull,
+    #[error("orientation_mask = {0} has bits beyond 1 (x), 2 (y) and 4 (z)")]
+    OrientationMask(u32),
+    #[error(
+        "orientation_xyzw = {0:?} is not a unit quaternion (norm {norm})",
+        norm = quaternion_norm(.0)
+    )]
+    NotUnitQuaternion([f64; 4]),
     #[error(transparent)]
     Planner(#[from] PlannerError),
 }
@@ -120,7 +124,10 @@ impl TaskRejection {
             Self::Mode(_) => TaskReason::UnknownMode,
             Self::TooFar { .. } => TaskReason::TooFar,
             Self::QueueFull => TaskReason::QueueFull,
-            Self::BadValue { .. } | Self::Planner(_) => TaskReason::InvalidValue,
+            Self::BadValue { .. }
+            | Self::Planner(_)
+            | Self::OrientationMask(_)
+            | Self::NotUnitQuaternion(_) => TaskReason::InvalidValue,
         }
     }
 }
@@ -141,8 +148,46 @@ pub fn task_request(t: &Task) -> Result<TaskRequest, TaskRejection> {
         duration_s: t.duration_s,
         mode: Some(mode),
         sent_s: sent_s(&t.header),
-        orientation: None,
+        orientation: tool_orientation(t)?,
     })
+}
+
+/// A unit quaternion's norm may be off by this (a sender's rounding, single precision): it is
+/// normalised; beyond it the task is refused.
+const UNIT_QUATERNION_TOLERANCE: f64 = 1e-3;
+
+fn quaternion_norm(xyzw: &[f64; 4]) -> f64 {
+    xyzw.iter().map(|v| v * v).sum::<f64>().sqrt()
+}
+
+/// The task's tool orientation (`None`: its mask is 0, the orientation free).
+fn tool_orientation(t: &Task) -> Result<Option<ToolOrientation>, TaskRejection> {
+    if t.orientation_mask == 0 {
+        return Ok(None);
+    }
+    let mask = u8::try_from(t.orientation_mask)
+        .ok()
+        .and_then(OrientationMask::from_bits)
+        .ok_or(TaskRejection::OrientationMask(t.orientation_mask))?;
+    let q = t.orientation_xyzw;
+    if let Some(value) = q.iter().copied().find(|v| !v.is_finite()) {
+        return Err(TaskRejection::BadValue {
+            field: "orientation_xyzw",
+            value,
+        });
+    }
+    if (quaternion_norm(&q) - 1.0).abs() > UNIT_QUATERNION_TOLERANCE {
+        return Err(TaskRejection::NotUnitQuaternion(q));
+    }
+    let [x, y, z, w] = q;
+    let rotation = UnitQuaternion::new_normalize(Quaternion::new(w, x, y, z)).to_rotation_matrix();
+    Ok(Some(ToolOrientation { rotation, mask }))
+}
+
+/// `rotation` as the wire's quaternion [x, y, z, w].
+fn quaternion_xyzw(rotation: &Rotation3<f64>) -> [f64; 4] {
+    let q = UnitQuaternion::from_rotation_matrix(rotation);
+    [q.i, q.j, q.k, q.w]
 }
 
 /// The sender's stamp of a sample, s (`None`: not stamped).
@@ -213,13 +258,16 @@ pub struct NodeCounters {
     pub stream_targets_rejected: u64,
 }
 
-/// The planner node.
-pub struct PlannerNode {
-    planner: Planner,
+/// The planner node of one problem: `ProblemNode<7, 6>` the paper's, `ProblemNode<10, 9>` the
+/// whole arm's ([`PlannerNode`] holds the configured one).
+pub struct ProblemNode<const N: usize, const D: usize> {
+    planner: Planner<N, D>,
     limits: CommandLimits,
     source: PlanSource,
-    reference: ReferenceTracker,
+    reference: ReferenceTracker<N>,
     correction: EeCorrection,
+    /// The orientation's slow integral (the whole arm with an orientation task).
+    turn_correction: EeCorrection,
     /// `Some`: the correction acts through the arm (`planner.reference.arm_correction`).
     arm_correction: Option<ArmCorrection>,
     base_feedback: BasePoseFeedback,
@@ -235,8 +283,8 @@ pub struct PlannerNode {
     /// `task.tolerance_m`.
     default_tolerance_m: f64,
     settle: SettleRule,
-    /// Desired EE position and trajectory progress of the previous cycle, and its task.
-    last_desired: Option<([f64; 3], f64, u64)>,
+    /// What the previous cycle desired, for the corrections.
+    last_desired: Option<Desired>,
     /// The last command sent (continuity bound of the next one).
     last_command: Option<WholeBodyCommand>,
     /// The measured EE of the newest state (a task's target is checked against it), m.
@@ -246,22 +294,36 @@ pub struct PlannerNode {
     counters: NodeCounters,
 }
 
-impl PlannerNode {
-    /// Builds the planner from the configuration and the URDF.
-    pub fn new(cfg: &Config, urdf: &str) -> Result<Self, PlannerError> {
-        let planner = Planner::new(cfg, urdf)?;
+/// What a cycle desired: the EE position, the progress, the task, and the orientation reference
+/// with the task's mask.
+#[derive(Debug, Clone, Copy)]
+struct Desired {
+    position_m: [f64; 3],
+    progress: f64,
+    task_id: u64,
+    orientation: Option<(Rotation3<f64>, OrientationMask)>,
+}
+
+impl<const N: usize, const D: usize> ProblemNode<N, D> {
+    /// The node around `planner`, with the rest of its set-up from the configuration.
+    pub fn with_planner(cfg: &Config, planner: Planner<N, D>) -> Self {
         let model = planner.kinematics().model();
         let limits = CommandLimits::new(cfg, &model.arm_limits(), model.wheel_radius_m);
         let r = &cfg.planner.reference;
-        Ok(Self {
+        let max_divergence = std::array::from_fn(|i| r.max_divergence[i]);
+        Self {
             planner,
             limits,
             source: r.source,
-            reference: ReferenceTracker::new(r.max_divergence).with_lateral_bleed(LateralBleed {
+            reference: ReferenceTracker::new(max_divergence).with_lateral_bleed(LateralBleed {
                 deadband_m: r.lateral_deadband_m,
                 step_m: r.lateral_bleed_mps * cfg.timing.dt_s,
             }),
             correction: EeCorrection::new(r.ee_correction_gain, r.ee_correction_max_m),
+            turn_correction: EeCorrection::new(
+                r.ee_correction_gain,
+                r.orientation_correction_max_rad,
+            ),
             arm_correction: r.arm_correction.then_some(ArmCorrection {
                 max_rad: r.arm_correction_max_rad,
                 damping_m: r.arm_correction_damping_m,
@@ -288,10 +350,10 @@ impl PlannerNode {
             last_ee_m: None,
             max_target_distance_m: cfg.task.max_target_distance_m,
             counters: NodeCounters::default(),
-        })
+        }
     }
 
-    pub fn planner(&self) -> &Planner {
+    pub fn planner(&self) -> &Planner<N, D> {
         &self.planner
     }
 
@@ -491,10 +553,11 @@ impl PlannerNode {
     /// planned afresh (references re-seeded, q̈_pre zero, yaw unwrap restarted).
     pub fn on_silence(&mut self) {
         self.counters.silences += 1;
-        self.planner.set_previous_accel([0.0; NQ]);
+        self.planner.set_previous_accel([0.0; N]);
         self.reference.reset();
         self.yaw.reset();
         self.correction.reset();
+        self.turn_correction.reset();
         self.last_desired = None;
         self.last_command = None;
     }
@@ -512,28 +575,25 @@ impl PlannerNode {
     ) -> Result<Answer, PlannerError> {
         // The planner's own forward kinematics of what the robot side measured (the message
         // contract): what a task's settling and the distance checks are taken against.
-        let ee_measured: [f64; 3] = self
-            .planner
-            .kinematics()
-            .model()
-            .tcp_in_world(
-                &state.torso_position_m,
-                &state.torso_rpy_rad,
-                &state.arm_q_rad,
-            )
-            .into();
+        let tool_measured = self.planner.kinematics().model().tcp_pose_in_world(
+            &state.torso_position_m,
+            &state.torso_rpy_rad,
+            &state.arm_q_rad,
+        );
+        let ee_measured: [f64; 3] = tool_measured.translation.vector.into();
+        let rotation_measured = tool_measured.rotation.to_rotation_matrix();
         if let Some(spec) = self.next_task(state.header.seq) {
             self.start(spec, state, ee_measured)?;
         }
-        let measured = planner_input(state, &mut self.yaw);
+        let measured = planner_input::<N>(state, &mut self.yaw);
         let input = match self.source {
             PlanSource::Measured => measured,
             PlanSource::Reference => {
                 let (input, seeded) = self.reference.input(&measured);
                 if seeded {
-                    self.planner.set_previous_accel([0.0; NQ]);
+                    self.planner.set_previous_accel([0.0; N]);
                 }
-                self.correct_ee(&Vector3::from(ee_measured));
+                self.correct_ee(&Vector3::from(ee_measured), &rotation_measured);
                 input
             }
         };
@@ -548,23 +608,22 @@ impl PlannerNode {
         if self.source == PlanSource::Reference {
             self.reference.advance(&out);
         }
-        self.last_desired = Some((out.ee_desired_m, out.progress, self.planner.task_id()));
+        let task_orientation = self.planner.task_orientation();
+        self.last_desired = Some(Desired {
+            position_m: out.ee_desired_m,
+            progress: out.progress,
+            task_id: self.planner.task_id(),
+            orientation: out
+                .orientation_desired
+                .zip(task_orientation.map(|(_, mask)| mask)),
+        });
         let seq = state.header.seq;
         *command = self.planner.command(&out, seq);
         if self.source == PlanSource::Reference {
             self.base_feedback
                 .correct(command, &out.q_next, &measured.q);
             if let Some(arm) = &self.arm_correction {
-                let dtheta = arm.joint_offsets(
-                    self.planner.kinematics(),
-                    &out.q_next,
-                    &measured.q,
-                    &state.torso_rpy_rad,
-                    &self.correction.offset_m(),
-                );
-                for (target, d) in command.arm_q_rad.iter_mut().zip(dtheta) {
-                    *target += d;
-                }
+                self.correct_arm(arm, &out, &measured, state, command);
             }
         }
         // After every correction: the robot side must never reject what the planner sends.
@@ -628,27 +687,186 @@ impl PlannerNode {
             task_error_m: norm_between(goal_m, ee_measured),
             task_events: self.events.count,
             recent_events: self.events.recent,
+            ee_desired_orientation_xyzw: out
+                .orientation_desired
+                .map_or([0.0; 4], |r| quaternion_xyzw(&r)),
+            task_orientation_xyzw: task_orientation.map_or([0.0; 4], |(r, _)| quaternion_xyzw(&r)),
+            task_orientation_error_rad: task_orientation.map_or(0.0, |(r, mask)| {
+                orientation_error(&rotation_measured, &r, mask).norm()
+            }),
+            task_orientation_mask: task_orientation.map_or(0, |(_, mask)| u32::from(mask.bits())),
             ..PlannerStatus::default()
         };
         Ok(Answer::Answered)
     }
 
+    /// The arm's share of the correction (`planner.reference.arm_correction`): the paper's
+    /// problem offsets J1..J3 for the tool's position (with the EE integral), the whole arm's
+    /// J1..J6 for its pose from the measured torso (its integrals shift the planner's targets
+    /// instead, [`ProblemNode::correct_ee`]: beside the robot the base's lateral error needs more
+    /// than the clip, and the whole body, not the clipped arm, then takes up the rest).
+    fn correct_arm(
+        &self,
+        arm: &ArmCorrection,
+        out: &CycleOutput<N, D>,
+        measured: &PlannerInput<N>,
+        state: &RobotState,
+        command: &mut WholeBodyCommand,
+    ) {
+        if Planner::<N, D>::PLANS_ORIENTATION {
+            let pose_q = |q: &[f64; N]| -> [f64; NQ_POSE] { std::array::from_fn(|i| q[i]) };
+            let dtheta = arm.pose_offsets(
+                self.planner.pose_kinematics(),
+                &pose_q(&out.q_next),
+                &pose_q(&measured.q),
+                measured.tilt,
+            );
+            for (target, d) in command.arm_q_rad.iter_mut().zip(dtheta) {
+                *target += d;
+            }
+        } else {
+            let paper_q = |q: &[f64; N]| -> [f64; NQ] { std::array::from_fn(|i| q[i]) };
+            let dtheta = arm.joint_offsets(
+                self.planner.kinematics(),
+                &paper_q(&out.q_next),
+                &paper_q(&measured.q),
+                &state.torso_rpy_rad,
+                &self.correction.offset_m(),
+            );
+            for (target, d) in command.arm_q_rad.iter_mut().zip(dtheta) {
+                *target += d;
+            }
+        }
+    }
+
     /// The slow correction of the measured EE once the trajectory has ended (see
     /// [`EeCorrection`]); `measured_m` is the planner's own forward kinematics of the reported
     /// torso pose and arm joints (the message contract).
-    fn correct_ee(&mut self, measured_m: &Vector3<f64>) {
+    /// The orientation's integral likewise, on the measured tool `rotation` against the
+    /// orientation reference, about the axes the task's mask controls. Both shift the planner's
+    /// targets unless the paper's arm correction takes the EE's.
+    fn correct_ee(&mut self, measured_m: &Vector3<f64>, rotation: &Rotation3<f64>) {
         match self.last_desired {
-            Some((desired, progress, task)) if task == self.planner.task_id() => {
-                if progress >= 1.0 {
+            Some(d) if d.task_id == self.planner.task_id() => {
+                if d.progress >= 1.0 {
                     self.correction
-                        .update(&Vector3::from(desired), measured_m, self.dt_s);
+                        .update(&Vector3::from(d.position_m), measured_m, self.dt_s);
+                    if let Some((desired, mask)) = d.orientation {
+                        self.turn_correction
+                            .integrate(&orientation_error(rotation, &desired, mask), self.dt_s);
+                    }
                 }
             }
-            _ => self.correction.reset(),
+            _ => {
+                self.correction.reset();
+                self.turn_correction.reset();
+            }
         }
-        if self.arm_correction.is_none() {
+        if self.arm_correction.is_none() || Planner::<N, D>::PLANS_ORIENTATION {
             self.planner.set_ee_offset(self.correction.offset_m());
+            self.planner
+                .set_orientation_offset(self.turn_correction.offset_m());
         }
+    }
+}
+
+/// The planner node of the configured problem (`planner.problem`): the paper's or the whole
+/// arm's [`ProblemNode`], behind one type for the services, the lockstep loop and the replay.
+pub enum PlannerNode {
+    Paper(Box<ProblemNode<NQ, N_DIR>>),
+    WholeArm(Box<ProblemNode<NQ_ARM, N_DIR_ARM>>),
+}
+
+/// `$body` with `$node` bound to whichever problem's node `$self` holds.
+macro_rules! with_node {
+    ($self:expr, $node:ident => $body:expr) => {
+        match $self {
+            PlannerNode::Paper($node) => $body,
+            PlannerNode::WholeArm($node) => $body,
+        }
+    };
+}
+
+impl PlannerNode {
+    /// Builds the configured problem's planner from the configuration and the URDF.
+    pub fn new(cfg: &Config, urdf: &str) -> Result<Self, PlannerError> {
+        Ok(match cfg.planner.problem {
+            PlannerProblem::Paper => Self::Paper(Box::new(ProblemNode::with_planner(
+                cfg,
+                Planner::new(cfg, urdf)?,
+            ))),
+            PlannerProblem::WholeArm => Self::WholeArm(Box::new(ProblemNode::with_planner(
+                cfg,
+                Planner::whole_arm(cfg, urdf)?,
+            ))),
+        })
+    }
+
+    /// The problem it plans.
+    pub fn problem(&self) -> PlannerProblem {
+        match self {
+            Self::Paper(_) => PlannerProblem::Paper,
+            Self::WholeArm(_) => PlannerProblem::WholeArm,
+        }
+    }
+
+    /// See [`ProblemNode::on_task`].
+    pub fn on_task(&mut self, task: &Task) -> Result<Accepted, TaskRejection> {
+        with_node!(self, n => n.on_task(task))
+    }
+
+    /// See [`ProblemNode::on_state`].
+    pub fn on_state(
+        &mut self,
+        state: &RobotState,
+        wake_ns: u64,
+        clock: &dyn MonotonicClock,
+        command: &mut WholeBodyCommand,
+        status: &mut PlannerStatus,
+    ) -> Result<Answer, PlannerError> {
+        with_node!(self, n => n.on_state(state, wake_ns, clock, command, status))
+    }
+
+    /// See [`ProblemNode::on_silence`].
+    pub fn on_silence(&mut self) {
+        with_node!(self, n => n.on_silence())
+    }
+
+    pub fn counters(&self) -> NodeCounters {
+        with_node!(self, n => n.counters())
+    }
+
+    /// The planner's cycle counters.
+    pub fn planner_counters(&self) -> CycleCounters {
+        with_node!(self, n => n.planner().counters())
+    }
+
+    /// The paper's kinematics (the robot model, the reachable heights).
+    pub fn kinematics(&self) -> &WholeBodyKinematics {
+        with_node!(self, n => n.planner().kinematics())
+    }
+
+    /// The limits every command is bounded to.
+    pub fn limits(&self) -> &CommandLimits {
+        with_node!(self, n => n.limits())
+    }
+
+    /// Times the references were re-seeded from the measurement.
+    pub fn reference_reseeds(&self) -> u64 {
+        with_node!(self, n => n.reference_reseeds())
+    }
+
+    /// A queue of `capacity` copies of this problem's cycle problems (see [`crate::qp::dump`]).
+    pub fn dump_queue(&self, capacity: usize) -> (DumpSender, DumpReceiver) {
+        match self {
+            Self::Paper(_) => dump_queue_of::<NQ, N_DIR>(capacity),
+            Self::WholeArm(_) => dump_queue_of::<NQ_ARM, N_DIR_ARM>(capacity),
+        }
+    }
+
+    /// See [`Planner::copy_last_problems`].
+    pub fn copy_last_problems(&self, cycle: u64, out: &mut CycleProblems) {
+        with_node!(self, n => n.planner().copy_last_problems(cycle, out))
     }
 }
 
@@ -671,6 +889,69 @@ mod tests {
             "{b}"
         );
         assert!((u.unwrap(-3.0) - (b + 0.1)).abs() < 1e-12);
+    }
+
+    /// A task's orientation: its mask's bits name the tool axes, a unit quaternion (within
+    /// rounding) gives the rotation; anything else is refused by name. Mask 0: none.
+    #[test]
+    fn a_task_orientation_is_checked_and_decoded() {
+        let (s, c) = (0.3f64).sin_cos();
+        let task = |xyzw: [f64; 4], mask: u32| Task {
+            kind: TaskKind::Reach as u32,
+            orientation_xyzw: xyzw,
+            orientation_mask: mask,
+            ..Task::default()
+        };
+        // A rotation of 0.6 rad about z, the quaternion slightly off unit.
+        let r = task_request(&task([0.0, 0.0, s * 1.0002, c * 1.0002], 3)).expect("accepted");
+        let o = r.orientation.expect("an orientation");
+        assert_eq!(o.mask, OrientationMask::POINT);
+        assert!((o.rotation.angle() - 0.6).abs() < 1e-12);
+        assert!((o.rotation.axis().expect("axis").z - 1.0).abs() < 1e-12);
+        assert_eq!(
+            task_request(&task([0.0; 4], 0)).expect("ok").orientation,
+            None
+        );
+        assert!(matches!(
+            task_request(&task([0.0, 0.0, 0.0, 1.0], 8)),
+            Err(TaskRejection::OrientationMask(8))
+        ));
+        let not_unit = task_request(&task([0.0, 0.0, 0.0, 0.5], 7)).expect_err("refused");
+        assert!(not_unit.to_string().contains("norm 0.5"), "{not_unit}");
+        assert!(matches!(
+            task_request(&task([f64::NAN, 0.0, 0.0, 1.0], 7)),
+            Err(TaskRejection::BadValue {
+                field: "orientation_xyzw",
+                ..
+            })
+        ));
+        assert_eq!(not_unit.reason(), TaskReason::InvalidValue);
+    }
+
+    /// The paper's problem refuses an orientation (as a rejected task, by reason); the whole
+    /// arm's accepts it.
+    #[test]
+    fn only_the_whole_arms_node_takes_an_orientation() {
+        let mut cfg = Config::default();
+        let task = Task {
+            task_id: 5,
+            kind: TaskKind::Reach as u32,
+            target_m: [1.0, 0.0, 0.7],
+            orientation_xyzw: [0.0, 1.0, 0.0, 0.0],
+            orientation_mask: 3,
+            ..Task::default()
+        };
+        let mut paper = PlannerNode::new(&cfg, tita_model::BUILTIN_URDF).expect("paper");
+        assert_eq!(paper.problem(), PlannerProblem::Paper);
+        let e = paper.on_task(&task).expect_err("refused");
+        assert!(matches!(
+            e,
+            TaskRejection::Planner(PlannerError::OrientationNeedsWholeArm)
+        ));
+        assert_eq!(paper.counters().tasks_rejected, 1);
+        cfg.planner.problem = PlannerProblem::WholeArm;
+        let mut whole = PlannerNode::new(&cfg, tita_model::BUILTIN_URDF).expect("whole arm");
+        assert_eq!(whole.on_task(&task).expect("accepted"), Accepted::New);
     }
 
     #[test]

@@ -143,6 +143,8 @@ pub struct CycleOutput<const N: usize = NQ, const D: usize = N_DIR> {
     /// The measured tool orientation's error against the reference, about the axes the task's
     /// mask controls (0 without an orientation task), rad.
     pub orientation_error_rad: f64,
+    /// The orientation reference of this cycle (`None` without an orientation task).
+    pub orientation_desired: Option<Rotation3<f64>>,
     pub progress: f64,
 }
 
@@ -584,6 +586,12 @@ impl<const N: usize, const D: usize> Planner<N, D> {
         &self.kin
     }
 
+    /// The whole arm's kinematics (all six joints, the measured tilt): the tool of the whole
+    /// arm's problem.
+    pub fn pose_kinematics(&self) -> &PoseKinematics {
+        &self.pose
+    }
+
     /// The parameters in use.
     pub fn params(&self) -> &PlannerParams<N, D> {
         &self.params
@@ -1001,6 +1009,7 @@ impl<const N: usize, const D: usize> Planner<N, D> {
         let bounds = self.formulation.direction_bounds(&state);
         let mut task_rows = ToolTask::position(&ee.linear_jacobian, &ee.linear_jdot_qd, &accel_ref);
         let mut orientation_error_rad = 0.0;
+        let mut orientation_desired = None;
         // A task has arrived when its move and its turn have both ended.
         let mut progress = desired.progress;
         if let (Some((sample, mask)), Some(a)) = (task.turn_reference(input.time_s), &ee.angular) {
@@ -1028,6 +1037,7 @@ impl<const N: usize, const D: usize> Planner<N, D> {
                 weight,
             );
             orientation_error_rad = orientation_error(&a.rotation, &sample.rotation, mask).norm();
+            orientation_desired = Some(sample.rotation);
         }
 
         let mut iterations = 0;
@@ -1157,6 +1167,7 @@ impl<const N: usize, const D: usize> Planner<N, D> {
             ee_desired_m: desired.position_m.into(),
             ee_position_m: ee.position_m.into(),
             orientation_error_rad,
+            orientation_desired,
             progress,
         })
     }

@@ -12,8 +12,11 @@
 //! * corrects the EE target slowly ([`EeCorrection`]), so that the *measured* EE converges to
 //!   the target, not only the reference's.
 
-use nalgebra::{Matrix3, Vector3};
-use shared_types::NQ;
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+use shared_types::{NQ, N_ARM};
+use tita_model::pose::{PoseKinematics, Tilt, NQ_POSE};
+
+use crate::orientation::rotation_log;
 
 use shared_types::msg::WholeBodyCommand;
 
@@ -22,9 +25,9 @@ use tita_model::kinematics::{coord, WholeBodyKinematics};
 
 /// The integrated references and their re-seeding rule.
 #[derive(Debug, Clone, PartialEq)]
-pub struct ReferenceTracker {
-    reference: Option<([f64; NQ], [f64; NQ])>,
-    max_divergence: [f64; NQ],
+pub struct ReferenceTracker<const N: usize = NQ> {
+    reference: Option<([f64; N], [f64; N])>,
+    max_divergence: [f64; N],
     reseeds: u64,
     bleed: LateralBleed,
     /// Since when the base reference has been at rest (robot time), s.
@@ -53,10 +56,10 @@ pub struct LateralBleed {
     pub step_m: f64,
 }
 
-impl ReferenceTracker {
+impl<const N: usize> ReferenceTracker<N> {
     /// A tracker that re-seeds when |q_ref − q_measured| exceeds `max_divergence` in any
     /// coordinate.
-    pub fn new(max_divergence: [f64; NQ]) -> Self {
+    pub fn new(max_divergence: [f64; N]) -> Self {
         Self {
             reference: None,
             max_divergence,
@@ -85,7 +88,7 @@ impl ReferenceTracker {
     /// The state to plan from for `measured`, and whether it was (re)seeded this cycle (the
     /// caller then resets q̈_pre). A measurement holding a non-finite value is returned as it is,
     /// so that the planner refuses the cycle rather than answering it from stale references.
-    pub fn input(&mut self, measured: &PlannerInput) -> (PlannerInput, bool) {
+    pub fn input(&mut self, measured: &PlannerInput<N>) -> (PlannerInput<N>, bool) {
         let finite = measured
             .q
             .iter()
@@ -143,7 +146,7 @@ impl ReferenceTracker {
     }
 
     /// Takes the cycle's predicted position and velocity (eq. 7) as the next references.
-    pub fn advance(&mut self, out: &CycleOutput) {
+    pub fn advance<const D: usize>(&mut self, out: &CycleOutput<N, D>) {
         self.reference = Some((out.q_next, out.qd_next));
     }
 }
@@ -266,7 +269,61 @@ impl ArmCorrection {
         }
         dtheta.map(|v| v.clamp(-self.max_rad, self.max_rad)).into()
     }
+
+    /// The whole arm's counterpart of [`ArmCorrection::joint_offsets`]: the J1..J6 offsets that
+    /// put the tool's pose, position and orientation, where the plan has it, from the measured
+    /// torso pose (`q_measured`'s position and yaw, the measured `tilt`). The slow integrals are
+    /// not added here: they shift the planner's targets (the node's `correct_ee`). Three
+    /// Gauss-Newton steps with damped least squares on the arm joints' 6 × 6 pose Jacobian,
+    /// evaluated anew at each (the offsets reach 0.1 rad, where a fixed Jacobian left 0.5 mm
+    /// and 1 mrad after two); one damping for its linear and its angular rows: at the arm's
+    /// scale, 0.1-0.6 m, a metre and a radian weigh alike. Beyond `max_rad` the offsets are
+    /// scaled down together. Zero for non-finite inputs.
+    pub fn pose_offsets(
+        &self,
+        pose: &PoseKinematics,
+        q_plan: &[f64; NQ_POSE],
+        q_measured: &[f64; NQ_POSE],
+        tilt: Tilt,
+    ) -> [f64; N_ARM] {
+        let planned = pose.tool_pose(q_plan, tilt);
+        let target_m = planned.translation.vector;
+        let target = planned.rotation.to_rotation_matrix();
+        let mut q = *q_plan;
+        q[..=coord::YAW].copy_from_slice(&q_measured[..=coord::YAW]);
+        let mut dtheta = Vector6::zeros();
+        for _ in 0..POSE_CORRECTION_STEPS {
+            let mut q_try = q;
+            for i in 0..N_ARM {
+                q_try[coord::J1 + i] += dtheta[i];
+            }
+            let here = pose.evaluate(&q_try, &[0.0; NQ_POSE], tilt);
+            let a: Matrix6<f64> = here.jacobian.fixed_columns::<N_ARM>(coord::J1).into_owned();
+            let damped =
+                a * a.transpose() + Matrix6::identity() * (self.damping_m * self.damping_m);
+            let Some(inv) = damped.try_inverse() else {
+                return [0.0; N_ARM];
+            };
+            let e_m = target_m - here.position_m;
+            let e_rad = rotation_log(&(target * here.rotation.transpose()));
+            let e = Vector6::new(e_m.x, e_m.y, e_m.z, e_rad.x, e_rad.y, e_rad.z);
+            dtheta += a.transpose() * (inv * e);
+        }
+        if !dtheta.iter().all(|v| v.is_finite()) {
+            return [0.0; N_ARM];
+        }
+        // Scaled as a whole, not clipped joint by joint: a part of the pose correction rather
+        // than a distorted one (J1 swinging the tool without the wrist turning it back).
+        let largest = dtheta.amax();
+        if largest > self.max_rad {
+            dtheta *= self.max_rad / largest;
+        }
+        dtheta.into()
+    }
 }
+
+/// Gauss-Newton steps of [`ArmCorrection::pose_offsets`].
+const POSE_CORRECTION_STEPS: usize = 3;
 
 /// Pose feedback for a base that accepts only speed and yaw-rate commands.
 ///
@@ -284,7 +341,12 @@ pub struct BasePoseFeedback {
 
 impl BasePoseFeedback {
     /// Corrects `cmd` for the reference pose `q_ref` and the measured pose `q_measured`.
-    pub fn correct(&self, cmd: &mut WholeBodyCommand, q_ref: &[f64; NQ], q_measured: &[f64; NQ]) {
+    pub fn correct<const N: usize>(
+        &self,
+        cmd: &mut WholeBodyCommand,
+        q_ref: &[f64; N],
+        q_measured: &[f64; N],
+    ) {
         let (s, c) = q_measured[coord::YAW].sin_cos();
         let ex = q_ref[coord::X] - q_measured[coord::X];
         let ey = q_ref[coord::Y] - q_measured[coord::Y];
@@ -402,6 +464,66 @@ mod tests {
         let mut cmd = WholeBodyCommand::default();
         fb.correct(&mut cmd, &q_ref, &q_meas);
         assert!((cmd.forward_speed_mps - 0.1).abs() < 1e-12);
+    }
+
+    /// The whole arm's correction puts the tool's pose from the measured torso where the plan
+    /// has it: a torso 4 mm beside and 3 mm behind its reference, turned 5 mrad.
+    #[test]
+    fn the_whole_arms_correction_restores_the_planned_pose() {
+        let model = tita_model::RobotModel::from_urdf_str(tita_model::BUILTIN_URDF).expect("urdf");
+        let pose = PoseKinematics::new(model);
+        let q_plan = [0.3, 0.1, 0.45, 0.2, 0.3, 0.9, -1.1, 0.2, 0.6, -0.3];
+        let mut q_meas = q_plan;
+        q_meas[coord::X] -= 0.003;
+        q_meas[coord::Y] += 0.004;
+        q_meas[coord::YAW] += 0.005;
+        let tilt = Tilt {
+            pitch_rad: 0.01,
+            roll_rad: -0.005,
+        };
+        let arm = ArmCorrection {
+            max_rad: 0.15,
+            damping_m: 0.02,
+        };
+        let dtheta = arm.pose_offsets(&pose, &q_plan, &q_meas, tilt);
+        let mut q = q_meas;
+        for (i, d) in dtheta.iter().enumerate() {
+            q[coord::J1 + i] = q_plan[coord::J1 + i] + d;
+        }
+        let (want, got) = (pose.tool_pose(&q_plan, tilt), pose.tool_pose(&q, tilt));
+        let off_m = (want.translation.vector - got.translation.vector).norm();
+        let off_rad = want.rotation.angle_to(&got.rotation);
+        let before_m = (want.translation.vector
+            - pose
+                .tool_pose(
+                    &{
+                        let mut q = q_meas;
+                        q[coord::J1..].copy_from_slice(&q_plan[coord::J1..]);
+                        q
+                    },
+                    tilt,
+                )
+                .translation
+                .vector)
+            .norm();
+        assert!(before_m > 3e-3, "{before_m}");
+        assert!(dtheta.iter().all(|d| d.abs() < arm.max_rad), "{dtheta:?}");
+        // Damped least squares leaves a little (measured: 0.085 mm and 0.024 mrad of 7.2 mm).
+        assert!(
+            off_m < 2e-4 && off_rad < 5e-5,
+            "{off_m} m, {off_rad} rad, before {before_m} m, {dtheta:?}"
+        );
+        // Beyond the clip the offsets shrink together, direction kept.
+        let tight = ArmCorrection {
+            max_rad: 0.005,
+            ..arm
+        };
+        let scaled = tight.pose_offsets(&pose, &q_plan, &q_meas, tilt);
+        let ratio = scaled[0] / dtheta[0];
+        assert!(scaled.iter().all(|d| d.abs() <= 0.005 + 1e-15));
+        for (s, d) in scaled.iter().zip(dtheta) {
+            assert!((s - ratio * d).abs() < 1e-12);
+        }
     }
 
     #[test]

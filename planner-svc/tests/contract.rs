@@ -17,7 +17,7 @@ use tita_model::BUILTIN_URDF;
 /// rejection).
 fn drive(cfg: &Config, target_m: [f64; 3], mode: TaskMode, periods: u64) -> (u64, u64, String) {
     let mut node = PlannerNode::new(cfg, BUILTIN_URDF).expect("planner");
-    let wheel = node.planner().kinematics().model().wheel_radius_m;
+    let wheel = node.kinematics().model().wheel_radius_m;
     let mut robot = KinematicRobot::new(
         node.limits().clone(),
         cfg.sim.watchdog_timeout_s,

@@ -418,3 +418,74 @@ fn a_streamed_target_allocates_nothing() {
     assert_eq!(planner.counters().solver_fallbacks, fallbacks_before);
     assert_eq!(allocs(), 0, "allocations while following a stream");
 }
+
+/// The planner node's cycle, as the service runs it (references, corrections, limits, status),
+/// allocates nothing either, for the paper's problem and for the whole arm's with a tool-down
+/// task: the robot follows each command exactly (its state is the command's references).
+#[test]
+fn the_node_cycle_allocates_nothing_for_either_problem() {
+    use planner_svc::node::Answer;
+    use planner_svc::PlannerNode;
+    use shared_types::clock::NoClock;
+    use shared_types::config::PlannerProblem;
+    use shared_types::msg::{Header, PlannerStatus, RobotState, Task, WholeBodyCommand};
+    for problem in [PlannerProblem::Paper, PlannerProblem::WholeArm] {
+        let mut cfg = Config::default();
+        cfg.planner.problem = problem;
+        let mut node = PlannerNode::new(&cfg, tita_model::BUILTIN_URDF).expect("node");
+        let home = tita_model::home_configuration(&cfg.robot);
+        let mut state = RobotState {
+            torso_position_m: [home[0], home[1], home[2]],
+            torso_rpy_rad: [0.0, 0.0, home[3]],
+            ..RobotState::default()
+        };
+        state.arm_q_rad[..3].copy_from_slice(&home[4..]);
+        state.arm_q_rad[3..].copy_from_slice(&cfg.robot.arm_hold_j456_rad);
+        let mut task = Task {
+            task_id: 1,
+            kind: TaskKind::Reach as u32,
+            target_m: [0.86, 0.0, 0.48],
+            duration_s: 2.0,
+            ..Task::default()
+        };
+        if problem == PlannerProblem::WholeArm {
+            task.orientation_xyzw = [1.0, 0.0, 0.0, 0.0];
+            task.orientation_mask = 3;
+        }
+        node.on_task(&task).expect("task");
+        let (mut command, mut status) = (WholeBodyCommand::default(), PlannerStatus::default());
+        let dt = cfg.timing.dt_s;
+        let mut step = |k: u64, count: bool| {
+            state.header = Header::new(k, 0);
+            state.time_s = k as f64 * dt;
+            COUNTING.with(|c| c.set(count));
+            let a = node.on_state(&state, 0, &NoClock, &mut command, &mut status);
+            COUNTING.with(|c| c.set(false));
+            assert_eq!(a.expect("cycle"), Answer::Answered);
+            let q = &command.q;
+            state.torso_position_m = [q[0], q[1], q[2]];
+            state.torso_rpy_rad[2] = q[3];
+            state.torso_velocity_mps = [command.qd[0], command.qd[1], command.qd[2]];
+            state.torso_angular_velocity_radps[2] = command.qd[3];
+            state.arm_q_rad = command.arm_q_rad;
+            state.arm_qd_radps = command.arm_qd_radps;
+        };
+        for k in 1..=10 {
+            step(k, false);
+        }
+        reset();
+        for k in 11..=3000 {
+            step(k, true);
+        }
+        println!("{problem:?}: {} allocations in 2990 node cycles", allocs());
+        assert_eq!(allocs(), 0, "{problem:?}");
+        assert!(status.progress >= 1.0, "{problem:?}: the reach ended");
+        if problem == PlannerProblem::WholeArm {
+            assert!(
+                status.task_orientation_error_rad < 1e-3,
+                "{}",
+                status.task_orientation_error_rad
+            );
+        }
+    }
+}

@@ -26,7 +26,7 @@ struct Loop {
 impl Loop {
     fn new(cfg: &Config) -> Self {
         let node = PlannerNode::new(cfg, BUILTIN_URDF).expect("planner");
-        let wheel = node.planner().kinematics().model().wheel_radius_m;
+        let wheel = node.kinematics().model().wheel_radius_m;
         let robot = KinematicRobot::new(
             node.limits().clone(),
             cfg.sim.watchdog_timeout_s,

@@ -164,8 +164,10 @@ impl Assembler {
 
         let tcp =
             self.model
-                .tcp_in_world(&out.torso_position_m, &out.torso_rpy_rad, &out.arm_q_rad);
-        out.tcp_position_m = [tcp.x, tcp.y, tcp.z];
+                .tcp_pose_in_world(&out.torso_position_m, &out.torso_rpy_rad, &out.arm_q_rad);
+        out.tcp_position_m = tcp.translation.vector.into();
+        let q = tcp.rotation;
+        out.tcp_orientation_xyzw = [q.i, q.j, q.k, q.w];
 
         out.feedback_age_s = feeds.ages_s();
         let mut flags = out.flags

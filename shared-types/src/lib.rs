@@ -25,7 +25,7 @@ pub mod service;
 
 /// Version of the shared-memory protocol. Bump it with every layout or meaning change of a
 /// payload in [`msg`]; it is embedded in the payloads' iceoryx2 type names.
-pub const PROTOCOL_VERSION: u32 = 5;
+pub const PROTOCOL_VERSION: u32 = 6;
 
 /// Number of generalized coordinates the planner controls: torso x, y, z, yaw and arm J1..J3.
 pub const NQ: usize = 7;

@@ -100,7 +100,7 @@ pub mod feedback_stream {
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[repr(C)]
-#[type_name("tita::RobotState.v5")]
+#[type_name("tita::RobotState.v6")]
 pub struct RobotState {
     /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
@@ -132,6 +132,10 @@ pub struct RobotState {
     /// alike. The simulator reports its physics ground truth here, the bridge the URDF's
     /// forward kinematics of what it measured; reports compare the two, m.
     pub tcp_position_m: [f64; 3],
+    /// Orientation of the tool frame in the world as the robot side measures it, a unit
+    /// quaternion [x, y, z, w] (the simulator's physics ground truth, the bridge's forward
+    /// kinematics; informational like `tcp_position_m`), dimensionless.
+    pub tcp_orientation_xyzw: [f64; 4],
     /// Sequence number of the last command accepted, count.
     pub last_command_seq: u64,
     /// Commands accepted since start, count.
@@ -273,13 +277,14 @@ impl TaskMode {
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[repr(C)]
-#[type_name("tita::WholeBodyCommand.v5")]
+#[type_name("tita::WholeBodyCommand.v6")]
 pub struct WholeBodyCommand {
     /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
     /// `header.seq` of the `RobotState` this command answers, count.
     pub answers_state_seq: u64,
-    /// Planned coordinates (x, y, z, yaw, J1, J2, J3), m and rad.
+    /// Planned coordinates x, y, z, yaw, J1, J2, J3 (the whole arm's problem plans J4..J6 too:
+    /// all six joints are in `arm_q_rad`, `arm_qd_radps` and `arm_qdd_radps2`), m and rad.
     pub q: [f64; NQ],
     /// Their velocities, m/s and rad/s.
     pub qd: [f64; NQ],
@@ -353,7 +358,7 @@ pub mod task_options {
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[repr(C)]
-#[type_name("tita::Task.v5")]
+#[type_name("tita::Task.v6")]
 pub struct Task {
     /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
@@ -380,10 +385,15 @@ pub struct Task {
     pub timeout_s: f64,
     /// A stand holds for this long, then has settled (0: until the next task), s.
     pub hold_s: f64,
+    /// The tool frame's orientation asked for in the world, a unit quaternion [x, y, z, w]
+    /// (used when `orientation_mask` is not 0; the whole arm's problem only), dimensionless.
+    pub orientation_xyzw: [f64; 4],
     /// `task_options` bits: 1 queue behind the running task, 2 a stream's last target, bit set.
     pub flags: u32,
-    /// Reserved, zero, dimensionless.
-    pub reserved: u32,
+    /// Which rotations about the tool's own axes the orientation asks for: 1 about x, 2 about
+    /// y, 4 about z (the roll about the approach axis); 0 no orientation (the tool's orientation
+    /// free), bit set.
+    pub orientation_mask: u32,
 }
 
 /// Where a task is in its life. Stored as `u32` in [`PlannerStatus::task_state`] and
@@ -583,7 +593,7 @@ pub mod bound_bits {
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[repr(C)]
-#[type_name("tita::PlannerStatus.v5")]
+#[type_name("tita::PlannerStatus.v6")]
 pub struct PlannerStatus {
     /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
@@ -649,6 +659,19 @@ pub struct PlannerStatus {
     pub task_goal_m: [f64; 3],
     /// Distance of the measured EE from `task_goal_m`, m.
     pub task_error_m: f64,
+    /// Desired tool orientation of the trajectory at this cycle, a unit quaternion [x, y, z, w]
+    /// (all zero without an orientation task), dimensionless.
+    pub ee_desired_orientation_xyzw: [f64; 4],
+    /// The orientation `task_id` asked for, a unit quaternion [x, y, z, w] (all zero without
+    /// one), dimensionless.
+    pub task_orientation_xyzw: [f64; 4],
+    /// The orientation's error of the measured tool against `task_orientation_xyzw` about the
+    /// axes its mask controls (0 without an orientation), rad.
+    pub task_orientation_error_rad: f64,
+    /// `Task::orientation_mask` of `task_id` (0: no orientation), bit set.
+    pub task_orientation_mask: u32,
+    /// Reserved, zero, dimensionless.
+    pub reserved: u32,
     /// Lifecycle transitions of any task since start (acceptances, rejections, preemptions,
     /// the running task's own), count.
     pub task_events: u64,
@@ -714,11 +737,11 @@ mod tests {
     /// `PROTOCOL_VERSION` and the type names.
     #[test]
     fn layouts_are_pinned() {
-        assert_eq!(PROTOCOL_VERSION, 5);
+        assert_eq!(PROTOCOL_VERSION, 6);
         assert_eq!((size_of::<Header>(), align_of::<Header>()), (24, 8));
         assert_eq!(
             (size_of::<RobotState>(), align_of::<RobotState>()),
-            (520, 8)
+            (552, 8)
         );
         assert_eq!(
             (
@@ -727,10 +750,10 @@ mod tests {
             ),
             (400, 8)
         );
-        assert_eq!((size_of::<Task>(), align_of::<Task>()), (112, 8));
+        assert_eq!((size_of::<Task>(), align_of::<Task>()), (144, 8));
         assert_eq!(
             (size_of::<PlannerStatus>(), align_of::<PlannerStatus>()),
-            (336, 8)
+            (416, 8)
         );
     }
 

@@ -161,6 +161,11 @@ impl Measurement {
         let b = &self.bodies[model.tcp_body];
         b.origin + b.rotation * model.tcp_offset
     }
+
+    /// The tool frame's orientation in the world.
+    pub fn tcp_rotation(&self, model: &SimRobot) -> DQuat {
+        self.bodies[model.tcp_body].rotation * model.tcp_rotation
+    }
 }
 
 /// Fills the measurements and the physics flags of `out` (not the header, not the command
@@ -186,6 +191,7 @@ pub fn fill_state(
     out.imu_angular_velocity_radps = m.gyro_radps.to_array();
     out.imu_linear_acceleration_mps2 = specific_force.to_array();
     out.tcp_position_m = m.tcp_position(model).to_array();
+    out.tcp_orientation_xyzw = m.tcp_rotation(model).to_array();
     let mut flags = 0;
     if fallen {
         flags |= robot_flags::FALLEN;

@@ -97,9 +97,11 @@ pub struct SimRobot {
     /// For each arm joint, the bodies it moves (indices into [`Self::bodies`]).
     pub arm_subtree: [Vec<usize>; 6],
     pub wheel_radius_m: f64,
-    /// The body carrying the tool point and the tool point in that body's frame.
+    /// The body carrying the tool point, and the tool frame (position, orientation) in that
+    /// body's frame.
     pub tcp_body: usize,
     pub tcp_offset: DVec3,
+    pub tcp_rotation: DQuat,
     pub multibody: MultibodyIndex,
     /// The multibody's root: a massless frame at the torso's origin ([`with_floating_base`]).
     pub floating_base: RigidBodyHandle,
@@ -365,13 +367,13 @@ impl World {
         let wheel_radius_m = tita_model::RobotModel::from_urdf_str(urdf_text)?.wheel_radius_m;
 
         // The tool point: follow fixed joints up from `tcp` to a link with a body.
-        let (tcp_body, tcp_offset) = {
+        let (tcp_body, tcp_offset, tcp_rotation) = {
             let mut link = TCP_LINK.to_owned();
             let mut pose_rot = DQuat::IDENTITY;
             let mut pose_pos = DVec3::ZERO;
             loop {
                 if let Ok(b) = find_link(&link) {
-                    break (b, pose_pos);
+                    break (b, pose_pos, pose_rot);
                 }
                 let j = robot
                     .joints
@@ -433,6 +435,7 @@ impl World {
             wheel_radius_m,
             tcp_body,
             tcp_offset,
+            tcp_rotation,
             multibody,
             floating_base: base_handle,
             ground_collider,

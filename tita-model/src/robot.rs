@@ -212,6 +212,19 @@ impl RobotModel {
         torso_rpy_rad: &[f64; 3],
         arm_q: &[f64; N_ARM],
     ) -> Vector3<f64> {
+        self.tcp_pose_in_world(torso_position_m, torso_rpy_rad, arm_q)
+            .translation
+            .vector
+    }
+
+    /// The measured tool frame in the world (position and orientation), as
+    /// [`RobotModel::tcp_in_world`] takes it.
+    pub fn tcp_pose_in_world(
+        &self,
+        torso_position_m: &[f64; 3],
+        torso_rpy_rad: &[f64; 3],
+        arm_q: &[f64; N_ARM],
+    ) -> Isometry3<f64> {
         let [roll, pitch, yaw] = *torso_rpy_rad;
         let mut pose = Isometry3::from_parts(
             Translation3::from(Vector3::from(*torso_position_m)),
@@ -223,7 +236,7 @@ impl RobotModel {
                 pose *= UnitQuaternion::from_axis_angle(&axis, arm_q[i]);
             }
         }
-        pose.translation.vector
+        pose
     }
 
     /// The flange (the child frame of `joint6`, where a tool mounts) in the arm's base frame

@@ -162,6 +162,26 @@ pub struct RobotConfig {
     pub braking_fraction: f64,
 }
 
+/// Which problem the planner service solves, `planner.problem`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PlannerProblem {
+    /// The paper's: torso x, y, z, yaw and J1..J3, the tool's position; J4..J6 held.
+    Paper,
+    /// Beyond the paper: J1..J6 too, and the tool's orientation when a task asks for one.
+    WholeArm,
+}
+
+impl PlannerProblem {
+    /// Its name in the configuration.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Paper => "paper",
+            Self::WholeArm => "whole-arm",
+        }
+    }
+}
+
 /// EE-task formulation, `planner.mode`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -185,6 +205,7 @@ pub enum RollingForm {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlannerConfig {
+    pub problem: PlannerProblem,
     pub mode: EeTaskMode,
     pub rolling: RollingForm,
     pub ee_kp: f64,
@@ -293,9 +314,13 @@ pub enum PlanSource {
 #[serde(deny_unknown_fields)]
 pub struct ReferenceConfig {
     pub source: PlanSource,
-    pub max_divergence: [f64; 7],
+    /// Per coordinate x, y, z, yaw, J1..J6 (the paper's problem uses the first seven).
+    pub max_divergence: [f64; NQ_WHOLE_ARM],
     pub ee_correction_gain: f64,
     pub ee_correction_max_m: f64,
+    /// The orientation's counterpart of `ee_correction_max_m` (the whole arm's problem; same
+    /// gain), rad.
+    pub orientation_correction_max_rad: f64,
     pub arm_correction: bool,
     pub arm_correction_max_rad: f64,
     pub arm_correction_damping_m: f64,
@@ -482,6 +507,10 @@ impl Config {
                 "must be a positive distance, m",
             );
         }
+        positive(
+            "verdict.steady_orientation_error_max_rad",
+            self.verdict.steady_orientation_error_max_rad,
+        )?;
         // The planner bounds its commands to `[robot]`; the real base rejects what exceeds
         // `[bridge.base]`.
         let (r, b) = (&self.robot, &self.bridge.base);
@@ -704,6 +733,10 @@ impl ReferenceConfig {
         non_negative(
             "planner.reference.ee_correction_max_m",
             self.ee_correction_max_m,
+        )?;
+        non_negative(
+            "planner.reference.orientation_correction_max_rad",
+            self.orientation_correction_max_rad,
         )?;
         non_negative(
             "planner.reference.arm_correction_max_rad",
@@ -1039,7 +1072,7 @@ mod tests {
                 &["planner.reference.ee_correction_gain"],
             ),
             (
-                "[planner.reference]\nmax_divergence = [0.15, 0.15, inf, 0.2, 0.3, 0.3, 0.3]\n",
+                "[planner.reference]\nmax_divergence = [0.15, 0.15, inf, 0.2, 0.3, 0.3, 0.3, 0.3, 0.3, 0.3]\n",
                 &["planner.reference.max_divergence"],
             ),
             (
@@ -1068,6 +1101,10 @@ mod tests {
                 &["planner.reference.ee_correction_max_m"],
             ),
             (
+                "[planner.reference]\norientation_correction_max_rad = -0.01\n",
+                &["planner.reference.orientation_correction_max_rad"],
+            ),
+            (
                 "[planner.reference]\nbase_speed_correction_max_mps = -0.1\n",
                 &["planner.reference.base_speed_correction_max_mps"],
             ),
@@ -1084,7 +1121,7 @@ mod tests {
                 &["planner.reference.base_yaw_gain"],
             ),
             (
-                "[planner.reference]\nmax_divergence = [0.15, 0.15, 0.0, 0.2, 0.3, 0.3, 0.3]\n",
+                "[planner.reference]\nmax_divergence = [0.15, 0.15, 0.0, 0.2, 0.3, 0.3, 0.3, 0.3, 0.3, 0.3]\n",
                 &["planner.reference.max_divergence"],
             ),
             (
@@ -1346,6 +1383,10 @@ mod tests {
             (
                 "[planner]\nmode = \"sometimes\"\n",
                 &["planner.mode", "auto", "hard", "soft"],
+            ),
+            (
+                "[planner]\nproblem = \"both\"\n",
+                &["planner.problem", "paper", "whole-arm"],
             ),
             (
                 "[planner]\nrolling = \"slide\"\n",

@@ -16,6 +16,9 @@ pub struct VerdictConfig {
     /// Largest steady-state EE error per axis that passes, m: judged over the run's last
     /// steady-state window when the planned EE reached the target before that window began.
     pub steady_error_max_m: f64,
+    /// Largest steady-state error of the tool's orientation that passes (a task with an
+    /// orientation; about the axes its mask controls), rad: judged like `steady_error_max_m`.
+    pub steady_orientation_error_max_rad: f64,
     /// Relaxed cycles (the hard EE task was infeasible; the best effort ran instead).
     pub relaxed_cycles_fail: bool,
     /// Cycles whose planner compute time exceeded the control period (timing depends on the

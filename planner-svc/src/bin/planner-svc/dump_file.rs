@@ -7,8 +7,8 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
-use planner_svc::qp::dump::{dump_queue, DumpReceiver, DumpSender, Take};
-use planner_svc::Planner;
+use planner_svc::qp::dump::{DumpReceiver, DumpSender, Take};
+use planner_svc::PlannerNode;
 use tracing::info;
 
 /// Cycle copies the loop can queue ahead of the dump writer.
@@ -25,8 +25,8 @@ pub struct QpDump {
 
 impl QpDump {
     /// Creates the file and starts its writer; every `every`-th cycle is dumped.
-    pub fn start(path: &Path, every: u64) -> Result<Self> {
-        let (sender, receiver) = dump_queue(DUMP_POOL);
+    pub fn start(node: &PlannerNode, path: &Path, every: u64) -> Result<Self> {
+        let (sender, receiver) = node.dump_queue(DUMP_POOL);
         Ok(Self {
             sender,
             writer: spawn_dump_writer(path, receiver)?,
@@ -35,10 +35,10 @@ impl QpDump {
     }
 
     /// Queues the problems of `cycle` if it is one to dump (never waits for the writer).
-    pub fn capture(&mut self, planner: &Planner, cycle: u64) {
+    pub fn capture(&mut self, node: &PlannerNode, cycle: u64) {
         if cycle.is_multiple_of(self.every) {
             self.sender
-                .capture(|slot| planner.copy_last_problems(cycle, slot));
+                .capture(|slot| node.copy_last_problems(cycle, slot));
         }
     }
 

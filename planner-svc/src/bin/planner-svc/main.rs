@@ -35,7 +35,7 @@ fn run(cli: &Cli) -> Result<()> {
     let urdf = tita_model::urdf_text(cfg.model.urdf_path())?;
     let mut node = PlannerNode::new(&cfg, &urdf).context("building the planner")?;
     let mut dump = match &cli.dump_qp {
-        Some(path) => Some(QpDump::start(path, cli.dump_qp_every)?),
+        Some(path) => Some(QpDump::start(&node, path, cli.dump_qp_every)?),
         None => None,
     };
 
@@ -62,8 +62,9 @@ fn run(cli: &Cli) -> Result<()> {
     }
 
     let timeout = Duration::from_millis(cli.state_timeout_ms);
-    info!(domain = %cli.domain, dt_s = cfg.timing.dt_s, state_timeout_ms = cli.state_timeout_ms,
-          wake = ?cli.wake, "planner-svc ready, waiting for robot states");
+    info!(domain = %cli.domain, problem = node.problem().name(), dt_s = cfg.timing.dt_s,
+          state_timeout_ms = cli.state_timeout_ms, wake = ?cli.wake,
+          "planner-svc ready, waiting for robot states");
 
     let mut waiter = StateWaiter::new(
         cli.wake,
@@ -106,7 +107,7 @@ fn run(cli: &Cli) -> Result<()> {
                         commands.send(&command).context("publishing the command")?;
                         statuses.send(&status).context("publishing the status")?;
                         if let Some(dump) = dump.as_mut() {
-                            dump.capture(node.planner(), node.counters().cycles);
+                            dump.capture(&node, node.counters().cycles);
                         }
                     }
                     Answer::SkippedNonFinite(coordinate) => {
@@ -139,7 +140,7 @@ fn run(cli: &Cli) -> Result<()> {
     }
 
     let c = node.counters();
-    let p = node.planner().counters();
+    let p = node.planner_counters();
     let s = states.stats();
     info!(
         cycles = c.cycles,
