@@ -66,6 +66,61 @@ fn paper_reach_meets_the_papers_numbers() {
     }
 }
 
+/// Beyond the paper: the whole arm's problem through the services (`planner.problem =
+/// "whole-arm"`), a reach ahead and down with the tool pointing down, its roll free. Judged on
+/// the simulator's own ground truth of the tool (`result.json`'s `ee.orientation`).
+#[test]
+fn a_tool_down_reach_of_the_whole_arm_runs_through_the_services() {
+    let dir = scratch("whole-arm-config");
+    let config = dir.join("whole-arm.toml");
+    std::fs::write(&config, "[planner]\nproblem = \"whole-arm\"\n").expect("config");
+    let config = config.to_str().expect("utf-8 path");
+    let v = tita_run(
+        "tool-down",
+        &[
+            "reach",
+            "--config",
+            config,
+            "--target",
+            "1.0,0,0.5",
+            "--orientation",
+            "0,3.14159265358979,0",
+            "--orientation-mask",
+            "point",
+            "--duration",
+            "8",
+        ],
+    );
+    assert_eq!(v["verdict"], "pass", "{v}");
+    let o = &v["ee"]["orientation"];
+    let rad = |key: &str| o[key].as_f64().unwrap_or(f64::NAN);
+    // The whole arm's targets: steady 0.1 mm and 1 mrad, tracking 5 mm and 10 mrad.
+    let steady = vec3(&v, &["ee", "steady_error_max_m"]);
+    assert!(steady.iter().all(|e| *e <= 1e-4), "steady {steady:?}");
+    assert!(num(&v, &["ee", "tracking_error_max_m"]) <= 5e-3);
+    assert!(rad("steady_error_max_rad") <= 1e-3, "{o}");
+    assert!(rad("final_error_rad") <= 1e-3, "{o}");
+    assert!(rad("tracking_error_max_rad") <= 1e-2, "{o}");
+    assert_eq!(num(&v, &["faults", "arm_contact_cycles"]), 0.0);
+    assert_eq!(num(&v, &["robot", "commands_rejected"]), 0.0);
+    assert_eq!(num(&v, &["planner", "status_counts", "failed"]), 0.0);
+    // Regression bounds at 2-3x the figures measured (docs/testing.md).
+    assert!(
+        steady.iter().all(|e| *e <= 5e-6),
+        "steady {steady:?} (measured 1.5 um)"
+    );
+    let tracking = num(&v, &["ee", "tracking_error_max_m"]);
+    assert!(tracking <= 2.5e-3, "tracking {tracking} (measured 0.98 mm)");
+    assert!(
+        rad("steady_error_max_rad") <= 6e-6,
+        "{o} (measured 2.1 urad)"
+    );
+    assert!(
+        rad("tracking_error_max_rad") <= 3e-3,
+        "{o} (measured 1.24 mrad)"
+    );
+}
+
 /// A target to the side needs the base to turn; the wheels must not slip sideways.
 #[test]
 fn side_target_turns_the_base() {
@@ -172,6 +227,29 @@ fn tita_run_rejects_bad_arguments() {
         ),
         (vec!["run", "reach", "--domain", "bad/name"], "domain"),
         (vec!["run", "orbit"], "invalid value"),
+        (
+            vec!["run", "reach", "--orientation", "0,3.1416,0"],
+            "planner.problem = \"whole-arm\"",
+        ),
+        (
+            vec!["run", "reach", "--orientation", "0,3.1416"],
+            "3 comma-separated angles",
+        ),
+        (
+            vec![
+                "run",
+                "reach",
+                "--orientation",
+                "0,3.1416,0",
+                "--orientation-mask",
+                "xw",
+            ],
+            "--orientation-mask \"xw\"",
+        ),
+        (
+            vec!["run", "reach", "--orientation-mask", "point"],
+            "--orientation-mask needs --orientation",
+        ),
     ] {
         let out = Command::new(tita())
             .args(&args)

@@ -2,6 +2,8 @@
 //! the planner's answer, and a bounded subset of the cycles for a figure: what `tita run` writes
 //! as it goes and `tita plot` rebuilds from a recording.
 
+use nalgebra::{Quaternion, UnitQuaternion};
+use planner_svc::orientation::{orientation_error, OrientationMask};
 use shared_types::msg::{robot_flags, CycleMode, PlannerStatus, RobotState};
 use tita_model::JointRange;
 
@@ -53,6 +55,12 @@ pub struct CycleRecord {
     pub faults: u32,
     /// `RobotState::arm_contact`: which arm link touched what (0: nothing).
     pub arm_contact: u32,
+    /// The measured tool orientation's error against the planner's orientation reference of
+    /// this cycle, about the axes the task's mask controls (NaN without an orientation task or
+    /// an answer), rad.
+    pub orientation_tracking_error_rad: f64,
+    /// ... and against the task's orientation (NaN likewise), rad.
+    pub orientation_error_rad: f64,
 }
 
 impl CycleRecord {
@@ -77,7 +85,32 @@ impl CycleRecord {
             fallen: false,
             faults: 0,
             arm_contact: 0,
+            orientation_tracking_error_rad: f64::NAN,
+            orientation_error_rad: f64::NAN,
         }
+    }
+}
+
+/// The error of the measured tool orientation `measured_xyzw` against `desired_xyzw` about the
+/// axes of `mask_bits` (`Task::orientation_mask`), rad; NaN when there is no orientation to
+/// judge (mask 0, a zero quaternion) or a quaternion is not finite.
+pub fn orientation_error_rad(
+    measured_xyzw: [f64; 4],
+    desired_xyzw: [f64; 4],
+    mask_bits: u32,
+) -> f64 {
+    let mask = u8::try_from(mask_bits)
+        .ok()
+        .and_then(OrientationMask::from_bits)
+        .filter(|m| *m != OrientationMask::NONE);
+    let rotation = |[x, y, z, w]: [f64; 4]| {
+        let q = Quaternion::new(w, x, y, z);
+        (q.norm() > 0.5 && q.coords.iter().all(|v| v.is_finite()))
+            .then(|| UnitQuaternion::new_normalize(q).to_rotation_matrix())
+    };
+    match (mask, rotation(measured_xyzw), rotation(desired_xyzw)) {
+        (Some(mask), Some(m), Some(d)) => orientation_error(&m, &d, mask).norm(),
+        _ => f64::NAN,
     }
 }
 
@@ -122,6 +155,20 @@ pub fn record(
         fallen: state.flags & robot_flags::FALLEN != 0,
         faults: state.flags & robot_flags::FAULTS & !robot_flags::FALLEN,
         arm_contact: state.arm_contact,
+        orientation_tracking_error_rad: status.map_or(f64::NAN, |s| {
+            orientation_error_rad(
+                state.tcp_orientation_xyzw,
+                s.ee_desired_orientation_xyzw,
+                s.task_orientation_mask,
+            )
+        }),
+        orientation_error_rad: status.map_or(f64::NAN, |s| {
+            orientation_error_rad(
+                state.tcp_orientation_xyzw,
+                s.task_orientation_xyzw,
+                s.task_orientation_mask,
+            )
+        }),
     }
 }
 
@@ -176,6 +223,23 @@ impl<T: Copy> Decimated<T> {
 pub(crate) mod tests {
     use super::*;
 
+    /// The error about the mask's axes: a tool turned 0.01 rad about its own z axis (its roll)
+    /// is off by that with the whole orientation asked for, on target with the roll free; no
+    /// orientation (mask 0, a zero quaternion) is NaN.
+    #[test]
+    fn the_orientation_error_counts_the_masked_axes_only() {
+        let down = [1.0, 0.0, 0.0, 0.0];
+        let (s, c) = 0.005f64.sin_cos();
+        // Down, then rolled about the tool's z: q_down * q_z(0.01).
+        let rolled = [c, -s, 0.0, 0.0];
+        let all = orientation_error_rad(rolled, down, 7);
+        assert!((all - 0.01).abs() < 1e-9, "{all}");
+        assert!(orientation_error_rad(rolled, down, 3) < 1e-9);
+        assert!(orientation_error_rad(rolled, down, 0).is_nan());
+        assert!(orientation_error_rad(rolled, [0.0; 4], 7).is_nan());
+        assert!(orientation_error_rad([f64::NAN, 0.0, 0.0, 1.0], down, 7).is_nan());
+    }
+
     pub(crate) fn record(t: f64, ee: [f64; 3], des: [f64; 3]) -> CycleRecord {
         CycleRecord {
             time_s: t,
@@ -200,6 +264,8 @@ pub(crate) mod tests {
             fallen: false,
             faults: 0,
             arm_contact: 0,
+            orientation_tracking_error_rad: f64::NAN,
+            orientation_error_rad: f64::NAN,
         }
     }
 

@@ -45,6 +45,21 @@ pub struct EeSummary {
     pub steady_error_to_goal_max_m: [f64; 3],
     pub tracking_error_rms_m: f64,
     pub tracking_error_max_m: f64,
+    /// The tool's orientation, when a task asked for one (the whole arm's problem); `None`
+    /// otherwise.
+    pub orientation: Option<OrientationSummary>,
+}
+
+/// The tool orientation's errors about the axes the task's mask controls, rad.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct OrientationSummary {
+    /// Against the task's orientation at the end (NaN: the last task asked for none).
+    pub final_error_rad: f64,
+    /// Largest against the task's orientation over the last steady-state window (NaN: no
+    /// orientation asked for in it).
+    pub steady_error_max_rad: f64,
+    /// Largest against the planner's orientation reference over the run.
+    pub tracking_error_max_rad: f64,
 }
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -467,6 +482,18 @@ fn problems(s: &RunSummary, ctx: &RunContext) -> (Vec<Problem>, bool) {
             false,
         ));
     }
+    if let Some(o) = s.ee.orientation.as_ref().filter(|_| judged) {
+        let tol = also.steady_orientation_error_max_rad;
+        if o.steady_error_max_rad > tol {
+            p.push(Problem::failing(format!(
+                "tool orientation off its target: steady error {:.3} mrad over the last {} s \
+                 (verdict.steady_orientation_error_max_rad: {} mrad)",
+                o.steady_error_max_rad * 1e3,
+                window,
+                tol * 1e3
+            )));
+        }
+    }
     if s.planner.counters.target_unreachable {
         let goal = s.ee.goal_m.map_or(String::new(), |g| {
             format!(
@@ -610,9 +637,11 @@ pub struct RunStats {
     last: Option<CycleRecord>,
     /// The target the errors are taken against (see [`RunContext::target_m`]).
     target_m: [f64; 3],
-    /// Time and per-axis |target − EE| and |planned − EE| of the cycles in the last
-    /// `steady_window_s`.
-    steady: VecDeque<(f64, [f64; 3], [f64; 3])>,
+    /// Time, per-axis |target − EE| and |planned − EE|, and the orientation's error (NaN:
+    /// none asked for) of the cycles in the last `steady_window_s`.
+    steady: VecDeque<(f64, [f64; 3], [f64; 3], f64)>,
+    /// Largest orientation tracking error; `None` while no cycle had an orientation task.
+    orientation_track_max: Option<f64>,
     /// Since when the planned EE has been at the target (see [`ARRIVED_M`]), s of robot time.
     arrived_at_s: Option<f64>,
     /// Since when the planned EE has been at the end of its trajectory, and where, s and m.
@@ -651,6 +680,7 @@ impl RunStats {
             first: None,
             last: None,
             steady: VecDeque::with_capacity(window as usize + 2),
+            orientation_track_max: None,
             arrived_at_s: None,
             goal: None,
             silence_s: 0.0,
@@ -682,7 +712,7 @@ impl RunStats {
         while self
             .steady
             .front()
-            .is_some_and(|(t, _, _)| r.time_s - t > ctx.steady_window_s)
+            .is_some_and(|(t, _, _, _)| r.time_s - t > ctx.steady_window_s)
             || self.steady.len() == self.steady.capacity()
         {
             self.steady.pop_front();
@@ -692,6 +722,7 @@ impl RunStats {
             r.time_s,
             [d[0].abs(), d[1].abs(), d[2].abs()],
             [g[0].abs(), g[1].abs(), g[2].abs()],
+            r.orientation_error_rad,
         ));
         self.violations += u64::from(r.joint_limit_violation);
         self.fell |= r.fallen;
@@ -750,6 +781,10 @@ impl RunStats {
         } else {
             self.goal = None;
         }
+        if r.orientation_tracking_error_rad.is_finite() {
+            let max = self.orientation_track_max.get_or_insert(0.0);
+            *max = max.max(r.orientation_tracking_error_rad);
+        }
         let e = norm3(sub3(r.ee_actual_m, r.ee_desired_m));
         self.sq_sum += e * e;
         self.track_max = self.track_max.max(e);
@@ -772,11 +807,14 @@ impl RunStats {
         let (first, last) = (self.first.unwrap_or(nothing), self.last.unwrap_or(nothing));
         let mut steady = [0.0f64; 3];
         let mut to_goal = [0.0f64; 3];
-        for (_, d, g) in &self.steady {
+        let mut steady_orientation = f64::NAN;
+        for (_, d, g, o) in &self.steady {
             for k in 0..3 {
                 steady[k] = steady[k].max(d[k]);
                 to_goal[k] = to_goal[k].max(g[k]);
             }
+            // NaN-ignoring: `f64::max` returns the other operand.
+            steady_orientation = steady_orientation.max(*o);
         }
         if self.goal.is_none() {
             to_goal = [f64::NAN; 3];
@@ -823,6 +861,13 @@ impl RunStats {
                 steady_error_to_goal_max_m: to_goal,
                 tracking_error_rms_m: (self.sq_sum / self.answered.max(1) as f64).sqrt(),
                 tracking_error_max_m: self.track_max,
+                orientation: self
+                    .orientation_track_max
+                    .map(|tracking| OrientationSummary {
+                        final_error_rad: last.orientation_error_rad,
+                        steady_error_max_rad: steady_orientation,
+                        tracking_error_max_rad: tracking,
+                    }),
             },
             torso: TorsoSummary {
                 travel_m: travel[0].hypot(travel[1]),
@@ -1009,6 +1054,53 @@ mod tests {
                 s.problems
             );
         }
+    }
+
+    /// A tool orientation off its target once the plan has arrived fails the run by name; the
+    /// summary holds the orientation's errors only when a task asked for one.
+    #[test]
+    fn a_tool_orientation_off_its_target_fails_the_run() {
+        let target = [2.0, 0.0, 0.8];
+        let mut records: Vec<CycleRecord> = (0..4000)
+            .map(|k| record(k as f64 * 1e-3, target, target))
+            .collect();
+        let ctx = context("reach", "lockstep", Some(target), 1000.0, 0.2);
+        let none = summarize(&records, &ctx, &end(4.0, RobotSummary::default())).expect("summary");
+        assert_eq!(none.ee.orientation, None);
+        for (k, r) in records.iter_mut().enumerate() {
+            r.orientation_tracking_error_rad = if k == 700 { 0.004 } else { 1e-4 };
+            r.orientation_error_rad = if k < 3000 { 1e-4 } else { 0.0075 };
+        }
+        let s = summarize(&records, &ctx, &end(4.0, RobotSummary::default())).expect("summary");
+        let o = s.ee.orientation.clone().expect("orientation summary");
+        assert_eq!(
+            (
+                o.final_error_rad,
+                o.steady_error_max_rad,
+                o.tracking_error_max_rad
+            ),
+            (0.0075, 0.0075, 0.004)
+        );
+        assert_eq!(s.verdict, "fail");
+        assert!(
+            s.failures
+                .iter()
+                .any(|f| f.contains("tool orientation off its target")
+                    && f.contains("7.500 mrad")
+                    && f.contains("verdict.steady_orientation_error_max_rad")),
+            "{:?}",
+            s.failures
+        );
+        // Within the tolerance it passes; the NaN of cycles without an orientation is ignored.
+        for r in &mut records[3000..] {
+            r.orientation_error_rad = 0.002;
+        }
+        records[3999].orientation_error_rad = f64::NAN;
+        let s = summarize(&records, &ctx, &end(4.0, RobotSummary::default())).expect("summary");
+        assert_eq!(s.verdict, "pass", "{:?}", s.problems);
+        let o = s.ee.orientation.expect("orientation summary");
+        assert_eq!(o.steady_error_max_rad, 0.002);
+        assert!(o.final_error_rad.is_nan());
     }
 
     /// An arm contact fails a run that did everything else right, named by the links' URDF

@@ -27,6 +27,7 @@ use super::trace::TraceWriter;
 use crate::cycles::{record, CycleRecord, Decimated, PLOT_POINTS};
 use crate::figure::write_plot;
 use crate::record::{view_options, ViewThread, WriterThread};
+use crate::task::orientation as task_orientation;
 use recorder::join::{Cycle, CycleJoin};
 use recorder::tasks::{TaskTimeline, Transition};
 use recorder::{RecordOptions, Sample};
@@ -95,6 +96,14 @@ pub struct RunArgs {
     /// EE target in the world, m (reach only; default x = 2.0, z = 0.8, y of the start).
     #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
     target: Option<String>,
+    /// The tool's orientation in the world, roll, pitch, yaw (the URDF's convention), rad
+    /// (reach only; needs `planner.problem = "whole-arm"`). Tool down: `0,3.14159,0`.
+    #[arg(long, value_name = "R,P,Y", allow_hyphen_values = true)]
+    orientation: Option<String>,
+    /// Which rotations of `--orientation` count: `all`, `point` (the tool's approach axis, its
+    /// roll free) or tool axes such as `xy` (default: all).
+    #[arg(long, value_name = "MASK")]
+    orientation_mask: Option<String>,
     /// Simulated duration after the task starts, s (default 12; a scenario ends once its last
     /// step has settled and held for the steady-state window, at most after this, default
     /// 600).
@@ -302,6 +311,13 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
         bail!("--target applies to the reach scenario only");
     }
     let cfg = Config::load(config)?;
+    let orientation = task_orientation::from_args(
+        args.orientation.as_deref(),
+        args.orientation_mask.as_deref(),
+    )?;
+    if args.scenario != Scenario::Reach && orientation.is_some() {
+        bail!("--orientation applies to the reach scenario only (a scenario file's reach steps take `orientation`)");
+    }
     let urdf = tita_model::urdf_text(cfg.model.urdf_path())?;
     let tree = tita_model::JointTree::from_urdf_str(&urdf)?;
     let (leg_ranges, arm_ranges) = (tree.ranges_of(&LEG_JOINTS), tree.ranges_of(&ARM_JOINTS));
@@ -331,16 +347,30 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
             // The workspace a task may ask for: refused before anything starts (the planner
             // would refuse it too).
             check_target_distance(&cfg, home_tcp, target_m).context("--target")?;
+            let mut task = reach_task(0, kind, target_m, mode);
+            if let Some(o) = &orientation {
+                o.apply(&mut task);
+            }
             vec![Step {
                 kind: if kind == TaskKind::Reach {
                     "reach"
                 } else {
                     "stand"
                 },
-                tasks: vec![reach_task(0, kind, target_m, mode)],
+                tasks: vec![task],
             }]
         }
     };
+    if let Some(n) = steps
+        .iter()
+        .position(|s| s.tasks.iter().any(|t| t.orientation_mask != 0))
+    {
+        let what = match args.scenario {
+            Scenario::File => format!("step {} asks for an orientation", n + 1),
+            _ => "--orientation".to_owned(),
+        };
+        task_orientation::check_problem(&cfg, &what)?;
+    }
     steps::assign_tasks(&mut steps, 1);
     let step_tasks: Vec<Task> = steps.iter().flat_map(|s| s.tasks.clone()).collect();
     let task = step_tasks[0];
@@ -1011,6 +1041,14 @@ fn print_summary(s: &RunSummary, dir: &Path) {
         e.tracking_error_rms_m * 1e3,
         e.tracking_error_max_m * 1e3
     );
+    if let Some(o) = &e.orientation {
+        println!(
+            "  tool orientation final error {:.3} mrad; steady max {:.3} mrad; tracking max {:.3} mrad",
+            o.final_error_rad * 1e3,
+            o.steady_error_max_rad * 1e3,
+            o.tracking_error_max_rad * 1e3
+        );
+    }
     let t = &s.torso;
     println!(
         "  torso travel {:.3} m, speed error max {:.4} m/s, pitch max {:.5} rad, roll max {:.5} rad, lateral slip max {:.4} m/s",

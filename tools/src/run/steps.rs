@@ -3,8 +3,10 @@
 //!
 //! A file is an ordered list of `[[step]]` tables, each with exactly one of:
 //!
-//! * `reach = { target = [x, y, z], duration_s, mode, tolerance_m, timeout_s }`: the EE to a
-//!   target (only `target` is required);
+//! * `reach = { target = [x, y, z], orientation = [r, p, y], orientation_mask, duration_s, mode,
+//!   tolerance_m, timeout_s }`: the EE to a target (only `target` is required), the tool turned
+//!   to an orientation (roll, pitch, yaw in the world, rad; `orientation_mask` `all`, `point` or
+//!   tool axes like `xy`; the whole arm's problem only);
 //! * `hold = { seconds = S }`: the EE held where it is;
 //! * `home = { duration_s, tolerance_m, timeout_s }`: the EE back to where the run started;
 //! * `waypoints = { points = [[x, y, z], ...], speed_mps, tolerance_m, timeout_s }`: through each
@@ -22,6 +24,8 @@ use planner_svc::lifecycle::QUEUE_CAPACITY;
 use recorder::tasks::TaskRecord;
 use serde::{Deserialize, Serialize};
 use shared_types::msg::{task_options, Task, TaskKind, TaskMode, TaskState};
+
+use crate::task::orientation::{parse_mask, TaskOrientation};
 
 /// One step of a run.
 #[derive(Debug, Clone, PartialEq)]
@@ -45,6 +49,10 @@ struct StepEntry {
 #[serde(deny_unknown_fields)]
 struct ReachStep {
     target: [f64; 3],
+    /// The tool's orientation, roll, pitch, yaw in the world, rad.
+    orientation: Option<[f64; 3]>,
+    /// Which of its rotations count (`all`, `point`, tool axes like `xy`; default all).
+    orientation_mask: Option<String>,
     #[serde(default)]
     duration_s: f64,
     mode: Option<String>,
@@ -188,7 +196,7 @@ fn step(entry: StepEntry, limits: &StepLimits, from: &mut [f64; 3]) -> Result<St
             Some("soft") => TaskMode::Soft,
             Some(m) => bail!("reach.mode {m:?} is not one of auto, hard, soft"),
         };
-        let t = reach_task(
+        let mut t = reach_task(
             "reach",
             r.target,
             r.duration_s,
@@ -197,6 +205,17 @@ fn step(entry: StepEntry, limits: &StepLimits, from: &mut [f64; 3]) -> Result<St
             r.timeout_s,
             from,
         )?;
+        match (r.orientation, r.orientation_mask.as_deref()) {
+            (Some(rpy), mask) => {
+                if let Some(v) = rpy.iter().find(|v| !v.is_finite()) {
+                    bail!("reach.orientation holds {v}, not a finite angle");
+                }
+                let mask = mask.map_or(Ok(0b111), |m| parse_mask(m, "reach.orientation_mask"))?;
+                TaskOrientation::from_rpy(rpy, mask).apply(&mut t);
+            }
+            (None, Some(_)) => bail!("reach.orientation_mask needs reach.orientation"),
+            (None, None) => {}
+        }
         return Ok(Step {
             kind: "reach",
             tasks: vec![t],
@@ -368,6 +387,53 @@ mod tests {
         max_target_distance_m: 50.0,
         mode: TaskMode::Auto,
     };
+
+    #[test]
+    fn a_reach_step_takes_an_orientation_and_its_mask() {
+        let text = r#"
+            [[step]]
+            reach = { target = [0.9, 0.0, 0.5], orientation = [0.0, 3.14159265358979, 0.0], orientation_mask = "point" }
+            [[step]]
+            reach = { target = [0.9, 0.2, 0.5], orientation = [0.0, 1.5707963267949, 0.0] }
+            [[step]]
+            reach = { target = [0.9, 0.2, 0.6] }
+        "#;
+        let steps = parse(text, &LIMITS).expect("valid");
+        let t: Vec<&Task> = steps.iter().flat_map(|s| &s.tasks).collect();
+        assert_eq!(
+            [
+                t[0].orientation_mask,
+                t[1].orientation_mask,
+                t[2].orientation_mask
+            ],
+            [3, 7, 0]
+        );
+        // Pitch π: the tool's z axis points down, a quaternion about y.
+        let [x, y, z, w] = t[0].orientation_xyzw;
+        assert!(x.abs() < 1e-9 && (y - 1.0).abs() < 1e-9 && z.abs() < 1e-9 && w.abs() < 1e-6);
+        for (bad, named) in [
+            (
+                "reach = { target = [0.9, 0.0, 0.5], orientation_mask = \"all\" }",
+                "needs reach.orientation",
+            ),
+            (
+                "reach = { target = [0.9, 0.0, 0.5], orientation = [0.0, 1.0, 0.0], orientation_mask = \"q\" }",
+                "reach.orientation_mask \"q\"",
+            ),
+            (
+                "reach = { target = [0.9, 0.0, 0.5], orientation = [0.0, nan, 0.0] }",
+                "not a finite angle",
+            ),
+            (
+                "reach = { target = [0.9, 0.0, 0.5], orientation = [0.0, 1.0] }",
+                "step 1",
+            ),
+        ] {
+            let e = parse(&format!("[[step]]\n{bad}\n"), &LIMITS).expect_err(bad);
+            let text = format!("{e:#}");
+            assert!(text.contains(named), "{bad}: {text}");
+        }
+    }
 
     #[test]
     fn a_scenario_becomes_queued_tasks() {

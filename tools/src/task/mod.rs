@@ -22,6 +22,7 @@ use tita_ipc::{monotonic_ns, Domain};
 use crate::run::scenario::{check_target_distance, parse_target, ModeArg};
 
 pub mod lines;
+pub mod orientation;
 pub mod stream;
 
 #[derive(Debug, Args)]
@@ -48,6 +49,19 @@ pub struct SendArgs {
     /// EE target in the world, m (without it: a stand, the EE held where it is).
     #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
     target: Option<String>,
+    /// The tool's orientation in the world, roll, pitch, yaw (the URDF's convention), rad
+    /// (with `--target`; a planner of the whole arm's problem).
+    #[arg(
+        long,
+        value_name = "R,P,Y",
+        allow_hyphen_values = true,
+        requires = "target"
+    )]
+    orientation: Option<String>,
+    /// Which rotations of `--orientation` count: `all`, `point` (the approach axis, its roll
+    /// free) or tool axes such as `xy` (default: all).
+    #[arg(long, value_name = "MASK", requires = "orientation")]
+    orientation_mask: Option<String>,
     /// Duration of the EE trajectory (0: the planner chooses from the distance), s.
     #[arg(long, default_value_t = 0.0)]
     duration: f64,
@@ -113,6 +127,10 @@ fn send(args: &SendArgs, config: Option<&std::path::Path>) -> Result<()> {
     // Every argument checked before anything is sent.
     let cfg = Config::load(config)?;
     let target = args.target.as_deref().map(parse_target).transpose()?;
+    let orientation = orientation::from_args(
+        args.orientation.as_deref(),
+        args.orientation_mask.as_deref(),
+    )?;
     for (name, v) in [
         ("--duration", Some(args.duration)),
         ("--timeout-s", Some(args.timeout_s)),
@@ -142,7 +160,7 @@ fn send(args: &SendArgs, config: Option<&std::path::Path>) -> Result<()> {
         check_target_distance(&cfg, newest.ee_position_m, t).context("--target")?;
     }
     let task_id = args.id.unwrap_or_else(clock_id);
-    let task = Task {
+    let mut task = Task {
         task_id,
         target_m: target.unwrap_or(newest.ee_position_m),
         duration_s: args.duration,
@@ -159,6 +177,9 @@ fn send(args: &SendArgs, config: Option<&std::path::Path>) -> Result<()> {
         flags: if args.queue { task_options::QUEUE } else { 0 },
         ..Task::default()
     };
+    if let Some(o) = &orientation {
+        o.apply(&mut task);
+    }
     let sent = tasks.send(&task)?;
     let t0 = Instant::now();
     println!(
