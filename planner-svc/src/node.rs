@@ -437,10 +437,13 @@ impl<const N: usize, const D: usize> ProblemNode<N, D> {
         if !(waiting || running) {
             return None;
         }
-        let checked = self.check_stream_target(task.target_m).and_then(|()| {
+        let checked = self.check_stream_target(task).and_then(|orientation| {
             if let Some(p) = self.pending.as_mut().filter(|_| waiting) {
                 // Not started yet: it starts toward the newest target (a last one: as a reach).
                 p.request.target_m = task.target_m;
+                if orientation.is_some() {
+                    p.request.orientation = orientation;
+                }
                 if last {
                     p.request.kind = TaskKind::Reach;
                 }
@@ -450,6 +453,7 @@ impl<const N: usize, const D: usize> ProblemNode<N, D> {
                 target_m: task.target_m,
                 sent_s: sent_s(&task.header),
                 last,
+                orientation,
             })? {
                 self.counters.stream_targets_overtaken += 1;
             }
@@ -473,14 +477,17 @@ impl<const N: usize, const D: usize> ProblemNode<N, D> {
         })
     }
 
-    /// A stream's target: finite and within `task.max_target_distance_m` of the EE.
-    fn check_stream_target(&self, target_m: [f64; 3]) -> Result<(), TaskRejection> {
+    /// A stream's target: finite and within `task.max_target_distance_m` of the EE; its
+    /// orientation, if it gives one.
+    fn check_stream_target(&self, task: &Task) -> Result<Option<ToolOrientation>, TaskRejection> {
+        let target_m = task.target_m;
         if let Some(value) = target_m.iter().copied().find(|v| !v.is_finite()) {
             return Err(TaskRejection::BadValue {
                 field: "target_m",
                 value,
             });
         }
+        let orientation = tool_orientation(task)?;
         let request = TaskRequest {
             id: 0,
             kind: TaskKind::Reach,
@@ -488,12 +495,13 @@ impl<const N: usize, const D: usize> ProblemNode<N, D> {
             duration_s: 0.0,
             mode: None,
             sent_s: None,
-            orientation: None,
+            orientation,
         };
-        match self.last_ee_m {
-            Some(ee) => self.check_distance(&request, ee),
-            None => Ok(()),
+        self.planner.check_task(&request)?;
+        if let Some(ee) = self.last_ee_m {
+            self.check_distance(&request, ee)?;
         }
+        Ok(orientation)
     }
 
     /// The task to start at state `seq`: the one waiting for its start state, else the next

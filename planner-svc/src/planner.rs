@@ -113,6 +113,8 @@ pub struct StreamTarget {
     pub sent_s: Option<f64>,
     /// The stream's last target: it ends there.
     pub last: bool,
+    /// The tool's orientation from this target on (whole arm only); `None` keeps the stream's.
+    pub orientation: Option<ToolOrientation>,
 }
 
 /// What one cycle produced.
@@ -647,6 +649,14 @@ impl<const N: usize, const D: usize> Planner<N, D> {
         if !target.target_m.iter().all(|v| v.is_finite()) {
             return Err(PlannerError::NonFiniteTarget(target.target_m));
         }
+        if let Some(o) = &target.orientation {
+            if !Self::PLANS_ORIENTATION {
+                return Err(PlannerError::OrientationNeedsWholeArm);
+            }
+            if !o.rotation.matrix().iter().all(|v| v.is_finite()) {
+                return Err(PlannerError::NonFiniteOrientation);
+            }
+        }
         Ok(self.stream_update.replace(target).is_some())
     }
 
@@ -908,12 +918,31 @@ impl<const N: usize, const D: usize> Planner<N, D> {
     }
 
     /// Hands the stream's pending target to the running stream at robot time `time_s` (a
-    /// last one ends it; targets after that are ignored).
-    fn take_stream_update(&mut self, time_s: f64) {
+    /// last one ends it; targets after that are ignored). A target with an orientation turns
+    /// the tool toward it from the running turn's reference (or the measured `rotation`), over
+    /// a shortest reach's time at least.
+    fn take_stream_update(&mut self, time_s: f64, rotation: Option<Rotation3<f64>>) {
         let Some(update) = self.stream_update.take() else {
             return;
         };
         let (goal, unreachable) = self.goal_of(update.target_m);
+        let turn = update.orientation.and_then(|o| {
+            let req = TaskRequest {
+                id: 0,
+                kind: TaskKind::Track,
+                target_m: update.target_m,
+                duration_s: 0.0,
+                mode: None,
+                sent_s: None,
+                orientation: Some(o),
+            };
+            self.plan_turn(
+                &req,
+                rotation,
+                time_s,
+                self.params.trajectory.min_duration_s,
+            )
+        });
         let Some(task) = self.task.as_mut() else {
             return;
         };
@@ -924,6 +953,9 @@ impl<const N: usize, const D: usize> Planner<N, D> {
             return;
         }
         task.target_m = Vector3::from(update.target_m);
+        if turn.is_some() {
+            task.turn = turn;
+        }
         if unreachable {
             task.flags |= task_flags::TARGET_UNREACHABLE;
         } else {
@@ -966,7 +998,7 @@ impl<const N: usize, const D: usize> Planner<N, D> {
         if let Some(req) = self.pending.take() {
             self.start_task(req, ee.position_m, rotation, input.time_s);
         }
-        self.take_stream_update(input.time_s);
+        self.take_stream_update(input.time_s, rotation);
         let desired = self.task.as_mut().map(|t| t.advance(input.time_s));
         let (task, desired) = match (self.task, desired) {
             (Some(t), Some(d)) => (t, d),

@@ -396,6 +396,7 @@ fn a_streamed_target_allocates_nothing() {
                     target_m: target(k),
                     sent_s: Some(k as f64 * 1e-3),
                     last: false,
+                    orientation: None,
                 })
                 .expect("target");
         }
@@ -405,6 +406,7 @@ fn a_streamed_target_allocates_nothing() {
                     target_m: target(3000),
                     sent_s: Some(3.0),
                     last: true,
+                    orientation: None,
                 })
                 .expect("last");
         }

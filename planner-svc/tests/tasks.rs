@@ -410,3 +410,58 @@ fn a_stream_is_followed_held_when_silent_resumed_and_settled_on_its_last_target(
     let c = l.robot.supervisor().counters();
     assert_eq!((c.commands_rejected, c.commands_discontinuous), (0, 0));
 }
+
+/// Beyond the paper: a stream of the whole arm's targets turns the tool toward each target's
+/// orientation from the running turn, continuously; the stream's last settles there.
+#[test]
+fn a_stream_of_the_whole_arm_turns_the_tool_toward_each_targets_orientation() {
+    use nalgebra::{Quaternion, UnitQuaternion};
+    let mut cfg = Config::default();
+    cfg.planner.problem = shared_types::config::PlannerProblem::WholeArm;
+    let mut l = Loop::new(&cfg);
+    let start = l.cycle().ee_position_m;
+    let target = [start[0] + 0.2, start[1], start[2] - 0.35];
+    let q = |roll: f64, pitch: f64, yaw: f64| {
+        let q = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
+        [q.i, q.j, q.k, q.w]
+    };
+    let with = |mut t: Task, xyzw: [f64; 4]| {
+        t.orientation_xyzw = xyzw;
+        t.orientation_mask = 7;
+        t
+    };
+    let down = q(std::f64::consts::PI, 0.0, 0.0);
+    let turned = q(std::f64::consts::PI, 0.0, 0.4);
+    assert_eq!(
+        l.node
+            .on_task(&with(track(8, target, 0), down))
+            .expect("first"),
+        Taken::New
+    );
+    l.run(1000);
+    assert_eq!(
+        l.node
+            .on_task(&with(track(8, target, task_options::LAST), turned))
+            .expect("next"),
+        Taken::StreamTarget
+    );
+    l.run(5000);
+    let s = *l.statuses.last().expect("status");
+    let [x, y, z, w] = s.task_orientation_xyzw;
+    let got = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+    let [x, y, z, w] = turned;
+    let want = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+    assert!(
+        got.angle_to(&want) < 1e-9,
+        "the stream's orientation is the newest"
+    );
+    assert!(
+        s.task_orientation_error_rad < 1e-4,
+        "{}",
+        s.task_orientation_error_rad
+    );
+    assert_eq!(TaskState::from_u32(s.task_state), Some(TaskState::Settled));
+    let c = l.robot.supervisor().counters();
+    assert_eq!((c.commands_rejected, c.commands_discontinuous), (0, 0));
+    assert_eq!(l.node.counters().stream_targets_rejected, 0);
+}

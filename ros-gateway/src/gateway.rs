@@ -42,6 +42,9 @@ pub struct GatewaySettings {
     pub mode: TaskMode,
     /// The first task id the gateway gives.
     pub first_task_id: u64,
+    /// The planner plans the tool's orientation (`planner.problem = "whole-arm"`): goals'
+    /// orientations go with their tasks.
+    pub plans_orientation: bool,
 }
 
 /// The gateway's topics relative to its namespace.
@@ -170,7 +173,12 @@ impl Gateway {
                 task_status,
                 _participant: p,
             },
-            goals: GoalStream::new(settings.first_task_id, settings.goal_quiet_s, settings.mode),
+            goals: GoalStream::new(
+                settings.first_task_id,
+                settings.goal_quiet_s,
+                settings.mode,
+                settings.plans_orientation,
+            ),
             settings,
             frames: recorder::frames::FrameModel::from_urdf_str(urdf)?,
             model: RobotModel::from_urdf_str(urdf)?,
@@ -210,10 +218,11 @@ impl Gateway {
             self.counters.goals += 1;
             match goal_of(&pose) {
                 Ok(goal) => {
+                    let ignored = self.goals.ignores_orientation(&goal);
                     let (task, new) = self.goals.goal(&goal, now_s);
                     if new {
                         self.started
-                            .insert(task.task_id, (pose.header.stamp, goal.orientation_ignored));
+                            .insert(task.task_id, (pose.header.stamp, ignored));
                     }
                     send(&task)?;
                     self.counters.tasks_sent += 1;

@@ -22,7 +22,7 @@ pub enum GoalError {
     UnknownFrame(String),
     #[error("position {0:?} is not finite")]
     NotFinite([f64; 3]),
-    #[error("orientation {0:?} is not finite")]
+    #[error("orientation {0:?} is neither a unit quaternion nor all zero (position only)")]
     BadOrientation([f64; 4]),
 }
 
@@ -41,10 +41,14 @@ impl GoalError {
 pub struct Goal {
     /// EE target in the world, m.
     pub target_m: [f64; 3],
-    /// The pose gave an orientation (not the all-zero quaternion of "position only"): the
-    /// planner ignores it until it plans the arm's wrist.
-    pub orientation_ignored: bool,
+    /// The tool's orientation the pose gave, a unit quaternion [x, y, z, w] (`None`: the
+    /// all-zero quaternion of "position only").
+    pub orientation_xyzw: Option<[f64; 4]>,
 }
+
+/// A pose's quaternion may be off unit by this (rounding, single precision); beyond it the
+/// pose is refused.
+const UNIT_QUATERNION_TOLERANCE: f64 = 1e-3;
 
 /// The goal of `pose`: a finite position in one of [`GOAL_FRAMES`] (a leading `/` allowed).
 pub fn goal_of(pose: &PoseStamped) -> Result<Goal, GoalError> {
@@ -58,12 +62,15 @@ pub fn goal_of(pose: &PoseStamped) -> Result<Goal, GoalError> {
         return Err(GoalError::NotFinite(target_m));
     }
     let q = pose.pose.orientation.to_xyzw();
-    if !q.iter().all(|v| v.is_finite()) {
-        return Err(GoalError::BadOrientation(q));
-    }
+    let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let orientation_xyzw = match q {
+        [0.0, 0.0, 0.0, 0.0] => None,
+        _ if (norm - 1.0).abs() <= UNIT_QUATERNION_TOLERANCE => Some(q.map(|v| v / norm)),
+        _ => return Err(GoalError::BadOrientation(q)),
+    };
     Ok(Goal {
         target_m,
-        orientation_ignored: q != [0.0; 4],
+        orientation_xyzw,
     })
 }
 
@@ -74,19 +81,29 @@ pub struct GoalStream {
     next_id: u64,
     quiet_s: f64,
     mode: TaskMode,
-    /// The open stream: its id, newest target, and when that came, s.
-    open: Option<(u64, [f64; 3], f64)>,
+    /// The planner plans the tool's orientation (`planner.problem = "whole-arm"`): a goal's
+    /// orientation goes with its task (all three axes); otherwise it is ignored.
+    plans_orientation: bool,
+    /// The open stream: its id, newest goal, and when that came, s.
+    open: Option<(u64, Goal, f64)>,
 }
 
 impl GoalStream {
-    /// Task ids from `first_id` on; a stream ends after `quiet_s` without a pose.
-    pub fn new(first_id: u64, quiet_s: f64, mode: TaskMode) -> Self {
+    /// Task ids from `first_id` on; a stream ends after `quiet_s` without a pose; goals'
+    /// orientations go to the planner when it `plans_orientation`.
+    pub fn new(first_id: u64, quiet_s: f64, mode: TaskMode, plans_orientation: bool) -> Self {
         Self {
             next_id: first_id.max(1),
             quiet_s,
             mode,
+            plans_orientation,
             open: None,
         }
+    }
+
+    /// The goal gave an orientation the planner does not plan.
+    pub fn ignores_orientation(&self, goal: &Goal) -> bool {
+        goal.orientation_xyzw.is_some() && !self.plans_orientation
     }
 
     /// The task for a goal at `now_s`: a new stream's first, or the open one's next target.
@@ -100,27 +117,30 @@ impl GoalStream {
                 (id, true)
             }
         };
-        self.open = Some((id, goal.target_m, now_s));
-        (self.task(id, goal.target_m, 0), new)
+        self.open = Some((id, *goal, now_s));
+        (self.task(id, goal, 0), new)
     }
 
     /// At `now_s`: the open stream's last target once it has been quiet long enough.
     pub fn poll(&mut self, now_s: f64) -> Option<Task> {
-        let (id, target_m, at_s) = self.open?;
+        let (id, goal, at_s) = self.open?;
         if now_s - at_s < self.quiet_s {
             return None;
         }
         self.open = None;
-        Some(self.task(id, target_m, task_options::LAST))
+        Some(self.task(id, &goal, task_options::LAST))
     }
 
-    fn task(&self, task_id: u64, target_m: [f64; 3], flags: u32) -> Task {
+    fn task(&self, task_id: u64, goal: &Goal, flags: u32) -> Task {
+        let orientation = goal.orientation_xyzw.filter(|_| self.plans_orientation);
         Task {
             task_id,
-            target_m,
+            target_m: goal.target_m,
             kind: TaskKind::Track as u32,
             mode: self.mode as u32,
             flags,
+            orientation_xyzw: orientation.unwrap_or_default(),
+            orientation_mask: if orientation.is_some() { 0b111 } else { 0 },
             ..Task::default()
         }
     }
@@ -152,12 +172,14 @@ mod tests {
     fn goals_in_world_or_odom_only_and_finite() {
         let g = goal_of(&pose("world", [1.0, 0.0, 0.8], [0.0; 4])).expect("goal");
         assert_eq!(g.target_m, [1.0, 0.0, 0.8]);
-        assert!(!g.orientation_ignored);
-        assert!(
-            goal_of(&pose("/odom", [1.0, 0.0, 0.8], [0.0, 0.0, 0.0, 1.0]))
-                .expect("goal")
-                .orientation_ignored
+        assert_eq!(g.orientation_xyzw, None);
+        let turned = goal_of(&pose("/odom", [1.0, 0.0, 0.8], [0.0, 0.0, 0.0, 1.0002]));
+        assert_eq!(
+            turned.expect("goal").orientation_xyzw,
+            Some([0.0, 0.0, 0.0, 1.0])
         );
+        let e = goal_of(&pose("world", [1.0, 0.0, 0.8], [0.0, 0.0, 0.0, 0.5])).unwrap_err();
+        assert_eq!(e.reason(), TaskReason::InvalidValue);
         let e = goal_of(&pose("map", [1.0, 0.0, 0.8], [0.0; 4])).unwrap_err();
         assert_eq!(e, GoalError::UnknownFrame("map".into()));
         assert_eq!(e.reason(), TaskReason::UnknownFrame);
@@ -172,12 +194,38 @@ mod tests {
         .is_err());
     }
 
+    /// A goal's orientation goes with its tasks, the stream's last included, when the planner
+    /// plans the whole arm; otherwise it is ignored (and said to be).
+    #[test]
+    fn a_goals_orientation_goes_to_a_whole_arm_planner_only() {
+        let down = Goal {
+            target_m: [0.9, 0.0, 0.5],
+            orientation_xyzw: Some([0.0, 1.0, 0.0, 0.0]),
+        };
+        let mut whole = GoalStream::new(1, 0.05, TaskMode::Auto, true);
+        assert!(!whole.ignores_orientation(&down));
+        let (t, _) = whole.goal(&down, 0.0);
+        assert_eq!(
+            (t.orientation_xyzw, t.orientation_mask),
+            ([0.0, 1.0, 0.0, 0.0], 7)
+        );
+        let last = whole.poll(0.1).expect("the last target");
+        assert_eq!(
+            (last.orientation_xyzw, last.orientation_mask),
+            ([0.0, 1.0, 0.0, 0.0], 7)
+        );
+        let mut paper = GoalStream::new(1, 0.05, TaskMode::Auto, false);
+        assert!(paper.ignores_orientation(&down));
+        let (t, _) = paper.goal(&down, 0.0);
+        assert_eq!((t.orientation_xyzw, t.orientation_mask), ([0.0; 4], 0));
+    }
+
     #[test]
     fn poses_make_streams_that_end_when_quiet() {
-        let mut s = GoalStream::new(100, 0.05, TaskMode::Auto);
+        let mut s = GoalStream::new(100, 0.05, TaskMode::Auto, false);
         let g = |x: f64| Goal {
             target_m: [x, 0.0, 0.8],
-            orientation_ignored: false,
+            orientation_xyzw: None,
         };
         let (t, new) = s.goal(&g(1.0), 0.0);
         assert!(new);

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use clap::Parser;
 use ros_gateway::{Gateway, GatewaySettings};
-use shared_types::config::Config;
+use shared_types::config::{Config, PlannerProblem};
 use shared_types::msg::{PlannerStatus, RobotState, Task, TaskMode};
 use tita_ipc::Domain;
 use tracing::info;
@@ -72,6 +72,7 @@ fn main() -> Result<()> {
         goal_quiet_s: g.goal_quiet_s,
         mode: TaskMode::from(cfg.planner.mode),
         first_task_id: first_task_id(),
+        plans_orientation: cfg.planner.problem == PlannerProblem::WholeArm,
     };
     shared_types::service::validate_domain(&args.domain)
         .with_context(|| format!("--domain {:?}", args.domain))?;

@@ -121,7 +121,8 @@ fn panel(
 /// A PNG with the panels of the paper's Fig. 2(b), EE x and z desired vs actual, torso forward
 /// speed planned vs measured, torso pitch and roll, and what a target off the straight line
 /// needs besides: EE y, and a top view of the torso and EE paths with the target (`target_m`;
-/// `None`: none marked).
+/// `None`: none marked). A run whose tasks asked for the tool's orientation gets a panel of its
+/// error too, against the planner's reference and against the task's orientation.
 pub fn write_plot(records: &[CycleRecord], target_m: Option<[f64; 3]>, path: &Path) -> Result<()> {
     // About 2000 points per series are plenty for an 800-pixel-wide panel; cycles the planner
     // did not answer have no planned values and are left out of those series.
@@ -136,10 +137,12 @@ pub fn write_plot(records: &[CycleRecord], target_m: Option<[f64; 3]>, path: &Pa
     };
     let over_time = |f: &'static dyn Fn(&CycleRecord) -> f64| pick(&|r| (r.time_s, f(r)));
     register_font()?;
-    let root = BitMapBackend::new(path, (1600, 1500)).into_drawing_area();
+    let orientation = records.iter().any(|r| r.orientation_error_rad.is_finite());
+    let rows = if orientation { 4 } else { 3 };
+    let root = BitMapBackend::new(path, (1600, 500 * rows)).into_drawing_area();
     root.fill(&WHITE)
         .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
-    let panels = root.split_evenly((3, 2));
+    let panels = root.split_evenly((rows as usize, 2));
     let time = "time (s)";
     for (area, axis, name) in [
         (&panels[0], 0, "x"),
@@ -225,6 +228,28 @@ pub fn write_plot(records: &[CycleRecord], target_m: Option<[f64; 3]>, path: &Pa
         &attitude,
         &[],
     )?;
+    if orientation {
+        let errors = [
+            (
+                "against the reference",
+                BLUE,
+                over_time(&|r| r.orientation_tracking_error_rad * 1e3),
+            ),
+            (
+                "against the target",
+                RED,
+                over_time(&|r| r.orientation_error_rad * 1e3),
+            ),
+        ];
+        panel(
+            &panels[6],
+            "Tool orientation error",
+            (time, "error (mrad)"),
+            Ranges::of(&errors),
+            &errors,
+            &[],
+        )?;
+    }
     root.present().map_err(|e| anyhow::anyhow!("plot: {e}"))?;
     Ok(())
 }
@@ -283,6 +308,17 @@ mod tests {
             r.forward_speed_planned_mps = f64::NAN;
         }
         write_plot(&records, None, &png).expect("plot of unanswered cycles");
+        let height = |png: &Path| {
+            let b = std::fs::read(png).expect("read png");
+            u32::from_be_bytes([b[20], b[21], b[22], b[23]])
+        };
+        assert_eq!(height(&png), 1500);
+        // A run with an orientation task: a fourth row with its panel.
+        for (k, r) in records.iter_mut().enumerate() {
+            r.orientation_error_rad = 1e-3 / (1.0 + k as f64);
+        }
+        write_plot(&records, None, &png).expect("plot with the orientation");
+        assert_eq!(height(&png), 2000);
         std::fs::remove_dir_all(&dir).ok();
     }
 }
