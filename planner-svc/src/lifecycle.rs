@@ -35,6 +35,8 @@ pub struct SettleRule {
     pub speed_mps: f64,
     /// Time constant of the EE speed's low-pass, s.
     pub filter_s: f64,
+    /// A task with the tool's orientation has settled only with its error within this, rad.
+    pub orientation_tolerance_rad: f64,
 }
 
 /// Every transition since start: the count and the newest [`TASK_EVENTS_KEPT`], newest first
@@ -95,13 +97,15 @@ impl TaskLife {
     }
 
     /// One cycle: the trajectory's `progress` (1 at its end), the measured EE and the goal at
-    /// robot time `time_s`. Returns the state entered, if it changed.
+    /// robot time `time_s`, and the measured tool orientation's error against the task's (0
+    /// without one), rad. Returns the state entered, if it changed.
     pub fn update(
         &mut self,
         time_s: f64,
         progress: f64,
         ee_m: Vector3<f64>,
         goal_m: Vector3<f64>,
+        orientation_error_rad: f64,
         rule: &SettleRule,
     ) -> Option<TaskState> {
         self.error_m = (goal_m - ee_m).norm();
@@ -135,7 +139,9 @@ impl TaskLife {
             && if hold {
                 elapsed >= self.spec.hold_s
             } else {
-                self.error_m <= self.spec.tolerance_m && speed_mps <= rule.speed_mps
+                self.error_m <= self.spec.tolerance_m
+                    && speed_mps <= rule.speed_mps
+                    && orientation_error_rad <= rule.orientation_tolerance_rad
             }
         {
             Some(TaskState::Settled)
@@ -252,7 +258,30 @@ mod tests {
     const RULE: SettleRule = SettleRule {
         speed_mps: 0.005,
         filter_s: 0.05,
+        orientation_tolerance_rad: 0.005,
     };
+
+    /// A task with the tool's orientation settles only once that is within its tolerance too.
+    #[test]
+    fn a_reach_with_an_orientation_settles_once_the_tool_is_turned() {
+        let goal = Vector3::new(1.0, 0.0, 0.8);
+        let mut life = TaskLife::start(spec(4, TaskKind::Reach, 0.0, 0.0), 0.0);
+        assert_eq!(
+            life.update(0.0, 1.0, goal, goal, 0.02, &RULE),
+            Some(TaskState::Arrived)
+        );
+        let mut settled_at = None;
+        for k in 1..400 {
+            let t = k as f64 * 1e-3;
+            let off_rad = 0.02 * (1.0 - t / 0.2).max(0.0);
+            if life.update(t, 1.0, goal, goal, off_rad, &RULE) == Some(TaskState::Settled) {
+                settled_at = Some(t);
+            }
+        }
+        // 0.02 rad falling to 0 over 0.2 s is within 5 mrad from 0.15 s on.
+        let t = settled_at.expect("settled");
+        assert!((0.15..0.16).contains(&t), "{t}");
+    }
 
     /// Active until the trajectory ends, arrived while the EE is still off or moving, settled
     /// once within the tolerance and at rest.
@@ -268,7 +297,7 @@ mod tests {
             // The EE approaches the goal: 5 mm off at the trajectory's end, then closing in.
             let off = 0.005 * (-(t - 1.0).max(0.0) / 0.05).exp();
             let ee = goal - Vector3::new(off, 0.0, 0.0);
-            if let Some(s) = life.update(t, progress, ee, goal, &RULE) {
+            if let Some(s) = life.update(t, progress, ee, goal, 0.0, &RULE) {
                 seen.push((s, t));
             }
         }
@@ -288,7 +317,7 @@ mod tests {
         let mut last = None;
         for k in 0..3000 {
             let t = 10.0 + k as f64 * 0.001;
-            if let Some(s) = life.update(t, 1.0, off, goal, &RULE) {
+            if let Some(s) = life.update(t, 1.0, off, goal, 0.0, &RULE) {
                 last = Some((s, t));
             }
         }
@@ -302,7 +331,7 @@ mod tests {
             let t = k as f64 * 0.001;
             // A hold settles on time even with the EE moving.
             let ee = goal + Vector3::new(0.01 * t, 0.0, 0.0);
-            if hold.update(t, 1.0, ee, goal, &RULE) == Some(TaskState::Settled) {
+            if hold.update(t, 1.0, ee, goal, 0.0, &RULE) == Some(TaskState::Settled) {
                 settled = Some(t);
             }
         }

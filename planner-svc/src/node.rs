@@ -16,7 +16,7 @@ use shared_types::config::{Config, EeTaskMode, PlanSource, PlannerProblem};
 use shared_types::contract::CommandLimits;
 use shared_types::msg::{
     task_flags, task_options, Header, PlannerStatus, RobotState, Task, TaskKind, TaskMode,
-    TaskReason, TaskState, WholeBodyCommand,
+    TaskReason, TaskState, WholeBodyCommand, UNIT_QUATERNION_TOLERANCE,
 };
 use shared_types::NQ;
 use tita_model::kinematics::WholeBodyKinematics;
@@ -151,10 +151,6 @@ pub fn task_request(t: &Task) -> Result<TaskRequest, TaskRejection> {
         orientation: tool_orientation(t)?,
     })
 }
-
-/// A unit quaternion's norm may be off by this (a sender's rounding, single precision): it is
-/// normalised; beyond it the task is refused.
-const UNIT_QUATERNION_TOLERANCE: f64 = 1e-3;
 
 fn quaternion_norm(xyzw: &[f64; 4]) -> f64 {
     xyzw.iter().map(|v| v * v).sum::<f64>().sqrt()
@@ -344,6 +340,7 @@ impl<const N: usize, const D: usize> ProblemNode<N, D> {
             settle: SettleRule {
                 speed_mps: cfg.task.settle_speed_mps,
                 filter_s: cfg.task.settle_filter_s,
+                orientation_tolerance_rad: cfg.task.orientation_tolerance_rad,
             },
             last_desired: None,
             last_command: None,
@@ -644,6 +641,9 @@ impl<const N: usize, const D: usize> ProblemNode<N, D> {
             .planner
             .task_target_and_goal_m()
             .unwrap_or((out.ee_desired_m, out.ee_desired_m));
+        let orientation_error_rad = task_orientation.map_or(0.0, |(r, mask)| {
+            orientation_error(&rotation_measured, &r, mask).norm()
+        });
         let unreachable = self.planner.task_flags() & task_flags::TARGET_UNREACHABLE != 0;
         if let Some(l) = self.life.as_mut() {
             if unreachable && l.reason == TaskReason::None {
@@ -654,6 +654,7 @@ impl<const N: usize, const D: usize> ProblemNode<N, D> {
                 out.progress,
                 Vector3::from(ee_measured),
                 Vector3::from(goal_m),
+                orientation_error_rad,
                 &self.settle,
             );
             if entered == Some(TaskState::Arrived) && self.planner.stream_silent() {
@@ -699,9 +700,7 @@ impl<const N: usize, const D: usize> ProblemNode<N, D> {
                 .orientation_desired
                 .map_or([0.0; 4], |r| quaternion_xyzw(&r)),
             task_orientation_xyzw: task_orientation.map_or([0.0; 4], |(r, _)| quaternion_xyzw(&r)),
-            task_orientation_error_rad: task_orientation.map_or(0.0, |(r, mask)| {
-                orientation_error(&rotation_measured, &r, mask).norm()
-            }),
+            task_orientation_error_rad: orientation_error_rad,
             task_orientation_mask: task_orientation.map_or(0, |(_, mask)| u32::from(mask.bits())),
             ..PlannerStatus::default()
         };

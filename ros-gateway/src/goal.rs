@@ -7,7 +7,9 @@
 //! the EE comes to rest on it and the task settles. A single goal (an RViz or Foxglove click)
 //! is a stream of one; a teleoperation node's poses at 50 Hz are followed.
 
-use shared_types::msg::{task_options, Task, TaskKind, TaskMode, TaskReason};
+use shared_types::msg::{
+    task_options, Task, TaskKind, TaskMode, TaskReason, UNIT_QUATERNION_TOLERANCE,
+};
 
 use crate::msg::PoseStamped;
 
@@ -45,10 +47,6 @@ pub struct Goal {
     /// all-zero quaternion of "position only").
     pub orientation_xyzw: Option<[f64; 4]>,
 }
-
-/// A pose's quaternion may be off unit by this (rounding, single precision); beyond it the
-/// pose is refused.
-const UNIT_QUATERNION_TOLERANCE: f64 = 1e-3;
 
 /// The goal of `pose`: a finite position in one of [`GOAL_FRAMES`] (a leading `/` allowed).
 pub fn goal_of(pose: &PoseStamped) -> Result<Goal, GoalError> {

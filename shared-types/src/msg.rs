@@ -396,6 +396,10 @@ pub struct Task {
     pub orientation_mask: u32,
 }
 
+/// A quaternion of a task or a goal may be off unit norm by this (a sender's rounding, single
+/// precision): it is normalised; beyond it the orientation is refused.
+pub const UNIT_QUATERNION_TOLERANCE: f64 = 1e-3;
+
 /// Where a task is in its life. Stored as `u32` in [`PlannerStatus::task_state`] and
 /// [`PlannerStatus::event_state`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]

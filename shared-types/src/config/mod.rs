@@ -92,6 +92,9 @@ pub struct TaskConfig {
     pub settle_speed_mps: f64,
     /// Time constant of the EE speed filter of the settling check, s.
     pub settle_filter_s: f64,
+    /// A task with the tool's orientation has settled only with the measured orientation's
+    /// error within this (about the axes its mask controls), rad.
+    pub orientation_tolerance_rad: f64,
     /// Largest jerk of an EE trajectory that starts from a moving reference (a new task while
     /// one runs): its duration is lengthened until it holds, m/s³.
     pub max_ee_jerk_mps3: f64,
@@ -465,6 +468,10 @@ impl Config {
         positive("task.max_target_distance_m", t.max_target_distance_m)?;
         positive("task.tolerance_m", t.tolerance_m)?;
         positive("task.settle_speed_mps", t.settle_speed_mps)?;
+        positive(
+            "task.orientation_tolerance_rad",
+            t.orientation_tolerance_rad,
+        )?;
         positive("task.settle_filter_s", t.settle_filter_s)?;
         positive("task.max_ee_jerk_mps3", t.max_ee_jerk_mps3)?;
         positive("task.stream_timeout_s", t.stream_timeout_s)?;
@@ -1099,6 +1106,10 @@ mod tests {
             (
                 "[planner.reference]\nee_correction_max_m = -0.01\n",
                 &["planner.reference.ee_correction_max_m"],
+            ),
+            (
+                "[task]\norientation_tolerance_rad = -0.001\n",
+                &["task.orientation_tolerance_rad"],
             ),
             (
                 "[planner.reference]\norientation_correction_max_rad = -0.01\n",
