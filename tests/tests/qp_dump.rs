@@ -118,10 +118,37 @@ fn dumped_qps_re_solve_to_the_same_solution_with_an_independent_solver() {
         &["reach", "--duration", "3", "--mode", "soft"],
     );
     assert!(kinds.iter().all(|k| k == "soft"), "{kinds:?}");
+    // The whole arm's problem through the service (`planner.problem = "whole-arm"`): a
+    // tool-down reach, 10 variables, the roll's zero row.
+    let config = scratch("dump-whole-arm-service").join("whole-arm.toml");
+    std::fs::write(&config, "[planner]\nproblem = \"whole-arm\"\n").expect("config");
+    let config = config.display().to_string();
+    let test = "dump-whole-arm-service";
+    let kinds = dump_and_resolve(
+        &python,
+        test,
+        &[
+            "reach",
+            "--config",
+            &config,
+            "--target",
+            "1.0,0,0.5",
+            "--orientation",
+            "0,3.14159265358979,0",
+            "--orientation-mask",
+            "point",
+            "--duration",
+            "3",
+        ],
+    );
+    assert!(kinds.iter().all(|k| k == "hard"), "{kinds:?}");
+    let text = std::fs::read_to_string(scratch(test).join("qp.jsonl")).expect("dump");
+    let first: Value = serde_json::from_str(text.lines().next().expect("a record")).expect("json");
+    assert_eq!(first["q"].as_array().expect("q").len(), 10);
 }
 
-/// The whole arm's planner (10 variables, the tool's position and orientation; a library type,
-/// not yet behind the service): the records of its QPs, written as `--dump-qp` writes them, over
+/// The whole arm's planner (10 variables, the tool's position and orientation) on the kinematic
+/// plant: the records of its QPs, written as `--dump-qp` writes them, over
 /// a tool-down reach (roll free: zero rows), a tool-level reach, and a tool-down reach out of
 /// the wrist's range (the orientation relaxed: the record is the cycle's second hard problem,
 /// the orientation a cost, the position still an equality), re-solved by quadprog.
