@@ -79,6 +79,26 @@ pub fn scratch(test: &str) -> PathBuf {
     d
 }
 
+/// A configuration overlay for the whole arm's problem (`planner.problem = "whole-arm"`),
+/// written into `test`'s scratch folder; its path.
+pub fn whole_arm_config(test: &str) -> String {
+    let path = scratch(test).join("whole-arm.toml");
+    std::fs::write(&path, "[planner]\nproblem = \"whole-arm\"\n").expect("config");
+    path.display().to_string()
+}
+
+/// `tita run` arguments after `--config`: a reach ahead and down with the tool pointing down,
+/// its roll free (the whole arm's problem).
+pub const TOOL_DOWN_REACH: [&str; 7] = [
+    "--target",
+    "1.0,0,0.5",
+    "--orientation",
+    "0,3.14159265358979,0",
+    "--orientation-mask",
+    "point",
+    "--duration",
+];
+
 /// The `result.json` a run wrote into `dir`.
 pub fn result_json(dir: &Path) -> Value {
     let text = std::fs::read_to_string(dir.join("result.json")).expect("result.json");

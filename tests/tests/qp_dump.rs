@@ -6,7 +6,10 @@ use std::path::Path;
 use std::process::Command;
 
 use serde_json::Value;
-use tests::{num, oracle_python, scratch, tita, tita_run_short, workspace_binary};
+use tests::{
+    num, oracle_python, scratch, tita, tita_run_short, whole_arm_config, workspace_binary,
+    TOOL_DOWN_REACH,
+};
 
 const EVERY: u64 = 7;
 
@@ -120,27 +123,12 @@ fn dumped_qps_re_solve_to_the_same_solution_with_an_independent_solver() {
     assert!(kinds.iter().all(|k| k == "soft"), "{kinds:?}");
     // The whole arm's problem through the service (`planner.problem = "whole-arm"`): a
     // tool-down reach, 10 variables, the roll's zero row.
-    let config = scratch("dump-whole-arm-service").join("whole-arm.toml");
-    std::fs::write(&config, "[planner]\nproblem = \"whole-arm\"\n").expect("config");
-    let config = config.display().to_string();
     let test = "dump-whole-arm-service";
-    let kinds = dump_and_resolve(
-        &python,
-        test,
-        &[
-            "reach",
-            "--config",
-            &config,
-            "--target",
-            "1.0,0,0.5",
-            "--orientation",
-            "0,3.14159265358979,0",
-            "--orientation-mask",
-            "point",
-            "--duration",
-            "3",
-        ],
-    );
+    let config = whole_arm_config(test);
+    let mut args = vec!["reach", "--config", &config];
+    args.extend(TOOL_DOWN_REACH);
+    args.push("3");
+    let kinds = dump_and_resolve(&python, test, &args);
     assert!(kinds.iter().all(|k| k == "hard"), "{kinds:?}");
     let text = std::fs::read_to_string(scratch(test).join("qp.jsonl")).expect("dump");
     let first: Value = serde_json::from_str(text.lines().next().expect("a record")).expect("json");

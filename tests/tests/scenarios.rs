@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use shared_types::msg::{robot_flags, RobotState, Task, TaskKind, TaskMode, WholeBodyCommand};
 use tita_ipc::{Domain, Outbox};
 
-use tests::{num, run_columns, scratch, tita, tita_run, vec3};
+use tests::{num, run_columns, scratch, tita, tita_run, vec3, whole_arm_config, TOOL_DOWN_REACH};
 use tools::run::launch::ServiceProcess;
 
 /// The paper's experiment and its numbers: EE steady-state error within 1 mm in x and z,
@@ -71,26 +71,11 @@ fn paper_reach_meets_the_papers_numbers() {
 /// the simulator's own ground truth of the tool (`result.json`'s `ee.orientation`).
 #[test]
 fn a_tool_down_reach_of_the_whole_arm_runs_through_the_services() {
-    let dir = scratch("whole-arm-config");
-    let config = dir.join("whole-arm.toml");
-    std::fs::write(&config, "[planner]\nproblem = \"whole-arm\"\n").expect("config");
-    let config = config.to_str().expect("utf-8 path");
-    let v = tita_run(
-        "tool-down",
-        &[
-            "reach",
-            "--config",
-            config,
-            "--target",
-            "1.0,0,0.5",
-            "--orientation",
-            "0,3.14159265358979,0",
-            "--orientation-mask",
-            "point",
-            "--duration",
-            "8",
-        ],
-    );
+    let config = whole_arm_config("whole-arm-config");
+    let mut args = vec!["reach", "--config", &config];
+    args.extend(TOOL_DOWN_REACH);
+    args.push("8");
+    let v = tita_run("tool-down", &args);
     assert_eq!(v["verdict"], "pass", "{v}");
     let o = &v["ee"]["orientation"];
     let rad = |key: &str| o[key].as_f64().unwrap_or(f64::NAN);

@@ -188,12 +188,15 @@ pub struct RunArgs {
 
 /// `X,Y,Z` as three finite numbers.
 pub fn parse_target(text: &str) -> Result<[f64; 3]> {
+    parse_three(text, "--target", "values X,Y,Z")
+}
+
+/// Three comma-separated finite numbers, the argument `what` of the form `form` (named in the
+/// errors).
+pub fn parse_three(text: &str, what: &str, form: &str) -> Result<[f64; 3]> {
     let parts: Vec<&str> = text.split(',').map(str::trim).collect();
     if parts.len() != 3 {
-        bail!(
-            "--target needs 3 comma-separated values X,Y,Z, got {}",
-            parts.len()
-        );
+        bail!("{what} needs 3 comma-separated {form}, got {}", parts.len());
     }
     let mut v = [0.0; 3];
     for (i, p) in parts.iter().enumerate() {
@@ -201,7 +204,7 @@ pub fn parse_target(text: &str) -> Result<[f64; 3]> {
             .parse::<f64>()
             .ok()
             .filter(|x| x.is_finite())
-            .with_context(|| format!("--target value {} ({p:?}) is not a finite number", i + 1))?;
+            .with_context(|| format!("{what} value {} ({p:?}) is not a finite number", i + 1))?;
     }
     Ok(v)
 }

@@ -2,10 +2,12 @@
 //! pitch and yaw in the world frame (the URDF's convention: R = Rz(yaw) Ry(pitch) Rx(roll)) and
 //! a mask of the tool's axes whose rotations count.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use nalgebra::UnitQuaternion;
 use shared_types::config::{Config, PlannerProblem};
 use shared_types::msg::Task;
+
+use crate::run::scenario::parse_three;
 
 /// An orientation for [`Task::orientation_xyzw`] and [`Task::orientation_mask`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -35,22 +37,7 @@ impl TaskOrientation {
 
 /// `R,P,Y` as three finite angles, rad; `what` names the argument in the error.
 pub fn parse_rpy(text: &str, what: &str) -> Result<[f64; 3]> {
-    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
-    if parts.len() != 3 {
-        bail!(
-            "{what} needs 3 comma-separated angles R,P,Y (rad), got {}",
-            parts.len()
-        );
-    }
-    let mut v = [0.0; 3];
-    for (i, p) in parts.iter().enumerate() {
-        v[i] = p
-            .parse::<f64>()
-            .ok()
-            .filter(|x| x.is_finite())
-            .with_context(|| format!("{what} angle {} ({p:?}) is not a finite number", i + 1))?;
-    }
-    Ok(v)
+    parse_three(text, what, "angles R,P,Y (rad)")
 }
 
 /// A mask by name: `all` (the whole orientation), `point` (the tool's approach axis, its roll
