@@ -23,12 +23,17 @@
    * Leg ranges are the intersection of [T] and [P] Table 2; arm ranges the tighter of [S] and
      [P] Table 2 (as the vendor's own limits are tighter).
    * The PiPER base is mounted on the torso's top face (z = +0.095 m) at x = +0.15 m, facing
-     forward. The gripper fingers are lumped into `gripper_base`; `tcp` is the gripper centre,
-     0.1358 m along link6's z axis [A].
+     forward. `tcp` is the gripper centre, 0.1358 m along link6's z axis [A].
+   * The gripper: two prismatic fingers (`joint7` along gripper_base's +y, `joint8` along its
+     -y), 0..0.035 m each, so the opening (their sum) strokes 0..0.07 m [A]; closed, their inner
+     faces meet on the tool's axis. 40 N is the gripping force at full effort [P] Table 1; the
+     fingers' velocity limit (0.1 m/s) is an estimate.
    * Centre-of-mass positions of the leg and arm links are estimates (mid-link); the arm inertias
      are about the centre of mass (the vendor file's large terms are about the link origin).
    * Collision shapes: the torso box and one ball per wheel (a ball gives one steady contact
-     point); legs and arm carry inertia only.
+     point); the arm's links, the gripper and its fingers have one primitive each (their visual
+     shape) so the simulator sees the arm touch the robot or the ground; the legs carry inertia
+     only.
    * Effort limits: legs 120 N m and wheels 48 N m [P]; arm efforts are estimates (see config).
    * Visual shapes are simple primitives along each link (torso box, cylinders, wheel discs) for
      viewers only (Foxglove's 3-D panel); no simulation or planning code reads them.
@@ -378,19 +383,19 @@
   </joint>
   <link name="gripper_base">
     <visual>
-      <origin xyz="0 0 0.06" rpy="0 0 0"/>
-      <geometry><box size="0.06 0.08 0.12"/></geometry>
+      <origin xyz="0 0 0.05" rpy="0 0 0"/>
+      <geometry><box size="0.06 0.08 0.1"/></geometry>
       <material name="arm"/>
     </visual>
-    <!-- gripper base 0.45 kg plus both fingers (2 x 0.025 kg) [A] -->
+    <!-- gripper base 0.45 kg [A]; a uniform box -->
     <inertial>
-      <origin xyz="0 0 0.06" rpy="0 0 0"/>
-      <mass value="0.5"/>
-      <inertia ixx="0.0005" ixy="0" ixz="0" iyy="0.0005" iyz="0" izz="0.0003"/>
+      <origin xyz="0 0 0.05" rpy="0 0 0"/>
+      <mass value="0.45"/>
+      <inertia ixx="0.000615" ixy="0" ixz="0" iyy="0.00051" iyz="0" izz="0.000375"/>
     </inertial>
     <collision>
-      <origin xyz="0 0 0.06" rpy="0 0 0"/>
-      <geometry><box size="0.06 0.08 0.12"/></geometry>
+      <origin xyz="0 0 0.05" rpy="0 0 0"/>
+      <geometry><box size="0.06 0.08 0.1"/></geometry>
     </collision>
   </link>
   <joint name="tcp_joint" type="fixed">
@@ -399,4 +404,57 @@
     <origin xyz="0 0 0.1358" rpy="0 0 0"/>
   </joint>
   <link name="tcp"/>
+  <!-- ===================== PiPER gripper fingers [A], [P] Table 1 =====================
+       Each finger's frame has its x axis along the tool's approach (gripper_base's z), so the
+       smallest moment of its inertia is about x: rapier's URDF loader (its glamx 0.3 eigen
+       solver) loses the principal axes of a tensor this small (entries below about 1e-5
+       kg m^2) unless the smallest moment is about x; tests/tests/physics.rs checks the result
+       against pinocchio. -->
+  <joint name="joint7" type="prismatic">
+    <parent link="gripper_base"/>
+    <child link="link7"/>
+    <origin xyz="0 0 0.1" rpy="0 -1.5707963267948966 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="0" upper="0.035" effort="40" velocity="0.1"/>
+  </joint>
+  <link name="link7">
+    <visual>
+      <origin xyz="0.03 0.006 0" rpy="0 0 0"/>
+      <geometry><box size="0.06 0.012 0.02"/></geometry>
+      <material name="arm"/>
+    </visual>
+    <!-- one finger 0.025 kg [A]; a uniform box -->
+    <inertial>
+      <origin xyz="0.03 0.006 0" rpy="0 0 0"/>
+      <mass value="0.025"/>
+      <inertia ixx="1.1333e-6" ixy="0" ixz="0" iyy="8.3333e-6" iyz="0" izz="7.8e-6"/>
+    </inertial>
+    <collision>
+      <origin xyz="0.03 0.006 0" rpy="0 0 0"/>
+      <geometry><box size="0.06 0.012 0.02"/></geometry>
+    </collision>
+  </link>
+  <joint name="joint8" type="prismatic">
+    <parent link="gripper_base"/>
+    <child link="link8"/>
+    <origin xyz="0 0 0.1" rpy="0 -1.5707963267948966 0"/>
+    <axis xyz="0 -1 0"/>
+    <limit lower="0" upper="0.035" effort="40" velocity="0.1"/>
+  </joint>
+  <link name="link8">
+    <visual>
+      <origin xyz="0.03 -0.006 0" rpy="0 0 0"/>
+      <geometry><box size="0.06 0.012 0.02"/></geometry>
+      <material name="arm"/>
+    </visual>
+    <inertial>
+      <origin xyz="0.03 -0.006 0" rpy="0 0 0"/>
+      <mass value="0.025"/>
+      <inertia ixx="1.1333e-6" ixy="0" ixz="0" iyy="8.3333e-6" iyz="0" izz="7.8e-6"/>
+    </inertial>
+    <collision>
+      <origin xyz="0.03 -0.006 0" rpy="0 0 0"/>
+      <geometry><box size="0.06 0.012 0.02"/></geometry>
+    </collision>
+  </link>
 </robot>

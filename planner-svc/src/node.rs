@@ -304,7 +304,7 @@ impl<const N: usize, const D: usize> ProblemNode<N, D> {
     /// The node around `planner`, with the rest of its set-up from the configuration.
     pub fn with_planner(cfg: &Config, planner: Planner<N, D>) -> Self {
         let model = planner.kinematics().model();
-        let limits = CommandLimits::new(cfg, &model.arm_limits(), model.wheel_radius_m);
+        let limits = CommandLimits::new(cfg, &model.bounds());
         let r = &cfg.planner.reference;
         let max_divergence = std::array::from_fn(|i| r.max_divergence[i]);
         Self {

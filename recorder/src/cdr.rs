@@ -458,10 +458,7 @@ mod tests {
         assert_eq!(value("arm_qd_radps[5]"), 2.0);
         assert_eq!(value("feedback_age_s[2]"), 0.125);
         assert_eq!(value("flags"), 10.0);
-        assert_eq!(
-            l.leaves.last().map(|x| x.path.as_str()),
-            Some("arm_contact")
-        );
+        assert_eq!(l.leaves.last().map(|x| x.path.as_str()), Some("reserved"));
     }
 
     #[test]

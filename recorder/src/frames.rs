@@ -2,12 +2,14 @@
 //!
 //! The joint tree (origins, axes) is the URDF's ([`tita_model::JointTree`]); the torso
 //! pose in the world and every joint angle come from the [`RobotState`]: the legs from
-//! `leg_q_rad` (order of [`LEG_JOINTS`]), the arm from `arm_q_rad` (order of [`ARM_JOINTS`]).
+//! `leg_q_rad` (order of [`LEG_JOINTS`]), the arm from `arm_q_rad` (order of [`ARM_JOINTS`]),
+//! each of the gripper's fingers ([`GRIPPER_JOINTS`]) half of `gripper_width_m` (the PiPER
+//! measures the opening only; its fingers move alike).
 //! A viewer that loads the same URDF places every link's geometry on these frames.
 
 use foxglove::messages::{FrameTransform, FrameTransforms, Quaternion, Timestamp, Vector3};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use shared_types::joints::{ARM_JOINTS, LEG_JOINTS};
+use shared_types::joints::{ARM_JOINTS, GRIPPER_JOINTS, LEG_JOINTS};
 use shared_types::msg::RobotState;
 use tita_model::{JointTree, ModelError};
 
@@ -19,6 +21,8 @@ pub const WORLD_FRAME: &str = "world";
 enum AngleSource {
     Leg(usize),
     Arm(usize),
+    /// A finger: half the gripper's opening.
+    Finger,
     /// Fixed joint, or a joint the state does not measure (held at 0).
     None,
 }
@@ -71,6 +75,8 @@ impl FrameModel {
                     AngleSource::Leg(i)
                 } else if let Some(i) = ARM_JOINTS.iter().position(|n| *n == j.name) {
                     AngleSource::Arm(i)
+                } else if GRIPPER_JOINTS.contains(&j.name.as_str()) {
+                    AngleSource::Finger
                 } else {
                     AngleSource::None
                 }
@@ -114,6 +120,7 @@ impl FrameModel {
             let q = match *src {
                 AngleSource::Leg(i) => state.leg_q_rad[i],
                 AngleSource::Arm(i) => state.arm_q_rad[i],
+                AngleSource::Finger => 0.5 * state.gripper_width_m,
                 AngleSource::None => 0.0,
             };
             let q = if q.is_finite() { q } else { 0.0 };
@@ -190,5 +197,37 @@ mod tests {
         let expected = FrameModel::torso_pose(&s) * in_torso;
         let err: NVector3<f64> = pose.translation.vector - expected.translation.vector;
         assert!(err.norm() < 1e-12, "{err}");
+    }
+
+    /// The fingers' frames open apart by the state's gripper opening, along the gripper's y.
+    #[test]
+    fn the_fingers_frames_are_the_openings_halves() {
+        let m = FrameModel::from_urdf_str(tita_model::BUILTIN_URDF).expect("model");
+        let s = RobotState {
+            gripper_width_m: 0.046,
+            ..RobotState::default()
+        };
+        let tf = m.transforms(&s);
+        let finger = |name: &str| {
+            let link = tita_model::JointTree::from_urdf_str(tita_model::BUILTIN_URDF)
+                .expect("tree")
+                .joint(name)
+                .expect("finger")
+                .child_link
+                .clone();
+            let t = tf
+                .transforms
+                .iter()
+                .find(|t| t.child_frame_id == link)
+                .expect("a finger frame");
+            assert_eq!(t.parent_frame_id, "gripper_base");
+            iso(t)
+        };
+        let [left, right] = GRIPPER_JOINTS.map(finger);
+        let gap = left.translation.vector - right.translation.vector;
+        assert!(
+            (gap - NVector3::new(0.0, 0.046, 0.0)).norm() < 1e-12,
+            "{gap}"
+        );
     }
 }

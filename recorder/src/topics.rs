@@ -109,8 +109,9 @@ mod tests {
     use super::*;
 
     /// Units a field description may end with.
-    const UNITS: [&str; 13] = [
+    const UNITS: [&str; 14] = [
         "m",
+        "N m",
         "m/s",
         "m/s²",
         "rad",

@@ -110,7 +110,7 @@ pub enum SetupError {
 /// alone, so that a launcher can refuse before anything starts.
 pub fn check_config(cfg: &Config, urdf_text: &str) -> Result<(), SetupError> {
     let model = RobotModel::from_urdf_str(urdf_text)?;
-    let limits = CommandLimits::new(cfg, &model.arm_limits(), model.wheel_radius_m);
+    let limits = CommandLimits::new(cfg, &model.bounds());
     check_body_height_range(&limits, cfg)
 }
 
@@ -288,7 +288,7 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
         let model = RobotModel::from_urdf_str(urdf_text)?;
         let legs = Legs::from_urdf_str(urdf_text)?;
         let arm = Arm::new(ArmSettings::from_config(cfg)?)?;
-        let limits = CommandLimits::new(cfg, &model.arm_limits(), model.wheel_radius_m);
+        let limits = CommandLimits::new(cfg, &model.bounds());
         check_body_height_range(&limits, cfg)?;
         let assembler = Assembler::new(
             model,

@@ -175,7 +175,7 @@ impl Supervisor {
 mod tests {
     use super::*;
     use shared_types::config::Config;
-    use shared_types::contract::ArmJointLimits;
+    use shared_types::contract::{ArmJointLimits, RobotBounds};
     use shared_types::N_ARM;
 
     fn supervisor() -> Supervisor {
@@ -184,7 +184,12 @@ mod tests {
             upper_rad: 2.0,
             velocity_radps: 3.0,
         }; N_ARM];
-        let limits = CommandLimits::new(&Config::default(), &arm, 0.0925);
+        let bounds = RobotBounds {
+            arm,
+            wheel_radius_m: 0.0925,
+            gripper_stroke_m: 0.07,
+        };
+        let limits = CommandLimits::new(&Config::default(), &bounds);
         let standing = WholeBodyCommand {
             body_height_m: 0.28,
             ..WholeBodyCommand::default()

@@ -9,6 +9,8 @@
 //! | `body_height_m`, `body_height_rate_mps` | the base | wheel axle to torso centre |
 //! | `arm_q_rad` | the arm | joint targets J1..J6 |
 //! | `arm_qd_radps`, `arm_qdd_radps2` | the arm | feed-forward; a position-mode arm (the PiPER's MOVE J) ignores them |
+//! | `gripper_width_m`, `gripper_effort_nm` | the gripper | its opening and the most effort on the way, when `gripper_mode` is drive |
+//! | `gripper_mode` | the gripper | a known [`GripperMode`]: keep the last gripper target, or drive to this one |
 //! | `mode` | the robot side | checked (a known [`CycleMode`](crate::msg::CycleMode)), otherwise informational |
 //! | `q`, `qd`, `qdd`, `answers_state_seq` | nobody | informational: the planner's whole-body references and the state it answered (latency, logs) |
 //!
@@ -31,7 +33,7 @@
 //! side's own estimate, informational.
 
 use crate::config::{Config, ContractConfig};
-use crate::msg::{CycleMode, WholeBodyCommand};
+use crate::msg::{CycleMode, GripperMode, WholeBodyCommand, GRIPPER_EFFORT_MAX_NM};
 use crate::N_ARM;
 
 /// What the URDF says of one arm joint.
@@ -40,6 +42,16 @@ pub struct ArmJointLimits {
     pub lower_rad: f64,
     pub upper_rad: f64,
     pub velocity_radps: f64,
+}
+
+/// What the URDF says of the robot's commanded parts: the arm's joints, the wheels, the
+/// gripper.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotBounds {
+    pub arm: [ArmJointLimits; N_ARM],
+    pub wheel_radius_m: f64,
+    /// The gripper's widest opening (its fingers' travels added), m.
+    pub gripper_stroke_m: f64,
 }
 
 /// Why a command was rejected.
@@ -63,6 +75,8 @@ pub enum CommandRejection {
     },
     #[error("unknown cycle mode {0}")]
     UnknownMode(u32),
+    #[error("unknown gripper mode {0}")]
+    UnknownGripperMode(u32),
     #[error("duplicate of the last accepted command (seq {0})")]
     Duplicate(u64),
 }
@@ -82,6 +96,10 @@ pub struct CommandLimits {
     pub arm_upper_rad: [f64; N_ARM],
     pub arm_speed_radps: [f64; N_ARM],
     pub arm_accel_radps2: [f64; N_ARM],
+    /// The gripper's opening, closed to fully open, m.
+    pub gripper_width_m: [f64; 2],
+    /// The most effort a gripper target may ask for, N m.
+    pub gripper_effort_nm: f64,
     /// Relative tolerance of the validation.
     pub tolerance_rel: f64,
     /// Continuity margins beyond what the limits allow in the elapsed time.
@@ -92,10 +110,11 @@ pub struct CommandLimits {
 type Field = (&'static str, f64, f64, f64);
 
 impl CommandLimits {
-    /// From the configuration, the URDF's arm joints and the wheel radius (each joint's speed
-    /// the lower of the configured and the URDF's).
-    pub fn new(cfg: &Config, arm: &[ArmJointLimits; N_ARM], wheel_radius_m: f64) -> Self {
+    /// From the configuration and the URDF's bounds (each arm joint's speed the lower of the
+    /// configured and the URDF's).
+    pub fn new(cfg: &Config, bounds: &RobotBounds) -> Self {
         let r = &cfg.robot;
+        let (arm, wheel_radius_m) = (&bounds.arm, bounds.wheel_radius_m);
         Self {
             forward_speed_mps: r.max_forward_speed_mps,
             forward_accel_mps2: r.max_forward_accel_mps2,
@@ -112,6 +131,8 @@ impl CommandLimits {
                 arm[i].velocity_radps.min(r.max_arm_speed_radps[i])
             }),
             arm_accel_radps2: r.max_arm_accel_radps2,
+            gripper_width_m: [0.0, bounds.gripper_stroke_m],
+            gripper_effort_nm: GRIPPER_EFFORT_MAX_NM,
             tolerance_rel: cfg.contract.tolerance_rel,
             margins: cfg.contract.clone(),
         }
@@ -169,9 +190,13 @@ impl CommandLimits {
         finite("arm_q_rad", &cmd.arm_q_rad)?;
         finite("arm_qd_radps", &cmd.arm_qd_radps)?;
         finite("arm_qdd_radps2", &cmd.arm_qdd_radps2)?;
+        finite("gripper_width_m", &[cmd.gripper_width_m])?;
+        finite("gripper_effort_nm", &[cmd.gripper_effort_nm])?;
         if CycleMode::from_u32(cmd.mode).is_none() {
             return Err(CommandRejection::UnknownMode(cmd.mode));
         }
+        let gripper = GripperMode::from_u32(cmd.gripper_mode)
+            .ok_or(CommandRejection::UnknownGripperMode(cmd.gripper_mode))?;
         let range = |(field, value, lower, upper): Field| {
             let slack = self.tolerance_rel * (1.0 + f64::abs(lower).max(upper.abs()));
             if value >= lower - slack && value <= upper + slack {
@@ -199,6 +224,12 @@ impl CommandLimits {
             range(("arm_qd_radps", cmd.arm_qd_radps[i], -v, v))?;
             let a = self.arm_accel_radps2[i];
             range(("arm_qdd_radps2", cmd.arm_qdd_radps2[i], -a, a))?;
+        }
+        if gripper == GripperMode::Drive {
+            let [closed, open] = self.gripper_width_m;
+            range(("gripper_width_m", cmd.gripper_width_m, closed, open))?;
+            let effort = ("gripper_effort_nm", cmd.gripper_effort_nm);
+            range((effort.0, effort.1, 0.0, self.gripper_effort_nm))?;
         }
         Ok(())
     }
@@ -303,6 +334,9 @@ impl CommandLimits {
             cmd.arm_qd_radps[i] = sym(cmd.arm_qd_radps[i], self.arm_speed_radps[i]);
             cmd.arm_qdd_radps2[i] = sym(cmd.arm_qdd_radps2[i], self.arm_accel_radps2[i]);
         }
+        let [closed, open] = self.gripper_width_m;
+        cmd.gripper_width_m = cmd.gripper_width_m.clamp(closed, open);
+        cmd.gripper_effort_nm = cmd.gripper_effort_nm.clamp(0.0, self.gripper_effort_nm);
     }
 }
 
@@ -316,7 +350,12 @@ mod tests {
             upper_rad: 2.0,
             velocity_radps: 3.0,
         }; N_ARM];
-        CommandLimits::new(&Config::default(), &arm, 0.0925)
+        let bounds = RobotBounds {
+            arm,
+            wheel_radius_m: 0.0925,
+            gripper_stroke_m: 0.07,
+        };
+        CommandLimits::new(&Config::default(), &bounds)
     }
 
     fn standing(l: &CommandLimits) -> WholeBodyCommand {
@@ -349,6 +388,50 @@ mod tests {
         let mut c = ok;
         c.mode = 77;
         assert_eq!(l.check(&c), Err(CommandRejection::UnknownMode(77)));
+    }
+
+    /// A gripper target is checked when the command drives the gripper; a kept one's fields
+    /// need only be finite.
+    #[test]
+    fn a_gripper_target_is_checked_when_it_is_driven() {
+        let l = limits();
+        let mut c = standing(&l);
+        c.gripper_width_m = 0.5;
+        assert_eq!(l.check(&c), Ok(()), "kept: the opening is ignored");
+        c.gripper_mode = GripperMode::Drive as u32;
+        assert!(matches!(
+            l.check(&c),
+            Err(CommandRejection::OutOfRange {
+                field: "gripper_width_m",
+                ..
+            })
+        ));
+        c.gripper_width_m = 0.03;
+        c.gripper_effort_nm = 2.0;
+        assert_eq!(l.check(&c), Ok(()));
+        c.gripper_effort_nm = -1.0;
+        assert!(matches!(
+            l.check(&c),
+            Err(CommandRejection::OutOfRange {
+                field: "gripper_effort_nm",
+                ..
+            })
+        ));
+        c.gripper_effort_nm = f64::INFINITY;
+        assert_eq!(
+            l.check(&c),
+            Err(CommandRejection::NonFinite {
+                field: "gripper_effort_nm"
+            })
+        );
+        c.gripper_effort_nm = 2.0;
+        c.gripper_mode = 9;
+        assert_eq!(l.check(&c), Err(CommandRejection::UnknownGripperMode(9)));
+        let mut wide = standing(&l);
+        wide.gripper_width_m = 1.0;
+        wide.gripper_effort_nm = 9.0;
+        l.enforce(&mut wide, None, 0.001);
+        assert_eq!((wide.gripper_width_m, wide.gripper_effort_nm), (0.07, 5.0));
     }
 
     #[test]

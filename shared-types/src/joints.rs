@@ -15,3 +15,8 @@ pub const LEG_JOINTS: [&str; crate::N_LEG] = [
 /// Joint names of the PiPER arm in the order of `RobotState::arm_q_rad`.
 pub const ARM_JOINTS: [&str; crate::N_ARM] =
     ["joint1", "joint2", "joint3", "joint4", "joint5", "joint6"];
+
+/// Joint names of the PiPER gripper's fingers in the order of `RobotState::gripper_finger_m`:
+/// prismatic, each opening from 0 (closed, on the tool's axis) outwards along the gripper's +y
+/// and -y; the gripper's opening is their sum.
+pub const GRIPPER_JOINTS: [&str; crate::N_FINGER] = ["joint7", "joint8"];

@@ -25,11 +25,13 @@ pub mod service;
 
 /// Version of the shared-memory protocol. Bump it with every layout or meaning change of a
 /// payload in [`msg`]; it is embedded in the payloads' iceoryx2 type names.
-pub const PROTOCOL_VERSION: u32 = 6;
+pub const PROTOCOL_VERSION: u32 = 7;
 
 /// Number of generalized coordinates the planner controls: torso x, y, z, yaw and arm J1..J3.
 pub const NQ: usize = 7;
 /// Number of PiPER arm joints.
 pub const N_ARM: usize = 6;
+/// Number of PiPER gripper fingers.
+pub const N_FINGER: usize = 2;
 /// Number of TITA leg joints (4 per side: hip abduction, hip pitch, knee, wheel).
 pub const N_LEG: usize = 8;

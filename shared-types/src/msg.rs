@@ -78,6 +78,42 @@ pub mod robot_flags {
     pub const FAULTS: u32 = FALLEN | ARM_FAULT | BASE_FAULT | FEEDBACK_STALE;
 }
 
+/// Bits of [`RobotState::gripper_status`].
+pub mod gripper_flags {
+    /// The gripper's drive is on: it holds or moves the fingers.
+    pub const ENABLED: u32 = 1 << 0;
+    /// The fingers stopped short of their target with the drive pushing at its effort: they
+    /// hold something (or are blocked).
+    pub const STALLED: u32 = 1 << 1;
+    /// The gripper reports a fault.
+    pub const FAULT: u32 = 1 << 2;
+}
+
+/// The most effort a gripper command may ask for: the PiPER's 0x159 range (0..5000 in
+/// 0.001 N m), N m.
+pub const GRIPPER_EFFORT_MAX_NM: f64 = 5.0;
+
+/// What a command asks of the gripper. Stored as `u32` in [`WholeBodyCommand::gripper_mode`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(u32)]
+pub enum GripperMode {
+    /// Keep the gripper's last target: a command of a planner with no gripper task.
+    #[default]
+    Keep = 0,
+    /// Drive the fingers to the command's opening with at most its effort.
+    Drive = 1,
+}
+
+impl GripperMode {
+    pub fn from_u32(v: u32) -> Option<Self> {
+        Some(match v {
+            0 => Self::Keep,
+            1 => Self::Drive,
+            _ => return None,
+        })
+    }
+}
+
 /// Indices of [`RobotState::feedback_age_s`]: the feedback streams a robot side assembles its
 /// state from.
 pub mod feedback_stream {
@@ -100,7 +136,7 @@ pub mod feedback_stream {
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[repr(C)]
-#[type_name("tita::RobotState.v6")]
+#[type_name("tita::RobotState.v7")]
 pub struct RobotState {
     /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
@@ -136,6 +172,12 @@ pub struct RobotState {
     /// quaternion [x, y, z, w] (the simulator's physics ground truth, the bridge's forward
     /// kinematics; informational like `tcp_position_m`), dimensionless.
     pub tcp_orientation_xyzw: [f64; 4],
+    /// The gripper's opening between its fingers as measured (the simulator's fingers, the
+    /// PiPER's 0x2A8 stroke), m.
+    pub gripper_width_m: f64,
+    /// The gripper's effort as measured: what its drive pushes the fingers with (positive
+    /// closing), in the unit of the PiPER's 0x2A8, N m.
+    pub gripper_effort_nm: f64,
     /// Sequence number of the last command accepted, count.
     pub last_command_seq: u64,
     /// Commands accepted since start, count.
@@ -165,6 +207,10 @@ pub struct RobotState {
     /// 1 + the arm link's index in the URDF's links (file order), the high 16 bits 1 + the index
     /// of the link it touched, 0 for the ground, dimensionless.
     pub arm_contact: u32,
+    /// `gripper_flags` bits: 1 enabled, 2 stalled, 4 fault, bit set.
+    pub gripper_status: u32,
+    /// Reserved, zero, dimensionless.
+    pub reserved: u32,
 }
 
 /// What an arm link touched: [`RobotState::arm_contact`] decoded. Links are indices into the
@@ -277,7 +323,7 @@ impl TaskMode {
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[repr(C)]
-#[type_name("tita::WholeBodyCommand.v6")]
+#[type_name("tita::WholeBodyCommand.v7")]
 pub struct WholeBodyCommand {
     /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
@@ -308,11 +354,17 @@ pub struct WholeBodyCommand {
     pub arm_qd_radps: [f64; N_ARM],
     /// Arm joint acceleration feed-forward, rad/s².
     pub arm_qdd_radps2: [f64; N_ARM],
+    /// The gripper's target opening between its fingers (with `gripper_mode` drive), m.
+    pub gripper_width_m: f64,
+    /// The most the gripper may push its fingers with on the way (with `gripper_mode` drive),
+    /// in the unit of the PiPER's 0x159, 0..`GRIPPER_EFFORT_MAX_NM`, N m.
+    pub gripper_effort_nm: f64,
     /// `CycleMode` of the cycle that produced this command: 0 idle, 1 hard, 2 soft, 3 relaxed,
     /// 4 fallback, enum.
     pub mode: u32,
-    /// Reserved, zero, dimensionless.
-    pub reserved: u32,
+    /// `GripperMode`: 0 keep the gripper's last target (the two gripper fields are ignored),
+    /// 1 drive it to `gripper_width_m` with at most `gripper_effort_nm`, enum.
+    pub gripper_mode: u32,
 }
 
 /// Kind of [`Task`]. Stored as `u32`.
@@ -358,7 +410,7 @@ pub mod task_options {
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[repr(C)]
-#[type_name("tita::Task.v6")]
+#[type_name("tita::Task.v7")]
 pub struct Task {
     /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
@@ -597,7 +649,7 @@ pub mod bound_bits {
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[repr(C)]
-#[type_name("tita::PlannerStatus.v6")]
+#[type_name("tita::PlannerStatus.v7")]
 pub struct PlannerStatus {
     /// Sequence number, send time and protocol version of this sample, see `Header`, dimensionless.
     pub header: Header,
@@ -741,18 +793,18 @@ mod tests {
     /// `PROTOCOL_VERSION` and the type names.
     #[test]
     fn layouts_are_pinned() {
-        assert_eq!(PROTOCOL_VERSION, 6);
+        assert_eq!(PROTOCOL_VERSION, 7);
         assert_eq!((size_of::<Header>(), align_of::<Header>()), (24, 8));
         assert_eq!(
             (size_of::<RobotState>(), align_of::<RobotState>()),
-            (552, 8)
+            (576, 8)
         );
         assert_eq!(
             (
                 size_of::<WholeBodyCommand>(),
                 align_of::<WholeBodyCommand>()
             ),
-            (400, 8)
+            (416, 8)
         );
         assert_eq!((size_of::<Task>(), align_of::<Task>()), (144, 8));
         assert_eq!(

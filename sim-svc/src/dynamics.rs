@@ -13,7 +13,9 @@
 //! * `ν[0..3]`: the linear velocity of the torso's origin, world frame (the multibody's root is
 //!   a massless frame there, [`crate::world::with_floating_base`]),
 //! * `ν[3..6]`: the torso's angular velocity, world frame,
-//! * then one rate per actuated joint, in [`Probe::joint_names`] order (the URDF's).
+//! * then one rate per actuated joint, in [`Probe::joint_names`] order (the URDF's): the
+//!   legs', the arm's (rad/s) and the gripper's fingers' (m/s; a finger's "torque" is the force
+//!   along its travel, N).
 //!
 //! # What one step does
 //!
@@ -33,10 +35,17 @@ use rapier3d::prelude::*;
 use shared_types::config::Config;
 
 use crate::error::SimError;
-use crate::world::{apply_joint_torque, JointInfo, World};
+use crate::gripper::FingerMotor;
+use crate::world::{
+    apply_finger_force, apply_joint_torque, drive_finger, free_coordinate, Finger, JointInfo,
+    SimRobot, World,
+};
 
 /// The floating base's degrees of freedom.
 pub const BASE_DOFS: usize = 6;
+
+/// Stiffness of the drive that holds the fingers in a [`Probe::motion`], N/m.
+pub const FINGER_LOCK_NPM: f64 = 1e5;
 
 /// Why a state could not be evaluated.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -51,14 +60,54 @@ pub enum StateError {
     /// A value is NaN or infinite.
     #[error("{field}[{index}] is not finite")]
     NotFinite { field: &'static str, index: usize },
-    /// A joint angle is outside the joint's range: its limit would act on the step.
-    #[error("q of joint `{joint}` ({q_rad} rad) is outside its range [{lower_rad}, {upper_rad}]")]
+    /// A joint coordinate is outside the joint's range: its limit would act on the step.
+    #[error("q of joint `{joint}` ({q}) is outside its range [{lower}, {upper}]")]
     OutOfRange {
         joint: String,
-        q_rad: f64,
-        lower_rad: f64,
-        upper_rad: f64,
+        /// rad, or m for a finger.
+        q: f64,
+        lower: f64,
+        upper: f64,
     },
+}
+
+/// An actuated joint of the probe: a revolute one (driven by a torque) or a finger (by a
+/// force along its travel).
+#[derive(Debug, Clone)]
+enum ProbeJoint {
+    Revolute(JointInfo),
+    Finger(Finger),
+}
+
+impl ProbeJoint {
+    fn name(&self) -> &str {
+        match self {
+            Self::Revolute(j) => &j.name,
+            Self::Finger(f) => &f.name,
+        }
+    }
+
+    fn link_id(&self) -> usize {
+        match self {
+            Self::Revolute(j) => j.link_id,
+            Self::Finger(f) => f.link_id,
+        }
+    }
+
+    /// rad, or m for a finger.
+    fn range(&self) -> (f64, f64) {
+        match self {
+            Self::Revolute(j) => (j.lower_rad, j.upper_rad),
+            Self::Finger(f) => (f.lower_m, f.upper_m),
+        }
+    }
+
+    fn apply(&self, bodies: &mut RigidBodySet, model: &SimRobot, effort: f64) {
+        match self {
+            Self::Revolute(j) => apply_joint_torque(bodies, model, j, effort),
+            Self::Finger(f) => apply_finger_force(bodies, model, f, effort),
+        }
+    }
 }
 
 /// A state of the robot: the torso's pose and velocity, the joints' angles, rates and torques.
@@ -70,11 +119,11 @@ pub struct ProbeState {
     pub base_rpy_rad: [f64; 3],
     /// The base's generalized velocity (see the module's coordinates), m/s and rad/s.
     pub base_velocity: [f64; BASE_DOFS],
-    /// Joint angles in [`Probe::joint_names`] order, rad.
+    /// Joint angles in [`Probe::joint_names`] order, rad (a finger's travel, m).
     pub q_rad: Vec<f64>,
-    /// Joint rates, rad/s.
+    /// Joint rates, rad/s (a finger's, m/s).
     pub qd_radps: Vec<f64>,
-    /// Applied joint torques, N m.
+    /// Applied joint torques, N m (a finger's force, N).
     pub tau_nm: Vec<f64>,
 }
 
@@ -116,9 +165,9 @@ impl Dynamics {
 pub struct MotionSample {
     /// Time since the start, s.
     pub t_s: f64,
-    /// Joint angles, [`Probe::joint_names`] order, rad.
+    /// Joint angles, [`Probe::joint_names`] order, rad (a finger's travel, m).
     pub q_rad: Vec<f64>,
-    /// Joint rates, rad/s.
+    /// Joint rates, rad/s (a finger's, m/s).
     pub qd_radps: Vec<f64>,
     /// Kinetic energy of every body (translation of its centre of mass and rotation), J.
     pub kinetic_j: f64,
@@ -132,7 +181,7 @@ pub struct MotionSample {
 pub struct Probe {
     world: World,
     /// The actuated joints, URDF order.
-    joints: Vec<JointInfo>,
+    joints: Vec<ProbeJoint>,
     names: Vec<String>,
     /// Each joint's index into the multibody's generalized velocity.
     dof: Vec<usize>,
@@ -165,12 +214,13 @@ impl Probe {
         }
 
         let model = &world.model;
-        let joints: Vec<JointInfo> = model
+        let joints: Vec<ProbeJoint> = model
             .legs
             .iter()
             .flat_map(|l| [&l.abduction, &l.hip, &l.knee, &l.wheel])
             .chain(&model.arm)
-            .cloned()
+            .map(|j| ProbeJoint::Revolute(j.clone()))
+            .chain(model.fingers.iter().map(|f| ProbeJoint::Finger(f.clone())))
             .collect();
         let mb = world
             .physics
@@ -180,7 +230,7 @@ impl Probe {
         let dof = joints
             .iter()
             .map(|j| {
-                mb.link(j.link_id)
+                mb.link(j.link_id())
                     .map(|l| l.assembly_id())
                     .ok_or_else(|| SimError::Model("joint link missing".into()))
             })
@@ -192,7 +242,7 @@ impl Probe {
                 joints.len()
             )));
         }
-        let names = joints.iter().map(|j| j.name.clone()).collect();
+        let names = joints.iter().map(|j| j.name().to_owned()).collect();
         Ok(Self {
             world,
             joints,
@@ -238,12 +288,13 @@ impl Probe {
         finite("qd", &state.qd_radps)?;
         finite("tau", &state.tau_nm)?;
         for (j, &q) in self.joints.iter().zip(&state.q_rad) {
-            if !(j.lower_rad..=j.upper_rad).contains(&q) {
+            let (lower, upper) = j.range();
+            if !(lower..=upper).contains(&q) {
                 return Err(StateError::OutOfRange {
-                    joint: j.name.clone(),
-                    q_rad: q,
-                    lower_rad: j.lower_rad,
-                    upper_rad: j.upper_rad,
+                    joint: j.name().to_owned(),
+                    q,
+                    lower,
+                    upper,
                 });
             }
         }
@@ -342,11 +393,16 @@ impl Probe {
     /// The robot's passive motion from `state` for `duration_s`: the simulator's steps with the
     /// given constant joint torques and no control, one sample per step (the first at the start).
     /// With `fixed_base` the torso is held where `state` puts it (`base_velocity` ignored).
+    /// With `hold_fingers` the gripper's fingers are held at their start by a rigid drive (an
+    /// implicit joint motor of [`FINGER_LOCK_NPM`], unbounded) instead of their torques: a
+    /// finger is 25 g on a frictionless slide, and a swinging wrist otherwise throws it to its
+    /// stops within a fraction of a second.
     pub fn motion(
         &mut self,
         state: &ProbeState,
         duration_s: f64,
         fixed_base: bool,
+        hold_fingers: bool,
     ) -> Result<Vec<MotionSample>, StateError> {
         self.check(state)?;
         let root = self.world.model.floating_base;
@@ -356,7 +412,7 @@ impl Probe {
             RigidBodyType::Dynamic
         };
         self.set_base_type(root, body_type);
-        let result = self.run_motion(state, duration_s, fixed_base);
+        let result = self.run_motion(state, duration_s, fixed_base, hold_fingers);
         self.set_base_type(root, RigidBodyType::Dynamic);
         Ok(result)
     }
@@ -382,13 +438,44 @@ impl Probe {
         state: &ProbeState,
         duration_s: f64,
         fixed_base: bool,
+        hold_fingers: bool,
     ) -> Vec<MotionSample> {
         self.set_state(state, !fixed_base);
+        let mut tau_nm = state.tau_nm.clone();
+        for ((j, &q), tau) in self.joints.iter().zip(&state.q_rad).zip(&mut tau_nm) {
+            let ProbeJoint::Finger(f) = j else {
+                continue;
+            };
+            let World { physics, model } = &mut self.world;
+            let Some(mb) = physics.multibody_joints.get_multibody_mut(model.multibody) else {
+                continue;
+            };
+            let mass_kg = model.bodies[f.child].mass_kg;
+            let lock = if hold_fingers {
+                *tau = 0.0;
+                FingerMotor {
+                    target_m: q,
+                    velocity_mps: 0.0,
+                    stiffness_npm: FINGER_LOCK_NPM,
+                    damping_nspm: 2.0 * (FINGER_LOCK_NPM * mass_kg).sqrt(),
+                    force_max_n: f64::from(Real::MAX),
+                }
+            } else {
+                FingerMotor {
+                    target_m: q,
+                    velocity_mps: 0.0,
+                    stiffness_npm: 0.0,
+                    damping_nspm: 0.0,
+                    force_max_n: 0.0,
+                }
+            };
+            drive_finger(mb, f, &lock);
+        }
         let steps = (duration_s / self.dt_s).round().max(0.0) as usize;
         let mut samples = Vec::with_capacity(steps + 1);
         samples.push(self.sample(0.0));
         for k in 1..=steps {
-            self.step_with_torques(&state.tau_nm);
+            self.step_with_torques(&tau_nm);
             samples.push(self.sample(k as f64 * self.dt_s));
         }
         samples
@@ -400,7 +487,7 @@ impl Probe {
         self.world.clear_forces();
         let World { physics, model } = &mut self.world;
         for (j, &tau) in self.joints.iter().zip(tau_nm) {
-            apply_joint_torque(&mut physics.bodies, model, j, tau);
+            j.apply(&mut physics.bodies, model, tau);
         }
         physics.step();
     }
@@ -414,7 +501,7 @@ impl Probe {
             .joints
             .iter()
             .zip(&state.q_rad)
-            .map(|(j, &q)| (j.link_id, q))
+            .map(|(j, &q)| (j.link_id(), q))
             .collect();
         // `place` only fails on a missing multibody, which `new` has ruled out.
         let placed = self
@@ -426,7 +513,7 @@ impl Probe {
             let dofs: Vec<usize> = self
                 .joints
                 .iter()
-                .filter_map(|j| mb.link(j.link_id).map(|l| l.assembly_id()))
+                .filter_map(|j| mb.link(j.link_id()).map(|l| l.assembly_id()))
                 .collect();
             let mut v = mb.generalized_velocity_mut();
             if free_base {
@@ -447,8 +534,8 @@ impl Probe {
         let mut qd_radps = Vec::with_capacity(self.joints.len());
         if let Some(mb) = physics.multibody_joints.get_multibody(model.multibody) {
             for j in &self.joints {
-                if let Some(link) = mb.link(j.link_id) {
-                    q_rad.push(f64::from(link.joint().coords()[3]));
+                if let Some(link) = mb.link(j.link_id()) {
+                    q_rad.push(free_coordinate(link.joint()));
                     qd_radps.push(f64::from(mb.generalized_velocity()[link.assembly_id()]));
                 }
             }

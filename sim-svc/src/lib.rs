@@ -13,6 +13,7 @@
 //! * [`balance`] and [`lqr`]: the wheeled-inverted-pendulum LQR with gains solved from the model.
 //! * [`legs`]: leg inverse kinematics and the virtual-leg force mapping.
 //! * [`arm`]: the PiPER joint servos.
+//! * [`gripper`]: the PiPER gripper's drive (two fingers, an opening, an effort, stalling).
 //! * [`onboard`]: the onboard controllers put together (what the TITA MCU does).
 //! * [`simulator`]: the façade, [`Simulator`].
 //!
@@ -30,6 +31,7 @@
 //! | roll | leg extension forces (difference) | PD on IMU roll + lateral gravity moment | upper-body roll inertia, `sim.roll_bandwidth_hz` |
 //! | hip abduction | abduction torques | PD to 0 + load moment | leg inertia about the abduction axis |
 //! | arm J1..J6 | joint torques | PD + velocity/acceleration feed-forward + gravity | per-joint inertia and gravity from the links beyond, `sim.arm_bandwidth_hz` |
+//! | gripper fingers | finger forces (Rapier's implicit joint motors) | spring and damper to a rate-limited reference, bounded by the commanded effort | each finger's mass, `sim.gripper_bandwidth_hz` |
 //!
 //! The leg forces and hip torques become hip/knee/abduction torques through the leg Jacobian
 //! (`τ = Jᵀ f + g`, [`legs`]). Because the hips hold the torso level, the lean the pendulum needs
@@ -42,6 +44,7 @@ pub mod balance;
 pub mod contact;
 pub mod dynamics;
 pub mod error;
+pub mod gripper;
 pub mod identify;
 pub mod legs;
 pub mod lqr;

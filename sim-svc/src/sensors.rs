@@ -8,9 +8,9 @@
 use rapier3d::glamx::{DMat3, DQuat, DVec3, EulerRot};
 use rapier3d::prelude::*;
 use shared_types::msg::{robot_flags, ArmContact, RobotState};
-use shared_types::{N_ARM, N_LEG};
+use shared_types::{N_ARM, N_FINGER, N_LEG};
 
-use crate::world::{link_velocity, SimRobot, World};
+use crate::world::{free_coordinate, link_velocity, SimRobot, World};
 
 /// Gravity of the world, m/s² (Z up).
 pub const GRAVITY: DVec3 = DVec3::new(0.0, 0.0, -9.81);
@@ -39,6 +39,9 @@ pub struct Measurement {
     pub leg_qd_radps: [f64; N_LEG],
     pub arm_q_rad: [f64; N_ARM],
     pub arm_qd_radps: [f64; N_ARM],
+    /// The gripper's fingers' travel (`GRIPPER_JOINTS` order), m, and rate, m/s.
+    pub finger_q_m: [f64; N_FINGER],
+    pub finger_qd_mps: [f64; N_FINGER],
     /// Torso roll, pitch, yaw (Z-Y-X), rad.
     pub torso_rpy_rad: [f64; 3],
     /// Torso angular velocity in the torso frame (gyro), rad/s.
@@ -65,6 +68,8 @@ impl Measurement {
             leg_qd_radps: [0.0; N_LEG],
             arm_q_rad: [0.0; N_ARM],
             arm_qd_radps: [0.0; N_ARM],
+            finger_q_m: [0.0; N_FINGER],
+            finger_qd_mps: [0.0; N_FINGER],
             torso_rpy_rad: [0.0; 3],
             gyro_radps: DVec3::ZERO,
             torso_velocity: DVec3::ZERO,
@@ -123,7 +128,7 @@ impl Measurement {
                     .map(|l| {
                         let dof = l.assembly_id();
                         let qd = if dof < v.len() { v[dof] } else { 0.0 };
-                        (f64::from(l.joint().coords()[3]), f64::from(qd))
+                        (free_coordinate(l.joint()), f64::from(qd))
                     })
                     .unwrap_or((0.0, 0.0))
             };
@@ -141,6 +146,11 @@ impl Measurement {
                 let (q, qd) = read(j.link_id);
                 self.arm_q_rad[i] = q;
                 self.arm_qd_radps[i] = qd;
+            }
+            for (i, f) in model.fingers.iter().enumerate() {
+                let (q, qd) = read(f.link_id);
+                self.finger_q_m[i] = q;
+                self.finger_qd_mps[i] = qd;
             }
         }
 

@@ -17,21 +17,23 @@
 //! ```
 
 use rapier3d::glamx::DVec3;
+use rapier3d::prelude::PhysicsWorld;
 use shared_types::config::Config;
-use shared_types::msg::{CycleMode, RobotState, WholeBodyCommand};
+use shared_types::msg::{gripper_flags, CycleMode, GripperMode, RobotState, WholeBodyCommand};
 use shared_types::N_ARM;
 
 use crate::arm::JointRef;
 use crate::error::SimError;
+use crate::gripper::{GripperDrive, GripperReading, GripperSettings, GripperTarget};
 use crate::legs::LegGeometry;
 use crate::onboard::{Diagnostics, Onboard, Torques};
 use crate::sensors::{self, Measurement, GRAVITY};
-use crate::world::{apply_joint_torque, SimRobot, World};
+use crate::world::{apply_joint_torque, drive_finger, SimRobot, World};
 use robot_side::{
     BaseReference, BaseTarget, CommandLimits, CommandRejection, Directive, RobotSide,
     ShapingLimits, Supervisor,
 };
-use shared_types::contract::ArmJointLimits;
+use shared_types::contract::{ArmJointLimits, RobotBounds};
 
 /// Clearance between the wheels and the ground at start, m (settles in the first steps).
 const START_CLEARANCE_M: f64 = 0.0005;
@@ -49,6 +51,7 @@ pub struct Simulator {
     base_ref: BaseReference,
     arm_ref: [JointRef; N_ARM],
     arm_home_rad: [f64; N_ARM],
+    gripper: GripperDrive,
     /// Latched once the torso tilted beyond recovery or touched the ground.
     fallen: bool,
     fallen_tilt_rad: f64,
@@ -194,7 +197,26 @@ impl Simulator {
             upper_rad: j.upper_rad,
             velocity_radps: j.velocity_limit_radps,
         });
-        let limits = CommandLimits::new(cfg, &arm_limits, r);
+        let bounds = RobotBounds {
+            arm: arm_limits,
+            wheel_radius_m: r,
+            gripper_stroke_m: model.fingers.iter().map(|f| f.upper_m).sum(),
+        };
+        let limits = CommandLimits::new(cfg, &bounds);
+        let gripper = GripperDrive::new(
+            &model.fingers,
+            model
+                .fingers
+                .each_ref()
+                .map(|f| model.bodies[f.child].mass_kg),
+            GripperSettings {
+                bandwidth_hz: cfg.sim.gripper_bandwidth_hz,
+                damping_ratio: cfg.sim.gripper_damping_ratio,
+                stall_speed_mps: cfg.sim.gripper_stall_speed_mps,
+                stall_time_s: cfg.sim.gripper_stall_time_s,
+            },
+            meas.finger_q_m,
+        );
         let shaping = ShapingLimits {
             accel_max_mps2: cfg.sim.base_accel_max_mps2,
             jerk_max_mps3: cfg.sim.base_jerk_max_mps3,
@@ -229,6 +251,7 @@ impl Simulator {
             base_ref: BaseReference::standing(body_height_m),
             arm_ref,
             arm_home_rad,
+            gripper,
             fallen: false,
             fallen_tilt_rad: cfg.sim.fallen_tilt_rad,
             dt_s: cfg.timing.dt_s,
@@ -255,6 +278,12 @@ impl Simulator {
     /// The physics world (read-only: for inspection and benchmarks).
     pub fn world(&self) -> &World {
         &self.world
+    }
+
+    /// The physics world, to put things in the robot's surroundings (an object to grasp, an
+    /// obstacle). The robot's own bodies and joints are the simulator's: leave them be.
+    pub fn physics_mut(&mut self) -> &mut PhysicsWorld {
+        &mut self.world.physics
     }
 
     /// The measurement the onboard control used last (read after the last step).
@@ -327,6 +356,12 @@ impl Simulator {
         let now_s = self.time_s();
         let (target, accel_max) = match self.supervisor.update(now_s) {
             Directive::Track(cmd) => {
+                if GripperMode::from_u32(cmd.gripper_mode) == Some(GripperMode::Drive) {
+                    self.gripper.set_target(GripperTarget {
+                        width_m: cmd.gripper_width_m,
+                        effort_nm: cmd.gripper_effort_nm,
+                    });
+                }
                 for i in 0..N_ARM {
                     self.arm_ref[i] = JointRef {
                         q_rad: cmd.arm_q_rad[i],
@@ -354,7 +389,7 @@ impl Simulator {
                 self.shaping.accel_max_mps2,
             ),
             Directive::Hold(_) => {
-                // The arm stays at its last position reference.
+                // The arm stays at its last position reference, the gripper at its target.
                 for r in &mut self.arm_ref {
                     r.qd_radps = 0.0;
                     r.qdd_radps2 = 0.0;
@@ -380,6 +415,17 @@ impl Simulator {
     pub fn step_with(&mut self, target: &BaseTarget, accel_max_mps2: f64, arm: &[JointRef; N_ARM]) {
         self.arm_ref = *arm;
         self.advance(target, accel_max_mps2);
+    }
+
+    /// A target for the gripper, as a robot's own gripper interface gives it (the emulated
+    /// PiPER's 0x159): no validation here.
+    pub fn set_gripper_target(&mut self, target: GripperTarget) {
+        self.gripper.set_target(target);
+    }
+
+    /// The gripper's target and what it measured after the last step.
+    pub fn gripper(&self) -> (&GripperTarget, &GripperReading) {
+        (self.gripper.target(), self.gripper.reading())
     }
 
     /// The shaped forward acceleration bound while driving, m/s².
@@ -413,6 +459,8 @@ impl Simulator {
         self.steps += 1;
 
         self.meas.read(&self.world);
+        self.gripper
+            .observe(self.meas.finger_q_m, self.meas.finger_qd_mps, self.dt_s);
         let v = self.meas.torso_velocity;
         let accel = (v - self.prev_torso_velocity) / self.dt_s;
         self.prev_torso_velocity = v;
@@ -444,6 +492,18 @@ impl Simulator {
         for (i, j) in model.arm.iter().enumerate() {
             apply_joint_torque(bodies, model, j, self.torques.arm_nm[i]);
         }
+        let motors = self.gripper.motors(self.dt_s);
+        if let Some(mb) = self
+            .world
+            .physics
+            .multibody_joints
+            .get_multibody_mut(model.multibody)
+        {
+            for (f, m) in model.fingers.iter().zip(&motors) {
+                drive_finger(mb, f, m);
+            }
+        }
+        let bodies = &mut self.world.physics.bodies;
         if let Some((force, until)) = self.push {
             if self.steps < until {
                 if let Some(rb) = bodies.get_mut(model.bodies[model.torso].handle) {
@@ -473,6 +533,13 @@ impl Simulator {
             self.specific_force,
             self.fallen,
         );
+        let g = self.gripper.reading();
+        out.gripper_width_m = g.width_m;
+        out.gripper_effort_nm = g.effort_nm;
+        out.gripper_status = gripper_flags::ENABLED;
+        if g.stalled {
+            out.gripper_status |= gripper_flags::STALLED;
+        }
         self.supervisor.fill(out);
     }
 

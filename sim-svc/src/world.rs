@@ -13,7 +13,7 @@ use rapier3d::prelude::*;
 use rapier3d_urdf::urdf_rs::{self, JointType};
 use rapier3d_urdf::{UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
 use shared_types::config::Config;
-use shared_types::joints::{ARM_JOINTS, LEG_JOINTS};
+use shared_types::joints::{ARM_JOINTS, GRIPPER_JOINTS, LEG_JOINTS};
 use tita_model::{TCP_LINK, TORSO_LINK};
 
 use crate::contact::{BodyCollider, ContactWatch};
@@ -72,6 +72,26 @@ pub struct JointInfo {
     pub velocity_limit_radps: f64,
 }
 
+/// A prismatic joint of the multibody: one of the gripper's fingers.
+#[derive(Debug, Clone)]
+pub struct Finger {
+    pub name: String,
+    /// Index into [`SimRobot::bodies`] of the finger and of the gripper it slides in.
+    pub child: usize,
+    pub parent: usize,
+    /// Multibody link id of the finger (to read and drive the joint coordinate).
+    pub link_id: usize,
+    /// Direction of travel in the finger's body frame (unit): its opening direction.
+    pub axis_child: DVec3,
+    /// Travel, closed to open, m.
+    pub lower_m: f64,
+    pub upper_m: f64,
+    /// URDF velocity limit, m/s.
+    pub velocity_limit_mps: f64,
+    /// URDF effort limit: the most force the drive pushes the finger with, N.
+    pub force_limit_n: f64,
+}
+
 /// One TITA leg.
 #[derive(Debug, Clone)]
 pub struct Leg {
@@ -96,6 +116,8 @@ pub struct SimRobot {
     pub arm: [JointInfo; 6],
     /// For each arm joint, the bodies it moves (indices into [`Self::bodies`]).
     pub arm_subtree: [Vec<usize>; 6],
+    /// The gripper's fingers, in `GRIPPER_JOINTS` order.
+    pub fingers: [Finger; 2],
     pub wheel_radius_m: f64,
     /// The body carrying the tool point, and the tool frame (position, orientation) in that
     /// body's frame.
@@ -248,37 +270,55 @@ impl World {
             .multibody_joints
             .get_multibody(multibody)
             .ok_or_else(|| SimError::Model("multibody missing".into()))?;
+        // A one-degree-of-freedom joint of the multibody: its URDF entry, child and parent
+        // bodies, link id and unit axis.
+        let joint_frame =
+            |name: &str,
+             kinds: &[JointType],
+             expected: &'static str|
+             -> Result<(&urdf_rs::Joint, usize, usize, usize, DVec3), SimError> {
+                let bad = |reason| SimError::BadJoint {
+                    name: name.to_owned(),
+                    reason,
+                };
+                let j = robot
+                    .joints
+                    .iter()
+                    .find(|j| j.name == name)
+                    .ok_or_else(|| bad("missing"))?;
+                if !kinds.contains(&j.joint_type) {
+                    return Err(bad(expected));
+                }
+                let child = find_link(&j.child.link)?;
+                let parent = find_link(&j.parent.link)
+                    .map_err(|_| bad("parent link has no body (fixed to an empty link)"))?;
+                let link_id = physics
+                    .multibody_joints
+                    .rigid_body_link(bodies[child].handle)
+                    .filter(|l| l.multibody == multibody)
+                    .map(|l| l.id)
+                    .ok_or_else(|| bad("not part of the robot's multibody"))?;
+                if mb.link(link_id).map(|l| l.joint().ndofs()) != Some(1) {
+                    return Err(bad("expected one degree of freedom"));
+                }
+                let axis = vec3(&j.axis.xyz);
+                if axis.length() <= 1e-9 || !axis.is_finite() {
+                    return Err(bad("zero axis"));
+                }
+                Ok((j, child, parent, link_id, axis.normalize()))
+            };
         let joint_info = |name: &str, revolute_only: bool| -> Result<JointInfo, SimError> {
             let bad = |reason| SimError::BadJoint {
                 name: name.to_owned(),
                 reason,
             };
-            let j = robot
-                .joints
-                .iter()
-                .find(|j| j.name == name)
-                .ok_or_else(|| bad("missing"))?;
-            match j.joint_type {
-                JointType::Revolute => {}
-                JointType::Continuous if !revolute_only => {}
-                _ => return Err(bad("must be revolute (or continuous for a wheel)")),
-            }
-            let child = find_link(&j.child.link)?;
-            let parent = find_link(&j.parent.link)
-                .map_err(|_| bad("parent link has no body (fixed to an empty link)"))?;
-            let link_id = physics
-                .multibody_joints
-                .rigid_body_link(bodies[child].handle)
-                .filter(|l| l.multibody == multibody)
-                .map(|l| l.id)
-                .ok_or_else(|| bad("not part of the robot's multibody"))?;
-            if mb.link(link_id).map(|l| l.joint().ndofs()) != Some(1) {
-                return Err(bad("expected one degree of freedom"));
-            }
-            let axis = vec3(&j.axis.xyz);
-            if axis.length() <= 1e-9 || !axis.is_finite() {
-                return Err(bad("zero axis"));
-            }
+            let kinds: &[JointType] = if revolute_only {
+                &[JointType::Revolute]
+            } else {
+                &[JointType::Revolute, JointType::Continuous]
+            };
+            let (j, child, parent, link_id, axis) =
+                joint_frame(name, kinds, "must be revolute (or continuous for a wheel)")?;
             let (lower_rad, upper_rad) = if j.joint_type == JointType::Revolute {
                 (j.limit.lower, j.limit.upper)
             } else {
@@ -297,7 +337,7 @@ impl World {
                 child,
                 parent,
                 link_id,
-                axis_child: axis.normalize(),
+                axis_child: axis,
                 lower_rad,
                 upper_rad,
                 velocity_limit_radps,
@@ -344,6 +384,34 @@ impl World {
             joint_info(ARM_JOINTS[4], true)?,
             joint_info(ARM_JOINTS[5], true)?,
         ];
+
+        let finger = |name: &str| -> Result<Finger, SimError> {
+            let (j, child, parent, link_id, axis) =
+                joint_frame(name, &[JointType::Prismatic], "a finger must be prismatic")?;
+            let l = &j.limit;
+            let bad = |reason| SimError::BadJoint {
+                name: name.to_owned(),
+                reason,
+            };
+            if !(l.lower.is_finite() && l.upper.is_finite() && l.lower < l.upper) {
+                return Err(bad("a finger needs a finite, non-empty travel"));
+            }
+            if !(l.velocity > 0.0 && l.effort > 0.0) {
+                return Err(bad("a finger needs a positive velocity and effort limit"));
+            }
+            Ok(Finger {
+                name: name.to_owned(),
+                child,
+                parent,
+                link_id,
+                axis_child: axis,
+                lower_m: l.lower,
+                upper_m: l.upper,
+                velocity_limit_mps: l.velocity,
+                force_limit_n: l.effort,
+            })
+        };
+        let fingers = [finger(GRIPPER_JOINTS[0])?, finger(GRIPPER_JOINTS[1])?];
 
         // Subtrees of the arm joints, from the URDF tree (links without a body are skipped).
         let subtree = |root_link: &str| -> Vec<usize> {
@@ -432,6 +500,7 @@ impl World {
             legs,
             arm,
             arm_subtree,
+            fingers,
             wheel_radius_m,
             tcp_body,
             tcp_offset,
@@ -498,7 +567,8 @@ impl World {
 
     /// Places the torso at `torso_position` (world, level) with the given joint angles, at rest.
     ///
-    /// `angles` lists `(joint link id, angle)`; joints not listed are left at their angle.
+    /// `angles` lists `(joint link id, angle)` (a finger's: its travel, m); joints not listed
+    /// are left at their angle.
     pub fn set_posture(
         &mut self,
         torso_position: DVec3,
@@ -538,8 +608,8 @@ impl World {
             let link = mb
                 .link(link_id)
                 .ok_or_else(|| SimError::Model("joint link missing".into()))?;
-            let current = link.joint().coords()[3];
-            disp[link.assembly_id()] = angle as Real - current;
+            let current = free_coordinate(link.joint());
+            disp[link.assembly_id()] = (angle - current) as Real;
         }
         mb.apply_displacements(&disp);
         mb.generalized_velocity_mut().fill(0.0);
@@ -622,6 +692,59 @@ pub fn link_velocity(mb: &Multibody, link_id: usize) -> (DVec3, DVec3) {
         DVec3::new(out[0], out[1], out[2]),
         DVec3::new(out[3], out[4], out[5]),
     )
+}
+
+/// The coordinate of a one-degree-of-freedom multibody joint: the angle of a revolute joint
+/// (its free axis is the joint frame's angular x), the travel of a prismatic one (linear x).
+pub fn free_coordinate(joint: &MultibodyJoint) -> f64 {
+    let index = if joint.data.locked_axes.contains(JointAxesMask::LIN_X) {
+        3
+    } else {
+        0
+    };
+    f64::from(joint.coords()[index])
+}
+
+/// Sets the drive of `finger`: an implicit spring and damper toward `target_m` at
+/// `velocity_mps` (Rapier's force-based joint motor, N/m and N s/m), its force bounded by
+/// `force_max_n`. Implicit, so a stiff drive on a 25 g finger stays stable at the step.
+pub fn drive_finger(mb: &mut Multibody, finger: &Finger, motor: &crate::gripper::FingerMotor) {
+    if let Some(link) = mb.link_mut(finger.link_id) {
+        let data = &mut link.joint.data;
+        data.set_motor_model(JointAxis::LinX, MotorModel::ForceBased);
+        data.set_motor(
+            JointAxis::LinX,
+            motor.target_m as Real,
+            motor.velocity_mps as Real,
+            motor.stiffness_npm as Real,
+            motor.damping_nspm as Real,
+        );
+        data.set_motor_max_force(JointAxis::LinX, motor.force_max_n as Real);
+    }
+}
+
+/// Applies `force_n` along `finger`'s axis of travel: on the finger at its centre of mass, and
+/// its opposite on the gripper at the same point, so no other joint feels it.
+pub fn apply_finger_force(
+    bodies: &mut RigidBodySet,
+    model: &SimRobot,
+    finger: &Finger,
+    force_n: f64,
+) {
+    let child = model.bodies[finger.child].handle;
+    let Some((rotation, point)) = bodies
+        .get(child)
+        .map(|rb| (rb.position().rotation.as_dquat(), rb.center_of_mass()))
+    else {
+        return;
+    };
+    let f = (rotation * finger.axis_child * force_n).as_vec3();
+    if let Some(rb) = bodies.get_mut(child) {
+        rb.add_force(f, false);
+    }
+    if let Some(rb) = bodies.get_mut(model.bodies[finger.parent].handle) {
+        rb.add_force_at_point(-f, point, false);
+    }
 }
 
 /// Applies `torque_nm` about `joint`'s axis: equal and opposite body torques on its child and

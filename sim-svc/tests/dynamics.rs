@@ -91,7 +91,7 @@ fn parabola_residual_m(t: &[f64], x: &[f64]) -> f64 {
 fn com_residual_m(dt_s: f64, base_velocity: [f64; 6]) -> f64 {
     let mut p = probe(Some(dt_s));
     let s = state(&p, base_velocity);
-    let samples = p.motion(&s, 0.5, false).expect("valid");
+    let samples = p.motion(&s, 0.5, false, false).expect("valid");
     let t: Vec<f64> = samples.iter().map(|s| s.t_s).collect();
     (0..3)
         .map(|k| {

@@ -169,6 +169,13 @@ fn locked_step_response(j: usize, step_rad: f64) -> (f64, f64) {
                 link.joint.set_spring(3, 1e6, rest);
             }
         }
+        // The fingers slide (their coordinate is the joint frame's linear x): locked too.
+        for f in &model.fingers {
+            if let Some(link) = mb.link_mut(f.link_id) {
+                let rest = link.joint.coords()[0];
+                link.joint.set_spring(0, 1e6, rest);
+            }
+        }
     }
     let mut meas = Measurement::new(&model);
     meas.read(&world);

@@ -84,14 +84,16 @@ fn the_simulators_dynamics_match_pinocchio() {
     assert!(mass_error < 1e-8, "{z}");
     // The mass matrix: Rapier forms each entry in f32 (sums of products over ~20 bodies) and
     // hands it over as an f32 LU factorisation; 8 ε of the largest entry (9.5e-7) covers both.
-    // Measured 3.3e-8, regression bound 1.5e-7.
+    // Measured 3.7e-8 (with the gripper's fingers, 22 degrees of freedom), regression bound
+    // 1.5e-7. (A finger whose smallest moment was not about its link's x came out 4.5e-7 off,
+    // its principal axes lost by the loader: see the URDF's finger block.)
     assert!(num(z, &["mass_rel", "max"]) <= 1.5e-7, "{z}");
-    // The accelerations solve pinocchio's equation up to a backward-stable f32 solve of 20
-    // unknowns (n ε = 2.4e-6). Measured 2.4e-9, regression bound 1e-8.
+    // The accelerations solve pinocchio's equation up to a backward-stable f32 solve of 22
+    // unknowns (n ε = 2.6e-6). Measured 3.0e-9, regression bound 1e-8.
     assert!(num(z, &["backward", "max"]) <= 1e-8, "{z}");
-    // They agree with its accelerations to what the mass matrix's condition number (2.4e5: the
-    // 20-DOF tree with a 6th arm link of 1e-4 kg m²) leaves of that. Measured 3.5e-6 relative
-    // to the largest, regression bound 1e-5.
+    // They agree with its accelerations to what the mass matrix's condition number (2.2e5: the
+    // 22-DOF tree with a 6th arm link of 1e-4 kg m² and 25 g fingers) leaves of that. Measured
+    // 3.3e-6 relative to the largest, regression bound 1e-5.
     assert!(num(z, &["qdd_rel", "max"]) <= 1e-5, "{z}");
 
     // The whole robot falling free, no joint torque: its centre of mass accelerates at g
@@ -108,7 +110,7 @@ fn the_simulators_dynamics_match_pinocchio() {
     let v = r["velocity"].as_array().expect("velocity");
     assert_eq!(v.len(), 3);
     let e: Vec<f64> = v.iter().map(|s| num(s, &["max"])).collect();
-    assert!(e[0] <= 1e-2, "at 1 ms: {:?}", v); // measured 2.9e-3
+    assert!(e[0] <= 1e-2, "at 1 ms: {:?}", v); // measured 6.2e-3 (2.9e-3 before the fingers)
     for w in e.windows(2) {
         let ratio = w[0] / w[1];
         assert!((1.6..=2.4).contains(&ratio), "not first order: {e:?}");
@@ -119,12 +121,15 @@ fn the_simulators_dynamics_match_pinocchio() {
     let (s1, s2) = (&swings[0], &swings[1]);
     assert!(num(s1, &["limit_margin_rad"]) > 0.1, "a limit acts: {s1}");
     assert!(num(s1, &["swing_rad"]) > 0.3, "the arm barely moves: {s1}");
-    // measured at 1 ms: rms 6.6e-5 rad, max 3.3e-4 rad, energy less work 4.5e-3 J (of a
+    // measured at 1 ms: rms 6.3e-5 rad, max 3.2e-4 rad, energy less work 4.5e-3 J (of a
     // kinetic energy up to 0.70 J); pinocchio's RK4 holds it to 3e-7 J.
     assert!(num(s1, &["rms_rad"]) <= 2e-4, "{s1}");
     assert!(num(s1, &["max_rad"]) <= 1e-3, "{s1}");
     assert!(num(s1, &["energy_drift_j"]) <= 1.5e-2, "{s1}");
     assert!(num(s1, &["pin_energy_drift_j"]) <= 1e-5, "{s1}");
+    // The fingers held by the simulator's rigid drive (`--hold-fingers`), as pinocchio's
+    // locked joints: measured 1.1 µm of travel over the swing.
+    assert!(num(s1, &["finger_drift_m"]) <= 1e-5, "{s1}");
     // First order in the step.
     for key in ["rms_rad", "energy_drift_j"] {
         let ratio = num(s1, &[key]) / num(s2, &[key]);
@@ -162,7 +167,7 @@ fn bad_states_are_refused_with_the_problem_named() {
                 "range2.json",
                 &format!(r#"{{"q": {{{legs}, "joint2": -1.0}}}}"#),
             ),
-            "joint `joint2` (-1 rad) is outside its range",
+            "joint `joint2` (-1) is outside its range",
         ),
         (
             write("field.json", r#"{"velocity": [0, 0, 0]}"#),
@@ -200,8 +205,9 @@ fn bad_states_are_refused_with_the_problem_named() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: Value = serde_json::from_slice(&out.stdout).expect("JSON");
-    assert_eq!(v["joint_names"].as_array().map(Vec::len), Some(14));
-    assert_eq!(v["mass_matrix"].as_array().map(Vec::len), Some(20));
+    // 8 leg, 6 arm and 2 finger joints; the mass matrix has 6 more rows, the floating base's.
+    assert_eq!(v["joint_names"].as_array().map(Vec::len), Some(16));
+    assert_eq!(v["mass_matrix"].as_array().map(Vec::len), Some(22));
     let a = tests::vec3(&v, &["com_acceleration_mps2"]);
     assert!(
         a[0].abs() < 1e-4 && a[1].abs() < 1e-4 && (a[2] + 9.81).abs() < 1e-4,

@@ -37,5 +37,5 @@ pub use legs::Legs;
 pub use links::{TCP_LINK, TORSO_LINK};
 pub use pose::{PoseKinematics, Tilt};
 pub use robot::{JointRange, RobotModel};
-pub use tree::JointTree;
+pub use tree::{JointKind, JointTravel, JointTree};
 pub use urdf::{urdf_text, BUILTIN_URDF};

@@ -4,8 +4,8 @@
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, UnitVector3, Vector3};
 use shared_types::config::RobotConfig;
-use shared_types::contract::ArmJointLimits;
-use shared_types::joints::ARM_JOINTS;
+use shared_types::contract::{ArmJointLimits, RobotBounds};
+use shared_types::joints::{ARM_JOINTS, GRIPPER_JOINTS};
 use shared_types::N_ARM;
 
 use crate::error::ModelError;
@@ -70,6 +70,8 @@ pub struct RobotModel {
     pub arm_ranges: [JointRange; N_ARM],
     /// Wheel radius (from the left wheel's collision shape), m.
     pub wheel_radius_m: f64,
+    /// The gripper's widest opening: its fingers' (`GRIPPER_JOINTS`) travels added, m.
+    pub gripper_stroke_m: f64,
 }
 
 impl RobotModel {
@@ -160,10 +162,32 @@ impl RobotModel {
             .filter(|r| *r > 0.0)
             .ok_or_else(|| ModelError::NoWheelRadius(WHEEL_LINK.to_owned()))?;
 
+        let mut gripper_stroke_m = 0.0;
+        for name in GRIPPER_JOINTS {
+            let j = robot
+                .joints
+                .iter()
+                .find(|j| j.name == name)
+                .ok_or_else(|| ModelError::MissingJoint(name.to_owned()))?;
+            let l = &j.limit;
+            if j.joint_type != urdf_rs::JointType::Prismatic
+                || l.lower != 0.0
+                || !(l.upper.is_finite() && l.upper > 0.0)
+            {
+                return Err(ModelError::BadJoint {
+                    joint: name.to_owned(),
+                    reason: "a gripper finger must be prismatic, closed at 0 and opening to a \
+                             finite positive travel",
+                });
+            }
+            gripper_stroke_m += l.upper;
+        }
+
         Ok(Self {
             chain,
             arm_ranges,
             wheel_radius_m,
+            gripper_stroke_m,
         })
     }
 
@@ -194,13 +218,18 @@ impl RobotModel {
         Ok(())
     }
 
-    /// The arm joints' limits as the command contract takes them.
-    pub fn arm_limits(&self) -> [ArmJointLimits; N_ARM] {
-        self.arm_ranges.map(|r| ArmJointLimits {
-            lower_rad: r.lower_rad,
-            upper_rad: r.upper_rad,
-            velocity_radps: r.velocity_radps,
-        })
+    /// The arm joints', the wheels' and the gripper's bounds as the command contract takes
+    /// them.
+    pub fn bounds(&self) -> RobotBounds {
+        RobotBounds {
+            arm: self.arm_ranges.map(|r| ArmJointLimits {
+                lower_rad: r.lower_rad,
+                upper_rad: r.upper_rad,
+                velocity_radps: r.velocity_radps,
+            }),
+            wheel_radius_m: self.wheel_radius_m,
+            gripper_stroke_m: self.gripper_stroke_m,
+        }
     }
 
     /// The measured tool centre point in the world: the torso pose as reported (position and
@@ -289,6 +318,10 @@ mod tests {
         assert_eq!(m.chain.first().map(|l| l.joint.as_str()), Some("arm_mount"));
         assert_eq!(m.chain.last().map(|l| l.joint.as_str()), Some("tcp_joint"));
         assert!((m.wheel_radius_m - 0.0925).abs() < 1e-12);
+        assert!(
+            (m.gripper_stroke_m - 0.07).abs() < 1e-12,
+            "the PiPER's 70 mm"
+        );
         // Vendor limits (tighter than the paper's) are the ones in the URDF.
         assert!((m.arm_ranges[0].upper_rad - 2.6179939).abs() < 1e-9);
         assert!((m.arm_ranges[2].lower_rad + 2.9670597).abs() < 1e-9);

@@ -3,8 +3,8 @@
 //! * `tita sim dynamics --state FILE`: the mass matrix, bias forces and one step's
 //!   accelerations the simulator computes at a state (or at each state of a list), the hook
 //!   for checking it against an independent rigid-body engine (see `sim_svc::dynamics`).
-//! * `tita sim motion --state FILE --duration S [--fixed-base]`: the passive motion from a
-//!   state, step by step, with its energy.
+//! * `tita sim motion --state FILE --duration S [--fixed-base] [--hold-fingers]`: the passive
+//!   motion from a state, step by step, with its energy.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -58,6 +58,10 @@ pub struct MotionArgs {
     /// Hold the torso where the state puts it (its velocity ignored).
     #[arg(long)]
     fixed_base: bool,
+    /// Hold the gripper's fingers where the state puts them, by a rigid drive (their torques
+    /// ignored).
+    #[arg(long)]
+    hold_fingers: bool,
     /// The simulator's step, s (default: the configuration's timing.dt_s).
     #[arg(long, value_name = "S", allow_hyphen_values = true)]
     dt_s: Option<f64>,
@@ -258,7 +262,7 @@ fn motion(args: &MotionArgs, config: Option<&Path>) -> Result<()> {
     let names = probe.joint_names().to_vec();
     let state = to_probe_state(&file, &names, None)?;
     let samples = probe
-        .motion(&state, args.duration, args.fixed_base)
+        .motion(&state, args.duration, args.fixed_base, args.hold_fingers)
         .context("the state")?;
     if args.json {
         let out = MotionOutput {

@@ -1332,6 +1332,14 @@ mod tests {
                 &["sim.arm_bandwidth_hz", "sim.arm_damping_ratio"],
             ),
             (
+                "[sim]\ngripper_bandwidth_hz = 800.0\n",
+                &["sim.gripper_bandwidth_hz", "timing.dt_s"],
+            ),
+            (
+                "[sim]\ngripper_stall_time_s = 0.0001\n",
+                &["sim.gripper_stall_time_s", "timing.dt_s"],
+            ),
+            (
                 "[timing]\ndt_s = 0.0015\n[sim]\nleg_sync_bandwidth_hz = 80.0\n",
                 &["sim.leg_sync_bandwidth_hz"],
             ),

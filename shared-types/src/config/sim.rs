@@ -86,6 +86,15 @@ pub struct SimConfig {
     /// Arm servos J1..J6: position-loop bandwidth, Hz, and damping ratio.
     pub arm_bandwidth_hz: [f64; 6],
     pub arm_damping_ratio: f64,
+
+    /// Gripper fingers' position loop (a joint motor Rapier applies implicitly): bandwidth, Hz,
+    /// and damping ratio.
+    pub gripper_bandwidth_hz: f64,
+    pub gripper_damping_ratio: f64,
+    /// A finger slower than this counts as stopped, m/s.
+    pub gripper_stall_speed_mps: f64,
+    /// Stopped this long while pushing at the effort, the gripper stalls, s.
+    pub gripper_stall_time_s: f64,
 }
 
 impl SimConfig {
@@ -245,6 +254,25 @@ impl SimConfig {
                 ("sim.arm_damping_ratio", self.arm_damping_ratio),
                 dt_s,
             )?;
+        }
+        positive("sim.gripper_bandwidth_hz", self.gripper_bandwidth_hz)?;
+        // Implicit, so stable at any gain; but a loop sampled once per period cannot be faster
+        // than half the sampling rate.
+        if self.gripper_bandwidth_hz * 2.0 * dt_s > 1.0 {
+            return invalid(
+                "sim.gripper_bandwidth_hz",
+                self.gripper_bandwidth_hz,
+                "must be at most 1 / (2 timing.dt_s)",
+            );
+        }
+        positive("sim.gripper_damping_ratio", self.gripper_damping_ratio)?;
+        positive("sim.gripper_stall_speed_mps", self.gripper_stall_speed_mps)?;
+        if self.gripper_stall_time_s < dt_s {
+            return invalid(
+                "sim.gripper_stall_time_s",
+                self.gripper_stall_time_s,
+                "must be at least one control period (timing.dt_s)",
+            );
         }
         Ok(())
     }

@@ -26,9 +26,10 @@ G = np.array([0.0, 0.0, -9.81])
 RNG = np.random.default_rng(20261224)
 
 ROOT = ET.parse(URDF).getroot()
+JOINT_TYPES = {j.get("name"): j.get("type") for j in ROOT.findall("joint")}
 LIMITS = {}
 for j in ROOT.findall("joint"):
-    if j.get("type") == "revolute":
+    if j.get("type") in ("revolute", "prismatic"):
         lim = j.find("limit")
         LIMITS[j.get("name")] = (float(lim.get("lower")), float(lim.get("upper")))
     elif j.get("type") == "continuous":
@@ -79,8 +80,12 @@ def random_states(count, speed, torque=5.0):
                 "base_position_m": RNG.uniform(-1, 1, 3).tolist(),
                 "base_rpy_rad": RNG.uniform(-1, 1, 3).tolist(),
                 "base_velocity": (RNG.uniform(-1, 1, 6) * speed).tolist(),
-                # Away from the limits: a limit reached within the step would act on it.
-                "q": {n: float(RNG.uniform(lo + 0.05, hi - 0.05)) for n, (lo, hi) in LIMITS.items()},
+                # Away from the limits: a limit reached within the step would act on it (a
+                # finger's travel is 35 mm: a fifth of it away).
+                "q": {
+                    n: float(RNG.uniform(lo + min(0.05, (hi - lo) / 5), hi - min(0.05, (hi - lo) / 5)))
+                    for n, (lo, hi) in LIMITS.items()
+                },
                 "qd": {n: float(RNG.uniform(-1, 1) * speed) for n in LIMITS},
                 "tau": {n: float(RNG.uniform(-torque, torque)) for n in LIMITS},
             }
@@ -153,29 +158,40 @@ def check_states(states, dt=None):
 def swing(dt):
     """The arm swinging from a moving start on a fixed torso for 0.5 s, every joint held by its
     start's gravity torque (the legs stay put, the arm coasts), against pinocchio's RK4 at
-    0.1 ms. No joint damping (a configuration overlay), so energy less work is conserved."""
-    names = sorted(LIMITS)
-    q0 = {n: 0.0 for n in names}
+    0.1 ms. No joint damping (a configuration overlay), so energy less work is conserved. The
+    gripper's fingers are held at mid-travel (the simulator's `--hold-fingers`; locked joints
+    of a reduced model in pinocchio): on a frictionless slide the swinging wrist would throw
+    them to their stops."""
+    fingers = sorted(n for n, j in JOINT_TYPES.items() if j == "prismatic")
+    q0 = {n: 0.0 for n in sorted(LIMITS)}
+    q0.update({n: 0.5 * sum(LIMITS[n]) for n in fingers})
     q0.update({"left_leg_2": 0.6, "right_leg_2": 0.6, "left_leg_3": -1.2, "right_leg_3": -1.2})
     q0.update({"joint2": 1.0, "joint3": -1.0, "joint5": 0.5})
     qd0 = {"joint1": 0.3, "joint2": -0.3, "joint3": 0.3, "joint4": 0.5, "joint5": -0.4, "joint6": 0.6}
-    q = pin.neutral(FIXED)
-    joint_q(FIXED, list(q0), list(q0.values()), q)
-    v = np.zeros(FIXED.nv)
+    full = pin.neutral(FIXED)
+    joint_q(FIXED, list(q0), list(q0.values()), full)
+    model = pin.buildReducedModel(FIXED, [FIXED.getJointId(n) for n in fingers], full)
+    data = model.createData()
+    moving = [n for n in sorted(LIMITS) if n not in fingers]
+    q = pin.neutral(model)
+    joint_q(model, moving, [q0[n] for n in moving], q)
+    v = np.zeros(model.nv)
     for k, w in qd0.items():
-        v[FIXED.joints[FIXED.getJointId(k)].idx_v] = w
-    tau = pin.rnea(FIXED, FIXED_DATA, q, np.zeros(FIXED.nv), np.zeros(FIXED.nv))
-    tau_by_name = {k: float(tau[FIXED.joints[FIXED.getJointId(k)].idx_v]) for k in names}
+        v[model.joints[model.getJointId(k)].idx_v] = w
+    tau = pin.rnea(model, data, q, np.zeros(model.nv), np.zeros(model.nv))
+    tau_by_name = {k: float(tau[model.joints[model.getJointId(k)].idx_v]) for k in moving}
+    tau_by_name.update({n: 0.0 for n in fingers})
     state = {"base_position_m": [0.0, 0.0, 1.0], "q": q0, "qd": qd0, "tau": tau_by_name}
     (WORK / "swing.json").write_text(json.dumps(state))
     config = WORK / "no-damping.toml"
     config.write_text("[sim]\njoint_damping_nms = 0.0\nwheel_damping_nms = 0.0\n")
     sim = tita(
         ["sim", "motion", "--state", str(WORK / "swing.json"), "--duration", "0.5",
-         "--fixed-base", "--dt-s", repr(dt), "--json"],
+         "--fixed-base", "--hold-fingers", "--dt-s", repr(dt), "--json"],
         config,
     )
-    names = sim["joint_names"]
+    keep = [i for i, k in enumerate(sim["joint_names"]) if k not in fingers]
+    names = [sim["joint_names"][i] for i in keep]
     tau_sim = np.array([tau_by_name[k] for k in names])
 
     h = 1e-4
@@ -183,42 +199,44 @@ def swing(dt):
     assert abs(stride * h - dt) < 1e-12, "the step must be a multiple of 0.1 ms"
 
     def f(q, v):
-        return v, pin.aba(FIXED, FIXED_DATA, q, v, tau)
+        return v, pin.aba(model, data, q, v, tau)
 
     ref = []
     for k in range(int(round(0.5 / h)) + 1):
         if k % stride == 0:
             ref.append((q.copy(), v.copy()))
         k1 = f(q, v)
-        k2 = f(pin.integrate(FIXED, q, k1[0] * h / 2), v + k1[1] * h / 2)
-        k3 = f(pin.integrate(FIXED, q, k2[0] * h / 2), v + k2[1] * h / 2)
-        k4 = f(pin.integrate(FIXED, q, k3[0] * h), v + k3[1] * h)
-        q = pin.integrate(FIXED, q, (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]) * h / 6)
+        k2 = f(pin.integrate(model, q, k1[0] * h / 2), v + k1[1] * h / 2)
+        k3 = f(pin.integrate(model, q, k2[0] * h / 2), v + k2[1] * h / 2)
+        k4 = f(pin.integrate(model, q, k3[0] * h), v + k3[1] * h)
+        q = pin.integrate(model, q, (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]) * h / 6)
         v = v + (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]) * h / 6
 
     def energy(q, v):
-        return pin.computeKineticEnergy(FIXED, FIXED_DATA, q, v) + pin.computePotentialEnergy(
-            FIXED, FIXED_DATA, q
+        return pin.computeKineticEnergy(model, data, q, v) + pin.computePotentialEnergy(
+            model, data, q
         )
 
-    errors, sim_drift, pin_drift, swing_range = [], [], [], []
-    angles0 = np.array(sim["samples"][0]["q"])
+    errors, sim_drift, pin_drift, swing_range, finger_drift = [], [], [], [], []
+    angles0 = np.array(sim["samples"][0]["q"])[keep]
+    fingers0 = np.delete(np.array(sim["samples"][0]["q"]), keep)
     e_sim0 = sim["samples"][0]["kinetic_j"] + sim["samples"][0]["potential_j"]
     e_pin0 = energy(*ref[0])
     for s, (qp, vp) in zip(sim["samples"], ref):
-        angles = np.array(s["q"])
-        e = angles - joint_angles(FIXED, names, qp)
+        angles = np.array(s["q"])[keep]
+        finger_drift.append(np.abs(np.delete(np.array(s["q"]), keep) - fingers0).max())
+        e = angles - joint_angles(model, names, qp)
         errors.append((e + np.pi) % (2 * np.pi) - np.pi)
         work = float(tau_sim @ (angles - angles0))
         sim_drift.append(s["kinetic_j"] + s["potential_j"] - e_sim0 - work)
-        pin_angles = joint_angles(FIXED, names, qp)
+        pin_angles = joint_angles(model, names, qp)
         pin_drift.append(energy(qp, vp) - e_pin0 - float(tau_sim @ (pin_angles - angles0)))
         swing_range.append(angles - angles0)
     errors = np.array(errors)
     arm = [i for i, k in enumerate(names) if k.startswith("joint")]
     lo = np.array([LIMITS[k][0] for k in names])
     hi = np.array([LIMITS[k][1] for k in names])
-    ref_angles = np.array([joint_angles(FIXED, names, qp) for qp, _ in ref])
+    ref_angles = np.array([joint_angles(model, names, qp) for qp, _ in ref])
     return {
         "dt_s": dt,
         "samples": len(sim["samples"]),
@@ -230,6 +248,8 @@ def swing(dt):
         "pin_energy_drift_j": float(np.abs(pin_drift).max()),
         # The reference stays inside the joint ranges (no limit acts in the simulator either).
         "limit_margin_rad": float(min((ref_angles - lo).min(), (hi - ref_angles).min())),
+        # How far the held fingers moved, m.
+        "finger_drift_m": float(max(finger_drift)),
     }
 
 
