@@ -7,6 +7,7 @@
 //! carries. Pure data in, no clock: times are the robot's.
 
 use nalgebra::Vector3;
+use shared_types::contract::GripperTarget;
 use shared_types::msg::{TaskEvent, TaskReason, TaskState, TASK_EVENTS_KEPT};
 
 use crate::TaskRequest;
@@ -14,13 +15,24 @@ use crate::TaskRequest;
 /// Tasks a planner holds queued behind the running one.
 pub const QUEUE_CAPACITY: usize = 32;
 
+/// What the robot side measured of the gripper, for a grip's settling.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeasuredGripper {
+    /// Opening between the fingers, m.
+    pub width_m: f64,
+    /// The fingers stalled on the way to this grip's target (not an earlier one's).
+    pub stalled: bool,
+}
+
 /// What a task asks for besides its trajectory: when it starts and when it is done.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TaskSpec {
     pub request: TaskRequest,
+    /// A grip's gripper target (`TaskKind::Grip`; `None` for the other kinds).
+    pub grip: Option<GripperTarget>,
     /// First robot state the task may start at (`Task::start_state_seq`).
     pub start_state_seq: u64,
-    /// Settled within this of the goal, m.
+    /// Settled within this of the goal (a grip: of its opening), m.
     pub tolerance_m: f64,
     /// Timed out when not settled this long after becoming active (0: never), s.
     pub timeout_s: f64,
@@ -74,6 +86,9 @@ pub struct TaskLife {
     velocity_mps: Option<Vector3<f64>>,
     last_ee_m: Option<Vector3<f64>>,
     last_time_s: f64,
+    /// A grip closes (its target is narrower than the opening it started from); set at its
+    /// first update.
+    closing: Option<bool>,
 }
 
 impl TaskLife {
@@ -88,6 +103,7 @@ impl TaskLife {
             velocity_mps: None,
             last_ee_m: None,
             last_time_s: time_s,
+            closing: None,
         }
     }
 
@@ -146,6 +162,39 @@ impl TaskLife {
         {
             Some(TaskState::Settled)
         } else if self.spec.timeout_s > 0.0 && elapsed >= self.spec.timeout_s {
+            Some(TaskState::TimedOut)
+        } else {
+            None
+        };
+        if let Some(s) = next {
+            self.state = s;
+        }
+        next
+    }
+
+    /// One cycle of a grip (`spec.grip`) at robot time `time_s` with the gripper as measured:
+    /// settled once the opening is within the tolerance of the target, or once the fingers
+    /// stall on the way (reason `Grasped` when it closes, `Blocked` when it opens); timed out
+    /// after `spec.timeout_s`. `error_m` is the opening's distance from the target. Returns the
+    /// state entered, if it changed. A task that is no grip does not change.
+    pub fn update_grip(&mut self, time_s: f64, gripper: &MeasuredGripper) -> Option<TaskState> {
+        let grip = self.spec.grip?;
+        self.error_m = (gripper.width_m - grip.width_m).abs();
+        self.last_time_s = time_s;
+        if self.state.is_final() {
+            return None;
+        }
+        let closing = *self.closing.get_or_insert(grip.width_m < gripper.width_m);
+        let next = if self.error_m <= self.spec.tolerance_m {
+            Some(TaskState::Settled)
+        } else if gripper.stalled {
+            self.reason = if closing {
+                TaskReason::Grasped
+            } else {
+                TaskReason::Blocked
+            };
+            Some(TaskState::Settled)
+        } else if self.spec.timeout_s > 0.0 && time_s - self.start_time_s >= self.spec.timeout_s {
             Some(TaskState::TimedOut)
         } else {
             None
@@ -248,11 +297,67 @@ mod tests {
                 sent_s: None,
                 orientation: None,
             },
+            grip: (kind == TaskKind::Grip).then_some(GripperTarget {
+                width_m: 0.0,
+                effort_nm: 2.0,
+            }),
             start_state_seq: 0,
             tolerance_m: 0.001,
             timeout_s,
             hold_s,
         }
+    }
+
+    fn reading(width_m: f64, stalled: bool) -> MeasuredGripper {
+        MeasuredGripper { width_m, stalled }
+    }
+
+    /// A grip settles on its opening, or on a stall, named by the way it went.
+    #[test]
+    fn a_grip_settles_at_its_opening_or_when_the_fingers_stall() {
+        // Closing to 0 from 40 mm: moving, then there.
+        let mut life = TaskLife::start(spec(1, TaskKind::Grip, 2.0, 0.0), 0.0);
+        assert_eq!(life.update_grip(0.1, &reading(0.04, false)), None);
+        assert_eq!(life.update_grip(0.2, &reading(0.02, false)), None);
+        assert_eq!(
+            life.update_grip(0.5, &reading(0.0008, false)),
+            Some(TaskState::Settled)
+        );
+        assert_eq!(life.reason, TaskReason::None);
+        assert!((life.error_m - 0.0008).abs() < 1e-15);
+        // Closing on something: stalled short of the target.
+        let mut life = TaskLife::start(spec(2, TaskKind::Grip, 2.0, 0.0), 0.0);
+        life.update_grip(0.1, &reading(0.04, false));
+        assert_eq!(
+            life.update_grip(0.3, &reading(0.02, true)),
+            Some(TaskState::Settled)
+        );
+        assert_eq!(life.reason, TaskReason::Grasped);
+        assert_eq!(life.update_grip(0.4, &reading(0.02, true)), None, "final");
+        // Opening against something.
+        let mut grip = spec(3, TaskKind::Grip, 2.0, 0.0);
+        grip.grip = Some(GripperTarget {
+            width_m: 0.07,
+            effort_nm: 2.0,
+        });
+        let mut life = TaskLife::start(grip, 0.0);
+        life.update_grip(0.1, &reading(0.01, false));
+        life.update_grip(0.3, &reading(0.03, true));
+        assert_eq!(
+            (life.state, life.reason),
+            (TaskState::Settled, TaskReason::Blocked)
+        );
+        // Neither: timed out.
+        let mut life = TaskLife::start(spec(4, TaskKind::Grip, 2.0, 0.0), 0.0);
+        life.update_grip(0.1, &reading(0.04, false));
+        assert_eq!(
+            life.update_grip(2.0, &reading(0.03, false)),
+            Some(TaskState::TimedOut)
+        );
+        // A reach is no grip.
+        let mut life = TaskLife::start(spec(5, TaskKind::Reach, 2.0, 0.0), 0.0);
+        assert_eq!(life.update_grip(0.1, &reading(0.0, true)), None);
+        assert_eq!(life.state, TaskState::Active);
     }
 
     const RULE: SettleRule = SettleRule {

@@ -13,16 +13,18 @@
 
 use nalgebra::{Quaternion, Rotation3, UnitQuaternion, Vector3};
 use shared_types::config::{Config, EeTaskMode, PlanSource, PlannerProblem};
-use shared_types::contract::CommandLimits;
+use shared_types::contract::{CommandLimits, GripperTarget};
 use shared_types::msg::{
-    task_flags, task_options, Header, PlannerStatus, RobotState, Task, TaskKind, TaskMode,
-    TaskReason, TaskState, WholeBodyCommand, UNIT_QUATERNION_TOLERANCE,
+    gripper_flags, task_flags, task_options, Header, PlannerStatus, RobotState, Task, TaskKind,
+    TaskMode, TaskReason, TaskState, WholeBodyCommand, UNIT_QUATERNION_TOLERANCE,
 };
 use shared_types::NQ;
 use tita_model::kinematics::WholeBodyKinematics;
 use tita_model::pose::{Tilt, NQ_POSE};
 
-use crate::lifecycle::{SettleRule, TaskEvents, TaskLife, TaskQueue, TaskSpec, QUEUE_CAPACITY};
+use crate::lifecycle::{
+    MeasuredGripper, SettleRule, TaskEvents, TaskLife, TaskQueue, TaskSpec, QUEUE_CAPACITY,
+};
 
 use crate::reference::{
     ArmCorrection, BasePoseFeedback, EeCorrection, LateralBleed, ReferenceTracker,
@@ -112,6 +114,15 @@ pub enum TaskRejection {
         norm = quaternion_norm(.0)
     )]
     NotUnitQuaternion([f64; 4]),
+    #[error("{field} = {value} is outside [{lower}, {upper}]")]
+    GripOutOfRange {
+        field: &'static str,
+        value: f64,
+        lower: f64,
+        upper: f64,
+    },
+    #[error("a grip holds the tool as it is: orientation_mask must be 0, got {0}")]
+    GripWithOrientation(u32),
     #[error(transparent)]
     Planner(#[from] PlannerError),
 }
@@ -127,7 +138,9 @@ impl TaskRejection {
             Self::BadValue { .. }
             | Self::Planner(_)
             | Self::OrientationMask(_)
-            | Self::NotUnitQuaternion(_) => TaskReason::InvalidValue,
+            | Self::NotUnitQuaternion(_)
+            | Self::GripOutOfRange { .. }
+            | Self::GripWithOrientation(_) => TaskReason::InvalidValue,
         }
     }
 }
@@ -191,20 +204,49 @@ fn sent_s(header: &Header) -> Option<f64> {
     (header.stamp_ns > 0).then_some(header.stamp_ns as f64 * 1e-9)
 }
 
-/// The wire task with its completion: tolerance (0: `default_tolerance_m`), timeout, hold.
-pub fn task_spec(t: &Task, default_tolerance_m: f64) -> Result<TaskSpec, TaskRejection> {
+/// The tolerances of a task that gives none (`[task]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskDefaults {
+    /// `task.tolerance_m`: of the EE from its goal, m.
+    pub tolerance_m: f64,
+    /// `task.gripper_tolerance_m`: of a grip's opening from its target, m.
+    pub gripper_tolerance_m: f64,
+}
+
+/// The wire task with its completion: tolerance (0: the default of its kind), timeout, hold;
+/// a grip's gripper target (finite, non-negative: the node checks its range).
+pub fn task_spec(t: &Task, defaults: &TaskDefaults) -> Result<TaskSpec, TaskRejection> {
     let request = task_request(t)?;
-    for (field, value) in [
+    let grip = request.kind == TaskKind::Grip;
+    if grip && t.orientation_mask != 0 {
+        return Err(TaskRejection::GripWithOrientation(t.orientation_mask));
+    }
+    let gripper = [
+        ("gripper_width_m", t.gripper_width_m),
+        ("gripper_effort_nm", t.gripper_effort_nm),
+    ];
+    let always = [
         ("tolerance_m", t.tolerance_m),
         ("timeout_s", t.timeout_s),
         ("hold_s", t.hold_s),
-    ] {
+    ];
+    let checked = always.iter().chain(gripper.iter().filter(|_| grip));
+    for &(field, value) in checked {
         if !(value.is_finite() && value >= 0.0) {
             return Err(TaskRejection::BadValue { field, value });
         }
     }
+    let default_tolerance_m = if grip {
+        defaults.gripper_tolerance_m
+    } else {
+        defaults.tolerance_m
+    };
     Ok(TaskSpec {
         request,
+        grip: grip.then_some(GripperTarget {
+            width_m: t.gripper_width_m,
+            effort_nm: t.gripper_effort_nm,
+        }),
         start_state_seq: t.start_state_seq,
         tolerance_m: if t.tolerance_m > 0.0 {
             t.tolerance_m
@@ -215,6 +257,10 @@ pub fn task_spec(t: &Task, default_tolerance_m: f64) -> Result<TaskSpec, TaskRej
         hold_s: t.hold_s,
     })
 }
+
+/// A robot side's gripper target matches a grip's within this (the PiPER's 0x159 carries the
+/// opening in 0.001 mm), m.
+const GRIPPER_TARGET_MATCH_M: f64 = 1e-6;
 
 /// What [`PlannerNode::on_task`] did with an accepted task.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -276,8 +322,11 @@ pub struct ProblemNode<const N: usize, const D: usize> {
     /// The running task (`None` before the first).
     life: Option<TaskLife>,
     events: TaskEvents,
-    /// `task.tolerance_m`.
-    default_tolerance_m: f64,
+    /// `task.tolerance_m`, `task.gripper_tolerance_m`.
+    defaults: TaskDefaults,
+    /// The gripper target of the newest grip that started: every command carries it from then
+    /// on (`None`: no grip yet, the commands keep the robot side's gripper as it is).
+    gripper: Option<GripperTarget>,
     settle: SettleRule,
     /// What the previous cycle desired, for the corrections.
     last_desired: Option<Desired>,
@@ -336,7 +385,11 @@ impl<const N: usize, const D: usize> ProblemNode<N, D> {
             queue: TaskQueue::default(),
             life: None,
             events: TaskEvents::default(),
-            default_tolerance_m: cfg.task.tolerance_m,
+            defaults: TaskDefaults {
+                tolerance_m: cfg.task.tolerance_m,
+                gripper_tolerance_m: cfg.task.gripper_tolerance_m,
+            },
+            gripper: None,
             settle: SettleRule {
                 speed_mps: cfg.task.settle_speed_mps,
                 filter_s: cfg.task.settle_filter_s,
@@ -385,8 +438,11 @@ impl<const N: usize, const D: usize> ProblemNode<N, D> {
         {
             return Ok(Accepted::Repeat);
         }
-        let checked = task_spec(task, self.default_tolerance_m).and_then(|spec| {
+        let checked = task_spec(task, &self.defaults).and_then(|spec| {
             self.planner.check_task(&spec.request)?;
+            if let Some(g) = &spec.grip {
+                self.check_grip(g)?;
+            }
             if let Some(ee) = self.last_ee_m {
                 self.check_distance(&spec.request, ee)?;
             }
@@ -530,14 +586,38 @@ impl<const N: usize, const D: usize> ProblemNode<N, D> {
             self.events.push(l.id(), l.state, l.reason);
         }
         self.planner.set_task(spec.request)?;
+        if let Some(g) = spec.grip {
+            self.gripper = Some(g);
+        }
         self.life = Some(TaskLife::start(spec, state.time_s));
         self.events.push(id, TaskState::Active, TaskReason::None);
         Ok(())
     }
 
+    /// A grip's opening within the gripper's stroke and its effort within the command's range
+    /// (the limits every command is bounded to).
+    fn check_grip(&self, g: &GripperTarget) -> Result<(), TaskRejection> {
+        let [closed, open] = self.limits.gripper_width_m;
+        let max_nm = self.limits.gripper_effort_nm;
+        for (field, value, lower, upper) in [
+            ("gripper_width_m", g.width_m, closed, open),
+            ("gripper_effort_nm", g.effort_nm, 0.0, max_nm),
+        ] {
+            if !(lower..=upper).contains(&value) {
+                return Err(TaskRejection::GripOutOfRange {
+                    field,
+                    value,
+                    lower,
+                    upper,
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// A reach's target within `task.max_target_distance_m` of the EE at `ee_m`.
     fn check_distance(&self, r: &TaskRequest, ee_m: [f64; 3]) -> Result<(), TaskRejection> {
-        if r.kind == TaskKind::Stand {
+        if matches!(r.kind, TaskKind::Stand | TaskKind::Grip) {
             return Ok(());
         }
         let d = (0..3)
@@ -624,6 +704,9 @@ impl<const N: usize, const D: usize> ProblemNode<N, D> {
         });
         let seq = state.header.seq;
         *command = self.planner.command(&out, seq);
+        if let Some(g) = &self.gripper {
+            g.drive(command);
+        }
         if self.source == PlanSource::Reference {
             self.base_feedback
                 .correct(command, &out.q_next, &measured.q);
@@ -649,14 +732,25 @@ impl<const N: usize, const D: usize> ProblemNode<N, D> {
             if unreachable && l.reason == TaskReason::None {
                 l.reason = TaskReason::Unreachable;
             }
-            let entered = l.update(
-                state.time_s,
-                out.progress,
-                Vector3::from(ee_measured),
-                Vector3::from(goal_m),
-                orientation_error_rad,
-                &self.settle,
-            );
+            let entered = match l.spec.grip {
+                Some(g) => l.update_grip(
+                    state.time_s,
+                    &MeasuredGripper {
+                        width_m: state.gripper_width_m,
+                        stalled: state.gripper_status & gripper_flags::STALLED != 0
+                            && (state.gripper_target_width_m - g.width_m).abs()
+                                <= GRIPPER_TARGET_MATCH_M,
+                    },
+                ),
+                None => l.update(
+                    state.time_s,
+                    out.progress,
+                    Vector3::from(ee_measured),
+                    Vector3::from(goal_m),
+                    orientation_error_rad,
+                    &self.settle,
+                ),
+            };
             if entered == Some(TaskState::Arrived) && self.planner.stream_silent() {
                 l.reason = TaskReason::StreamSilent;
             }

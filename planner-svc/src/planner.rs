@@ -829,11 +829,12 @@ impl<const N: usize, const D: usize> Planner<N, D> {
         let (target, goal, duration) = match req.kind {
             // A stand from a moving reference comes to rest about where a uniform deceleration
             // over the shortest reach would stop it.
-            TaskKind::Stand if moving => {
+            // A grip holds the EE as a stand does (the node drives the gripper).
+            TaskKind::Stand | TaskKind::Grip if moving => {
                 let goal = from.position_m + from.velocity_mps * (traj.min_duration_s / 2.0);
                 (from.position_m, goal, traj.min_duration_s)
             }
-            TaskKind::Stand => (from.position_m, from.position_m, 0.0),
+            TaskKind::Stand | TaskKind::Grip => (from.position_m, from.position_m, 0.0),
             TaskKind::Track => {
                 let (goal, unreachable) = self.goal_of(req.target_m);
                 if unreachable {

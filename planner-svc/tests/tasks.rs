@@ -9,8 +9,8 @@ use robot_side::{KinematicRobot, RobotSide};
 use shared_types::clock::NoClock;
 use shared_types::config::Config;
 use shared_types::msg::{
-    task_options, PlannerStatus, RobotState, Task, TaskKind, TaskReason, TaskState,
-    WholeBodyCommand, TASK_EVENTS_KEPT,
+    gripper_flags, task_options, GripperMode, PlannerStatus, RobotState, Task, TaskKind,
+    TaskReason, TaskState, WholeBodyCommand, TASK_EVENTS_KEPT,
 };
 use tita_model::{home_configuration, BUILTIN_URDF};
 
@@ -21,6 +21,53 @@ struct Loop {
     seq: u64,
     state: RobotState,
     statuses: Vec<PlannerStatus>,
+    /// A stand-in for the robot side's gripper, when a test needs one; the gripper part of
+    /// every command.
+    gripper: Option<TestGripper>,
+    commands: Vec<(u32, f64, f64)>,
+}
+
+/// A gripper that moves its opening toward the commanded one at 0.1 m/s and stops at
+/// `block_m` on the way (something in the fingers' way, closing or opening), reporting a stall
+/// 50 ms after it stopped short, as a robot side does.
+struct TestGripper {
+    width_m: f64,
+    target_m: f64,
+    block_m: Option<f64>,
+    stopped_s: f64,
+}
+
+impl TestGripper {
+    const SPEED_MPS: f64 = 0.1;
+
+    fn report(&self, s: &mut RobotState) {
+        s.gripper_width_m = self.width_m;
+        s.gripper_target_width_m = self.target_m;
+        s.gripper_status = gripper_flags::ENABLED;
+        if self.stopped_s >= 0.05 {
+            s.gripper_status |= gripper_flags::STALLED;
+        }
+    }
+
+    fn step(&mut self, cmd: &WholeBodyCommand, dt_s: f64) {
+        if cmd.gripper_mode == GripperMode::Drive as u32 && cmd.gripper_width_m != self.target_m {
+            self.target_m = cmd.gripper_width_m;
+            self.stopped_s = 0.0;
+        }
+        let step =
+            (self.target_m - self.width_m).clamp(-Self::SPEED_MPS * dt_s, Self::SPEED_MPS * dt_s);
+        let mut next = self.width_m + step;
+        if let Some(b) = self.block_m {
+            // Something at `b`: the opening does not pass it either way.
+            if (self.width_m - b) * (next - b) <= 0.0 {
+                next = b;
+            }
+        }
+        if next == self.width_m && next != self.target_m {
+            self.stopped_s += dt_s;
+        }
+        self.width_m = next;
+    }
 }
 
 impl Loop {
@@ -41,6 +88,8 @@ impl Loop {
             seq: 0,
             state: RobotState::default(),
             statuses: Vec::new(),
+            gripper: None,
+            commands: Vec::new(),
         }
     }
 
@@ -49,12 +98,20 @@ impl Loop {
         self.seq += 1;
         self.robot.fill_state(&mut self.state);
         self.state.header.seq = self.seq;
+        if let Some(g) = &self.gripper {
+            g.report(&mut self.state);
+        }
         let answer = self
             .node
             .on_state(&self.state, 0, &NoClock, &mut cmd, &mut status)
             .expect("cycle");
         assert_eq!(answer, Answer::Answered);
         cmd.header.seq = self.seq;
+        self.commands
+            .push((cmd.gripper_mode, cmd.gripper_width_m, cmd.gripper_effort_nm));
+        if let Some(g) = &mut self.gripper {
+            g.step(&cmd, 0.001);
+        }
         // A rejection is counted by the robot side; the counts are checked below.
         let _ = self.robot.offer(&cmd);
         self.robot.advance().expect("advance");
@@ -464,4 +521,129 @@ fn a_stream_of_the_whole_arm_turns_the_tool_toward_each_targets_orientation() {
     let c = l.robot.supervisor().counters();
     assert_eq!((c.commands_rejected, c.commands_discontinuous), (0, 0));
     assert_eq!(l.node.counters().stream_targets_rejected, 0);
+}
+
+fn grip(id: u64, width_m: f64, effort_nm: f64) -> Task {
+    Task {
+        task_id: id,
+        kind: TaskKind::Grip as u32,
+        gripper_width_m: width_m,
+        gripper_effort_nm: effort_nm,
+        timeout_s: 5.0,
+        flags: task_options::QUEUE,
+        ..Task::default()
+    }
+}
+
+/// A grip drives the gripper and holds the EE: the commands keep the robot side's gripper
+/// until the first grip and carry its target from then on; a grip settles on its opening,
+/// as grasped when the fingers stall closing, as blocked when they stall opening; a bad one is
+/// refused by name.
+#[test]
+fn a_grip_drives_the_gripper_and_settles_on_its_opening_or_a_stall() {
+    let cfg = Config::default();
+    let mut l = Loop::new(&cfg);
+    l.gripper = Some(TestGripper {
+        width_m: 0.0,
+        target_m: 0.0,
+        block_m: None,
+        stopped_s: 0.0,
+    });
+    l.run(5);
+    let ee = l.statuses[4].ee_position_m;
+    assert!(l.commands.iter().all(|c| c.0 == GripperMode::Keep as u32));
+    for (id, width_m, effort_nm) in [(1, 0.06, 2.0), (2, 0.0, 3.0)] {
+        assert_eq!(
+            l.node.on_task(&grip(id, width_m, effort_nm)).ok(),
+            Some(Taken::New)
+        );
+    }
+    l.run(2000);
+    use TaskState::{Accepted, Active, Settled};
+    assert_eq!(
+        l.transitions(1),
+        [
+            (Accepted, TaskReason::None),
+            (Active, TaskReason::None),
+            (Settled, TaskReason::None)
+        ]
+    );
+    assert_eq!(l.transitions(2).last(), Some(&(Settled, TaskReason::None)));
+    // Settled within task.gripper_tolerance_m of 60 mm, about 0.6 s after it started (at
+    // 0.1 m/s), the EE held where it was.
+    let settled = |statuses: &[PlannerStatus], id: u64| {
+        statuses
+            .iter()
+            .position(|s| s.task_id == id && s.task_state == Settled as u32)
+            .expect("settled")
+    };
+    let first = settled(&l.statuses, 1);
+    assert!((585..=600).contains(&first), "{first}");
+    let at = l.statuses[first].ee_position_m;
+    let held = ((at[0] - ee[0]).powi(2) + (at[1] - ee[1]).powi(2) + (at[2] - ee[2]).powi(2)).sqrt();
+    assert!(held < 1e-4, "the EE moved {held} m");
+    // From the first grip on, every command drives the gripper to the running grip's target.
+    let start = l
+        .commands
+        .iter()
+        .position(|c| c.0 == GripperMode::Drive as u32)
+        .expect("driven");
+    assert_eq!(l.commands[start], (GripperMode::Drive as u32, 0.06, 2.0));
+    assert_eq!(
+        *l.commands.last().expect("commands"),
+        (GripperMode::Drive as u32, 0.0, 3.0)
+    );
+
+    // Open, then something 20 mm wide between the fingers: the closing stalls on it.
+    l.node.on_task(&grip(3, 0.05, 2.0)).expect("accepted");
+    l.run(1000);
+    assert_eq!(l.transitions(3).last(), Some(&(Settled, TaskReason::None)));
+    if let Some(g) = &mut l.gripper {
+        g.block_m = Some(0.02);
+    }
+    l.node.on_task(&grip(4, 0.0, 2.0)).expect("accepted");
+    l.run(1000);
+    assert_eq!(
+        l.transitions(4).last(),
+        Some(&(Settled, TaskReason::Grasped))
+    );
+    let s = &l.statuses[settled(&l.statuses, 4)];
+    assert!(s.task_error_m < 1e-4, "the EE held: {}", s.task_error_m);
+    // Opening from there against something at 30 mm: blocked.
+    if let Some(g) = &mut l.gripper {
+        g.block_m = Some(0.03);
+    }
+    l.node.on_task(&grip(5, 0.06, 2.0)).expect("accepted");
+    l.run(1000);
+    assert_eq!(
+        l.transitions(5).last(),
+        Some(&(Settled, TaskReason::Blocked))
+    );
+
+    // Refused by name: an opening beyond the stroke, an effort beyond 5 N m, a grip with an
+    // orientation.
+    for (task, what) in [
+        (
+            grip(6, 0.09, 2.0),
+            "gripper_width_m = 0.09 is outside [0, 0.07]",
+        ),
+        (
+            grip(7, 0.03, 6.0),
+            "gripper_effort_nm = 6 is outside [0, 5]",
+        ),
+        (grip(8, f64::NAN, 2.0), "gripper_width_m = NaN"),
+        (
+            Task {
+                orientation_mask: 7,
+                orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+                ..grip(9, 0.03, 2.0)
+            },
+            "orientation_mask must be 0",
+        ),
+    ] {
+        let e = l.node.on_task(&task).expect_err("refused");
+        assert!(e.to_string().contains(what), "{e}");
+        assert_eq!(e.reason(), TaskReason::InvalidValue);
+    }
+    assert_eq!(l.robot.supervisor().counters().commands_rejected, 0);
 }

@@ -54,6 +54,32 @@ pub struct RobotBounds {
     pub gripper_stroke_m: f64,
 }
 
+/// What a command asks of the gripper when its `gripper_mode` drives it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GripperTarget {
+    /// Opening between the fingers, m.
+    pub width_m: f64,
+    /// The most effort on the way, in the unit of the PiPER's 0x159, N m.
+    pub effort_nm: f64,
+}
+
+impl GripperTarget {
+    /// The gripper target `cmd` drives to; `None` when it keeps the last one.
+    pub fn of(cmd: &WholeBodyCommand) -> Option<Self> {
+        (GripperMode::from_u32(cmd.gripper_mode) == Some(GripperMode::Drive)).then_some(Self {
+            width_m: cmd.gripper_width_m,
+            effort_nm: cmd.gripper_effort_nm,
+        })
+    }
+
+    /// Makes `cmd` drive the gripper to this target.
+    pub fn drive(&self, cmd: &mut WholeBodyCommand) {
+        cmd.gripper_mode = GripperMode::Drive as u32;
+        cmd.gripper_width_m = self.width_m;
+        cmd.gripper_effort_nm = self.effort_nm;
+    }
+}
+
 /// Why a command was rejected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CommandRejection {

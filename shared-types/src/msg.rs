@@ -178,6 +178,9 @@ pub struct RobotState {
     /// The gripper's effort as measured: what its drive pushes the fingers with (positive
     /// closing), in the unit of the PiPER's 0x2A8, N m.
     pub gripper_effort_nm: f64,
+    /// The opening the robot side drives the gripper to now (its last gripper target; a
+    /// stall in `gripper_status` is a stall on the way there), m.
+    pub gripper_target_width_m: f64,
     /// Sequence number of the last command accepted, count.
     pub last_command_seq: u64,
     /// Commands accepted since start, count.
@@ -380,6 +383,11 @@ pub enum TaskKind {
     /// id moves its target (see `task_options::LAST`); the reference follows within
     /// `task.stream_*` limits and holds when the stream is silent.
     Track = 2,
+    /// Drive the gripper to `Task::gripper_width_m` with at most `Task::gripper_effort_nm`,
+    /// the end effector held where it is (as a stand). Settled once the measured opening is
+    /// within the tolerance of the target, or once the fingers stall on the way (reason
+    /// `Grasped` closing, `Blocked` opening).
+    Grip = 3,
 }
 
 impl TaskKind {
@@ -389,6 +397,7 @@ impl TaskKind {
             0 => Self::Stand,
             1 => Self::Reach,
             2 => Self::Track,
+            3 => Self::Grip,
             _ => return None,
         })
     }
@@ -421,7 +430,7 @@ pub struct Task {
     pub target_m: [f64; 3],
     /// Duration of the EE trajectory (0 lets the planner choose from the distance), s.
     pub duration_s: f64,
-    /// `TaskKind`: 0 stand, 1 reach, 2 track, enum.
+    /// `TaskKind`: 0 stand, 1 reach, 2 track, 3 grip, enum.
     pub kind: u32,
     /// `TaskMode`: 0 auto, 1 hard, 2 soft, enum.
     pub mode: u32,
@@ -437,6 +446,11 @@ pub struct Task {
     pub timeout_s: f64,
     /// A stand holds for this long, then has settled (0: until the next task), s.
     pub hold_s: f64,
+    /// A grip's target opening between the fingers, m.
+    pub gripper_width_m: f64,
+    /// A grip's effort: the most the gripper pushes its fingers with, in the unit of the
+    /// PiPER's 0x159 (0..`GRIPPER_EFFORT_MAX_NM`), N m.
+    pub gripper_effort_nm: f64,
     /// The tool frame's orientation asked for in the world, a unit quaternion [x, y, z, w]
     /// (used when `orientation_mask` is not 0; the whole arm's problem only), dimensionless.
     pub orientation_xyzw: [f64; 4],
@@ -546,6 +560,11 @@ pub enum TaskReason {
     /// A streamed target's stream went silent (`task.stream_timeout_s`): the EE is held at its
     /// reference until the stream resumes.
     StreamSilent = 9,
+    /// A grip closing on something: the fingers stalled short of the target opening. Settled.
+    Grasped = 10,
+    /// A grip opening against something: the fingers stalled short of the target opening.
+    /// Settled, but the gripper is not where it was sent.
+    Blocked = 11,
 }
 
 impl TaskReason {
@@ -562,6 +581,8 @@ impl TaskReason {
             7 => Self::QueueFull,
             8 => Self::Replaced,
             9 => Self::StreamSilent,
+            10 => Self::Grasped,
+            11 => Self::Blocked,
             _ => return None,
         })
     }
@@ -579,6 +600,8 @@ impl TaskReason {
             Self::QueueFull => "task queue full",
             Self::StreamSilent => "stream silent: holding the EE at its reference",
             Self::Replaced => "replaced by a newer task",
+            Self::Grasped => "the fingers stalled closing: holding something",
+            Self::Blocked => "the fingers stalled opening: blocked",
         }
     }
 }
@@ -797,7 +820,7 @@ mod tests {
         assert_eq!((size_of::<Header>(), align_of::<Header>()), (24, 8));
         assert_eq!(
             (size_of::<RobotState>(), align_of::<RobotState>()),
-            (576, 8)
+            (584, 8)
         );
         assert_eq!(
             (
@@ -806,7 +829,7 @@ mod tests {
             ),
             (416, 8)
         );
-        assert_eq!((size_of::<Task>(), align_of::<Task>()), (144, 8));
+        assert_eq!((size_of::<Task>(), align_of::<Task>()), (160, 8));
         assert_eq!(
             (size_of::<PlannerStatus>(), align_of::<PlannerStatus>()),
             (416, 8)
@@ -829,7 +852,12 @@ mod tests {
             assert_eq!(TaskMode::from_u32(m as u32), Some(m));
         }
         assert_eq!(TaskMode::from_u32(3), None);
-        for k in [TaskKind::Stand, TaskKind::Reach, TaskKind::Track] {
+        for k in [
+            TaskKind::Stand,
+            TaskKind::Reach,
+            TaskKind::Track,
+            TaskKind::Grip,
+        ] {
             assert_eq!(TaskKind::from_u32(k as u32), Some(k));
         }
         for v in 0..8 {
@@ -837,11 +865,15 @@ mod tests {
             assert_eq!(state, Some(v));
         }
         assert_eq!(TaskState::from_u32(8), None);
-        for v in 0..10 {
+        for v in 0..12 {
             assert_eq!(TaskReason::from_u32(v).map(|r| r as u32), Some(v));
         }
-        assert_eq!(TaskReason::from_u32(10), None);
-        assert_eq!(TaskKind::from_u32(3), None);
+        assert_eq!(TaskReason::from_u32(12), None);
+        assert_eq!(TaskKind::from_u32(4), None);
+        for m in [GripperMode::Keep, GripperMode::Drive] {
+            assert_eq!(GripperMode::from_u32(m as u32), Some(m));
+        }
+        assert_eq!(GripperMode::from_u32(2), None);
         for s in 0..8 {
             assert_eq!(SolverOutcome::from_u32(s).map(|o| o as u32), Some(s));
         }

@@ -16,6 +16,7 @@
 //!
 //! Pure logic: measured coordinates in, motor settings and readings out.
 
+pub use shared_types::contract::GripperTarget;
 use shared_types::msg::GRIPPER_EFFORT_MAX_NM;
 
 use crate::world::Finger;
@@ -30,15 +31,6 @@ pub struct GripperSettings {
     pub damping_ratio: f64,
     pub stall_speed_mps: f64,
     pub stall_time_s: f64,
-}
-
-/// What the gripper is asked to do.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GripperTarget {
-    /// Opening between the fingers, m.
-    pub width_m: f64,
-    /// The most effort on the way, N m (the PiPER's unit).
-    pub effort_nm: f64,
 }
 
 /// One finger's joint motor for the next step.

@@ -19,7 +19,7 @@
 use rapier3d::glamx::DVec3;
 use rapier3d::prelude::PhysicsWorld;
 use shared_types::config::Config;
-use shared_types::msg::{gripper_flags, CycleMode, GripperMode, RobotState, WholeBodyCommand};
+use shared_types::msg::{gripper_flags, CycleMode, RobotState, WholeBodyCommand};
 use shared_types::N_ARM;
 
 use crate::arm::JointRef;
@@ -356,11 +356,8 @@ impl Simulator {
         let now_s = self.time_s();
         let (target, accel_max) = match self.supervisor.update(now_s) {
             Directive::Track(cmd) => {
-                if GripperMode::from_u32(cmd.gripper_mode) == Some(GripperMode::Drive) {
-                    self.gripper.set_target(GripperTarget {
-                        width_m: cmd.gripper_width_m,
-                        effort_nm: cmd.gripper_effort_nm,
-                    });
+                if let Some(target) = GripperTarget::of(cmd) {
+                    self.gripper.set_target(target);
                 }
                 for i in 0..N_ARM {
                     self.arm_ref[i] = JointRef {
@@ -536,6 +533,7 @@ impl Simulator {
         let g = self.gripper.reading();
         out.gripper_width_m = g.width_m;
         out.gripper_effort_nm = g.effort_nm;
+        out.gripper_target_width_m = self.gripper.target().width_m;
         out.gripper_status = gripper_flags::ENABLED;
         if g.stalled {
             out.gripper_status |= gripper_flags::STALLED;

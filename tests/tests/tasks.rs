@@ -101,6 +101,8 @@ fn live_tasks_into_a_running_real_time_domain() {
         &["--target", "90,0,0.8"][..],
         &["--target", "1,nan,0.8"][..],
         &["--target", "1,0,0.8", "--timeout-s=-1"][..],
+        &["--gripper-width-m", "0.09"][..],
+        &["--gripper-width-m", "0.03", "--gripper-effort-nm", "7"][..],
     ] {
         let (code, text) = send(&domain, bad);
         assert_eq!(code, Some(1), "{bad:?}: {text}");
@@ -136,6 +138,101 @@ fn live_tasks_into_a_running_real_time_domain() {
         .as_u64()
         .unwrap_or(0);
     assert!(recorded >= 4, "{recorded}");
+}
+
+/// A grip sent into a running domain opens the simulated gripper: the planner settles it on
+/// the opening the simulator measures, and `run.csv` holds that opening.
+#[test]
+fn a_live_grip_opens_the_simulated_gripper() {
+    let dir = scratch("live-grip");
+    let domain = format!("e2e{}-grip", std::process::id());
+    let run = LiveRun::start(
+        &dir,
+        &domain,
+        &["stand", "--pace", "realtime", "--duration", "5"],
+    );
+    let (code, text) = send_when_up(
+        &domain,
+        &[
+            "--gripper-width-m",
+            "0.04",
+            "--gripper-effort-nm",
+            "1.5",
+            "--id",
+            "201",
+        ],
+    );
+    assert_eq!(code, Some(0), "{text}");
+    assert!(text.contains("grip to 40.0 mm at 1.5 N m"), "{text}");
+    assert!(text.contains("settled"), "{text}");
+    let (status, out, err) = run.finish();
+    let result = result_json(&dir);
+    assert!(status.success(), "{out}\n{err}\n{}", result["problems"]);
+    assert_eq!(task(&result, 201)["state"], "settled");
+    let cols = tests::run_columns(&result);
+    let width = cols["gripper_width_m"].last().copied().unwrap_or(f64::NAN);
+    println!("the gripper opened to {:.3} mm", width * 1e3);
+    // Within task.gripper_tolerance_m (1 mm) of 40 mm; the simulator's fingers hold it to
+    // 0.1 mm (sim-svc/tests/gripper.rs).
+    assert!((width - 0.04).abs() <= 1e-3, "{width}");
+}
+
+/// A scenario's grip steps through the real services: the simulated gripper opens, holds and
+/// closes on nothing to its stop; each step settles on the opening the simulator measures, in
+/// the time the fingers' speed gives, the EE held.
+#[test]
+fn a_scenarios_grips_open_and_close_the_simulated_gripper() {
+    let dir = scratch("grip-scenario-file");
+    let file = dir.join("grip.toml");
+    std::fs::write(
+        &file,
+        "[[step]]\ngrip = { width_m = 0.05, effort_nm = 2.0, timeout_s = 5 }\n\
+         [[step]]\nhold = { seconds = 0.5 }\n\
+         [[step]]\ngrip = { width_m = 0.0, timeout_s = 5 }\n",
+    )
+    .expect("scenario");
+    let run = tita_run_in(
+        None,
+        "scenario-grip",
+        &["scenario", &file.display().to_string()],
+    );
+    assert!(run.success, "{}\n{}", run.stdout, run.stderr);
+    let r = &run.result;
+    assert_eq!(r["verdict"], "pass");
+    let steps = r["steps"].as_array().expect("steps");
+    let kinds: Vec<&str> = steps
+        .iter()
+        .map(|s| s["kind"].as_str().unwrap_or(""))
+        .collect();
+    assert_eq!(kinds, ["grip", "hold", "grip"]);
+    for s in steps {
+        assert_eq!(s["verdict"], "pass", "{s}");
+        // The EE held where it stood.
+        assert!(num(s, &["final_error_m"]) <= 1e-3, "{s}");
+    }
+    // 50 mm at the fingers' 0.1 m/s each (0.2 m/s of opening): 0.25 s; measured 0.245 s and
+    // 0.244 s through the services (settled 1 mm short, task.gripper_tolerance_m).
+    for k in [0, 2] {
+        let took = num(&steps[k], &["settled_s"]) - num(&steps[k], &["start_s"]);
+        println!("grip step {}: settled {took:.3} s after it started", k + 1);
+        assert!((0.2..=0.4).contains(&took), "{took}: {}", steps[k]);
+    }
+    let cols = tests::run_columns(r);
+    let (t, width) = (&cols["time_s"], &cols["gripper_width_m"]);
+    let held = num(&steps[1], &["settled_s"]);
+    let at_hold = t
+        .iter()
+        .position(|&x| x >= held - 0.05)
+        .map(|i| width[i])
+        .unwrap_or(f64::NAN);
+    let last = width.last().copied().unwrap_or(f64::NAN);
+    println!(
+        "opening {:.3} mm in the hold, {:.3} mm at the end",
+        at_hold * 1e3,
+        last * 1e3
+    );
+    assert!((at_hold - 0.05).abs() <= 1e-3, "{at_hold}");
+    assert!(last.abs() <= 1e-3, "closed on nothing, at its stop: {last}");
 }
 
 /// A task the planner itself refuses (an unknown kind, sent raw over the task service) fails the

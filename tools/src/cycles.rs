@@ -61,6 +61,8 @@ pub struct CycleRecord {
     pub orientation_tracking_error_rad: f64,
     /// ... and against the task's orientation (NaN likewise), rad.
     pub orientation_error_rad: f64,
+    /// The gripper's opening as the robot side measured it, m.
+    pub gripper_width_m: f64,
 }
 
 impl CycleRecord {
@@ -85,6 +87,7 @@ impl CycleRecord {
             fallen: false,
             faults: 0,
             arm_contact: 0,
+            gripper_width_m: f64::NAN,
             orientation_tracking_error_rad: f64::NAN,
             orientation_error_rad: f64::NAN,
         }
@@ -155,6 +158,7 @@ pub fn record(
         fallen: state.flags & robot_flags::FALLEN != 0,
         faults: state.flags & robot_flags::FAULTS & !robot_flags::FALLEN,
         arm_contact: state.arm_contact,
+        gripper_width_m: state.gripper_width_m,
         orientation_tracking_error_rad: status.map_or(f64::NAN, |s| {
             orientation_error_rad(
                 state.tcp_orientation_xyzw,
@@ -264,6 +268,7 @@ pub(crate) mod tests {
             fallen: false,
             faults: 0,
             arm_contact: 0,
+            gripper_width_m: f64::NAN,
             orientation_tracking_error_rad: f64::NAN,
             orientation_error_rad: f64::NAN,
         }

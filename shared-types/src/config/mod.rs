@@ -95,6 +95,9 @@ pub struct TaskConfig {
     /// A task with the tool's orientation has settled only with the measured orientation's
     /// error within this (about the axes its mask controls), rad.
     pub orientation_tolerance_rad: f64,
+    /// A grip (`TaskKind::Grip`) whose `tolerance_m` is 0 has settled with the measured
+    /// opening within this of its target, m.
+    pub gripper_tolerance_m: f64,
     /// Largest jerk of an EE trajectory that starts from a moving reference (a new task while
     /// one runs): its duration is lengthened until it holds, m/s³.
     pub max_ee_jerk_mps3: f64,
@@ -339,6 +342,9 @@ pub struct ReferenceConfig {
     pub lateral_bleed_mps: f64,
 }
 
+/// Slowest `planner.trajectory.mean_speed_mps` accepted, m/s.
+pub const MEAN_SPEED_MIN_MPS: f64 = 1e-3;
+
 /// `[planner.trajectory]`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -472,6 +478,7 @@ impl Config {
             "task.orientation_tolerance_rad",
             t.orientation_tolerance_rad,
         )?;
+        positive("task.gripper_tolerance_m", t.gripper_tolerance_m)?;
         positive("task.settle_filter_s", t.settle_filter_s)?;
         positive("task.max_ee_jerk_mps3", t.max_ee_jerk_mps3)?;
         positive("task.stream_timeout_s", t.stream_timeout_s)?;
@@ -690,6 +697,16 @@ impl PlannerConfig {
             "planner.trajectory.mean_speed_mps",
             p.trajectory.mean_speed_mps,
         )?;
+        // A reach of task.max_target_distance_m takes distance / speed: at 1e-300 m/s that is
+        // 1e300 s, and the minimum-jerk polynomial's powers of it overflow (the desired EE came
+        // out NaN at the first cycle). At 1 mm/s a 50 m reach takes 14 h.
+        if p.trajectory.mean_speed_mps < MEAN_SPEED_MIN_MPS {
+            return invalid(
+                "planner.trajectory.mean_speed_mps",
+                p.trajectory.mean_speed_mps,
+                "must be at least 0.001 m/s",
+            );
+        }
         positive(
             "planner.trajectory.min_duration_s",
             p.trajectory.min_duration_s,
@@ -1110,6 +1127,14 @@ mod tests {
             (
                 "[task]\norientation_tolerance_rad = -0.001\n",
                 &["task.orientation_tolerance_rad"],
+            ),
+            (
+                "[task]\ngripper_tolerance_m = 0.0\n",
+                &["task.gripper_tolerance_m"],
+            ),
+            (
+                "[planner.trajectory]\nmean_speed_mps = 1e-300\n",
+                &["planner.trajectory.mean_speed_mps"],
             ),
             (
                 "[planner.reference]\norientation_correction_max_rad = -0.01\n",

@@ -325,7 +325,8 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
     let tree = tita_model::JointTree::from_urdf_str(&urdf)?;
     let (leg_ranges, arm_ranges) = (tree.ranges_of(&LEG_JOINTS), tree.ranges_of(&ARM_JOINTS));
     // The postures the planner and the robot side check against the URDF, before either starts.
-    tita_model::RobotModel::from_urdf_str(&urdf)?.check_postures(&cfg.robot)?;
+    let model = tita_model::RobotModel::from_urdf_str(&urdf)?;
+    model.check_postures(&cfg.robot)?;
     let home_tcp = home_tcp_m(&cfg, &urdf)?;
     let mode = ModeArg::task_mode(args.mode, &cfg);
     // The run's steps: a reach or a stand is one; a scenario file's are checked before
@@ -337,6 +338,7 @@ pub fn run(args: &RunArgs, config: Option<&Path>) -> Result<()> {
                 home_m: home_tcp,
                 max_target_distance_m: cfg.task.max_target_distance_m,
                 mode,
+                gripper_stroke_m: model.gripper_stroke_m,
             },
         )?,
         _ => {

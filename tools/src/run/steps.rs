@@ -10,7 +10,10 @@
 //! * `hold = { seconds = S }`: the EE held where it is;
 //! * `home = { duration_s, tolerance_m, timeout_s }`: the EE back to where the run started;
 //! * `waypoints = { points = [[x, y, z], ...], speed_mps, tolerance_m, timeout_s }`: through each
-//!   point in turn at a mean EE speed, coming to rest at each.
+//!   point in turn at a mean EE speed, coming to rest at each;
+//! * `grip = { width_m, effort_nm, tolerance_m, timeout_s }`: the gripper to an opening (m) with
+//!   at most an effort (N m, the PiPER's unit; default 2.5), the EE held where it is; done at
+//!   the opening or once the fingers stall closing (grasped); stalled opening (blocked) fails.
 //!
 //! Each step becomes one task (a waypoint one per point); all are queued at the start, so the
 //! planner starts each at the cycle its predecessor ends and a lockstep run is reproducible. A
@@ -23,7 +26,10 @@ use anyhow::{bail, Context, Result};
 use planner_svc::lifecycle::QUEUE_CAPACITY;
 use recorder::tasks::TaskRecord;
 use serde::{Deserialize, Serialize};
-use shared_types::msg::{task_options, Task, TaskKind, TaskMode, TaskState};
+use shared_types::config::Config;
+use shared_types::msg::{
+    task_options, Task, TaskKind, TaskMode, TaskReason, TaskState, GRIPPER_EFFORT_MAX_NM,
+};
 
 use crate::task::orientation::{parse_mask, TaskOrientation};
 
@@ -43,6 +49,7 @@ struct StepEntry {
     hold: Option<HoldStep>,
     home: Option<HomeStep>,
     waypoints: Option<WaypointsStep>,
+    grip: Option<GripStep>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -79,6 +86,19 @@ struct HomeStep {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+struct GripStep {
+    width_m: f64,
+    effort_nm: Option<f64>,
+    tolerance_m: Option<f64>,
+    #[serde(default)]
+    timeout_s: f64,
+}
+
+/// A grip's effort when its step names none: half the PiPER's, N m.
+pub const DEFAULT_GRIP_EFFORT_NM: f64 = 2.5;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct WaypointsStep {
     points: Vec<[f64; 3]>,
     speed_mps: f64,
@@ -96,6 +116,39 @@ pub struct StepLimits {
     pub max_target_distance_m: f64,
     /// The mode of a step that names none.
     pub mode: TaskMode,
+    /// The gripper's widest opening (the URDF's fingers), m.
+    pub gripper_stroke_m: f64,
+}
+
+/// A grip's opening within `stroke_m` and its effort within the PiPER's range; an error names
+/// `width_key` or `effort_key`.
+pub fn check_grip_values(
+    width_key: &str,
+    effort_key: &str,
+    stroke_m: f64,
+    width_m: f64,
+    effort_nm: f64,
+) -> Result<()> {
+    if !(width_m.is_finite() && (0.0..=stroke_m).contains(&width_m)) {
+        bail!("{width_key} = {width_m} must be an opening in [0, {stroke_m}] m");
+    }
+    if !(effort_nm.is_finite() && effort_nm > 0.0 && effort_nm <= GRIPPER_EFFORT_MAX_NM) {
+        bail!("{effort_key} = {effort_nm} must be an effort in (0, {GRIPPER_EFFORT_MAX_NM}] N m");
+    }
+    Ok(())
+}
+
+/// [`check_grip_values`] against the configured robot's gripper.
+pub fn check_grip(
+    width_key: &str,
+    effort_key: &str,
+    cfg: &Config,
+    width_m: f64,
+    effort_nm: f64,
+) -> Result<()> {
+    let urdf = tita_model::urdf_text(cfg.model.urdf_path())?;
+    let stroke_m = tita_model::RobotModel::from_urdf_str(&urdf)?.gripper_stroke_m;
+    check_grip_values(width_key, effort_key, stroke_m, width_m, effort_nm)
 }
 
 /// Reads a scenario file; an error names the step (from 1) and the key.
@@ -143,15 +196,17 @@ fn step(entry: StepEntry, limits: &StepLimits, from: &mut [f64; 3]) -> Result<St
         hold,
         home,
         waypoints,
+        grip,
     } = entry;
     let given = [
         reach.is_some(),
         hold.is_some(),
         home.is_some(),
         waypoints.is_some(),
+        grip.is_some(),
     ];
     if given.iter().filter(|g| **g).count() != 1 {
-        bail!("needs exactly one of `reach`, `hold`, `home`, `waypoints`");
+        bail!("needs exactly one of `reach`, `hold`, `home`, `waypoints`, `grip`");
     }
     let reach_task = |key: &str,
                       target: [f64; 3],
@@ -231,6 +286,34 @@ fn step(entry: StepEntry, limits: &StepLimits, from: &mut [f64; 3]) -> Result<St
                 kind: TaskKind::Stand as u32,
                 mode: limits.mode as u32,
                 hold_s: h.seconds,
+                ..Task::default()
+            }],
+        });
+    }
+    if let Some(g) = grip {
+        let effort_nm = g.effort_nm.unwrap_or(DEFAULT_GRIP_EFFORT_NM);
+        check_grip_values(
+            "grip.width_m",
+            "grip.effort_nm",
+            limits.gripper_stroke_m,
+            g.width_m,
+            effort_nm,
+        )?;
+        non_negative("grip.timeout_s", g.timeout_s)?;
+        if let Some(t) = g.tolerance_m {
+            if !(t.is_finite() && t > 0.0) {
+                bail!("grip.tolerance_m = {t} must be a positive distance, m");
+            }
+        }
+        return Ok(Step {
+            kind: "grip",
+            tasks: vec![Task {
+                kind: TaskKind::Grip as u32,
+                mode: limits.mode as u32,
+                gripper_width_m: g.width_m,
+                gripper_effort_nm: effort_nm,
+                tolerance_m: g.tolerance_m.unwrap_or(0.0),
+                timeout_s: g.timeout_s,
                 ..Task::default()
             }],
         });
@@ -326,8 +409,8 @@ pub struct StepReport {
     pub settled_s: Option<f64>,
     /// The EE's distance from the last task's goal when that task last ran, m.
     pub final_error_m: Option<f64>,
-    /// `pass` (every task settled), `fail` (one was rejected, timed out or preempted), or
-    /// `incomplete` (the run ended first).
+    /// `pass` (every task settled), `fail` (one was rejected, timed out or preempted, or a
+    /// grip was blocked), or `incomplete` (the run ended first).
     pub verdict: &'static str,
     /// Why, when not `pass`.
     pub reason: String,
@@ -346,11 +429,12 @@ pub fn report(steps: &[Step], tasks: &[TaskRecord]) -> Vec<StepReport> {
                 .collect();
             let first = records.first().copied().flatten();
             let last = records.last().copied().flatten();
+            // A grip blocked on its way open settled, but not where it was sent.
             let failed = records.iter().flatten().find(|r| {
                 matches!(
                     r.state,
                     TaskState::Rejected | TaskState::TimedOut | TaskState::Preempted
-                )
+                ) || r.reason == TaskReason::Blocked.text()
             });
             let all_settled = records
                 .iter()
@@ -386,7 +470,89 @@ mod tests {
         home_m: [0.6, 0.0, 0.8],
         max_target_distance_m: 50.0,
         mode: TaskMode::Auto,
+        gripper_stroke_m: 0.07,
     };
+
+    #[test]
+    fn a_grip_step_is_one_grip_task_and_bad_values_are_named() {
+        let text = r#"
+            [[step]]
+            grip = { width_m = 0.05 }
+            [[step]]
+            grip = { width_m = 0.0, effort_nm = 4.0, tolerance_m = 0.002, timeout_s = 3 }
+        "#;
+        let steps = parse(text, &LIMITS).expect("valid");
+        assert_eq!(steps[0].kind, "grip");
+        let t: Vec<&Task> = steps.iter().flat_map(|s| &s.tasks).collect();
+        assert_eq!(t[0].kind, TaskKind::Grip as u32);
+        assert_eq!(
+            (t[0].gripper_width_m, t[0].gripper_effort_nm),
+            (0.05, DEFAULT_GRIP_EFFORT_NM)
+        );
+        assert_eq!(
+            (
+                t[1].gripper_width_m,
+                t[1].gripper_effort_nm,
+                t[1].tolerance_m,
+                t[1].timeout_s
+            ),
+            (0.0, 4.0, 0.002, 3.0)
+        );
+        for (bad, named) in [
+            (
+                "grip = { width_m = 0.08 }",
+                "grip.width_m = 0.08 must be an opening in [0, 0.07] m",
+            ),
+            (
+                "grip = { width_m = 0.02, effort_nm = 0.0 }",
+                "grip.effort_nm = 0 must be an effort",
+            ),
+            (
+                "grip = { width_m = 0.02, effort_nm = 5.5 }",
+                "grip.effort_nm = 5.5",
+            ),
+            (
+                "grip = { width_m = 0.02, tolerance_m = -1.0 }",
+                "grip.tolerance_m",
+            ),
+            ("grip = { effort_nm = 1.0 }", "missing field `width_m`"),
+        ] {
+            let e = parse(&format!("[[step]]\n{bad}\n"), &LIMITS).expect_err(bad);
+            assert!(format!("{e:#}").contains(named), "{bad}: {e:#}");
+        }
+    }
+
+    /// A grip that stalled closing passes (something is held); one that stalled opening fails.
+    #[test]
+    fn a_blocked_grip_fails_its_step_and_a_grasp_passes() {
+        let mut steps = parse(
+            "[[step]]\ngrip = { width_m = 0.0 }\n[[step]]\ngrip = { width_m = 0.07 }\n",
+            &LIMITS,
+        )
+        .expect("valid");
+        assign_tasks(&mut steps, 10);
+        let record = |id: u64, reason: TaskReason| {
+            let mut tl = recorder::tasks::TaskTimeline::new();
+            let mut s = shared_types::msg::PlannerStatus {
+                task_id: id,
+                task_state: TaskState::Settled as u32,
+                task_reason: reason as u32,
+                ..Default::default()
+            };
+            s.header.stamp_ns = 1;
+            tl.observe(&s, 1.0);
+            tl.task(id).cloned().expect("record")
+        };
+        let r = report(
+            &steps,
+            &[
+                record(10, TaskReason::Grasped),
+                record(11, TaskReason::Blocked),
+            ],
+        );
+        assert_eq!((r[0].verdict, r[1].verdict), ("pass", "fail"));
+        assert!(r[1].reason.contains("blocked"), "{}", r[1].reason);
+    }
 
     #[test]
     fn a_reach_step_takes_an_orientation_and_its_mask() {

@@ -12,7 +12,7 @@ use crate::cycles::CycleRecord;
 
 const RUN_HEADER: &str = "time_s,answered,ee_des_x,ee_des_y,ee_des_z,ee_x,ee_y,ee_z,\
                           torso_x,torso_y,torso_z,v_fwd_planned,v_fwd_measured,v_lat,pitch,roll,\
-                          mode,joint_limit_violation,fallen,faults";
+                          mode,joint_limit_violation,fallen,faults,gripper_width_m";
 
 /// Streams records to `run.csv` (what the robot and the planner did: reproducible in lockstep)
 /// and `timing.csv` (the wall-clock compute time of each cycle).
@@ -44,7 +44,7 @@ impl TraceWriter {
         writeln!(self.timing, "{:.4},{:.2}", r.time_s, r.compute_us)?;
         writeln!(
             self.run,
-            "{:.4},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.5},{:.5},{:.5},{:.6},{:.6},{},{},{},{}",
+            "{:.4},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.5},{:.5},{:.5},{:.6},{:.6},{},{},{},{},{:.6}",
             r.time_s,
             u8::from(r.answered),
             r.ee_desired_m[0],
@@ -65,6 +65,7 @@ impl TraceWriter {
             u8::from(r.joint_limit_violation),
             u8::from(r.fallen),
             r.faults,
+            r.gripper_width_m,
         )?;
         self.rows += 1;
         Ok(())

@@ -5,8 +5,9 @@
 //! `tita task send --domain D --target X,Y,Z` in another. The task goes over the domain's task
 //! service like the run's own; the planner's statuses tell what became of it (accepted, active,
 //! arrived, settled, or preempted, timed out, rejected with a reason), printed as they come.
-//! The exit code says how it ended: 0 settled, 1 rejected, timed out or preempted, 3 no
-//! planner answered.
+//! The exit code says how it ended: 0 settled, 1 rejected, timed out, preempted or a grip
+//! blocked, 3 no planner answered. `--gripper-width-m W` sends a grip (the gripper to an
+//! opening, the EE held).
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -16,7 +17,7 @@ use clap::{Args, Subcommand};
 use recorder::tasks::{TaskRecord, TaskTimeline};
 use serde::Serialize;
 use shared_types::config::Config;
-use shared_types::msg::{task_options, PlannerStatus, Task, TaskKind, TaskState};
+use shared_types::msg::{task_options, PlannerStatus, Task, TaskKind, TaskReason, TaskState};
 use tita_ipc::{monotonic_ns, Domain};
 
 use crate::run::scenario::{check_target_distance, parse_target, ModeArg};
@@ -77,6 +78,20 @@ pub struct SendArgs {
     /// A stand: settled after holding this long, s.
     #[arg(long, value_name = "S", conflicts_with = "target")]
     hold_s: Option<f64>,
+    /// A grip: the gripper to this opening between its fingers (0..0.07 on the PiPER), the EE
+    /// held where it is; settled at the opening (within `--tolerance-m`, default the planner's
+    /// `task.gripper_tolerance_m`) or once the fingers stall (grasped closing, blocked
+    /// opening), m.
+    #[arg(long, value_name = "W", conflicts_with_all = ["target", "hold_s"])]
+    gripper_width_m: Option<f64>,
+    /// A grip's effort, the most the fingers push with (0..5, the PiPER's 0x159 unit), N m.
+    #[arg(
+        long,
+        value_name = "E",
+        default_value_t = crate::run::steps::DEFAULT_GRIP_EFFORT_NM,
+        requires = "gripper_width_m"
+    )]
+    gripper_effort_nm: f64,
     /// Queue the task behind the running one instead of replacing it.
     #[arg(long)]
     queue: bool,
@@ -136,12 +151,23 @@ fn send(args: &SendArgs, config: Option<&std::path::Path>) -> Result<()> {
         ("--timeout-s", Some(args.timeout_s)),
         ("--tolerance-m", args.tolerance_m),
         ("--hold-s", args.hold_s),
+        ("--gripper-width-m", args.gripper_width_m),
+        ("--gripper-effort-nm", Some(args.gripper_effort_nm)),
     ] {
         if let Some(v) = v {
             if !(v.is_finite() && v >= 0.0) {
                 bail!("{name} must be a finite, non-negative number, got {v}");
             }
         }
+    }
+    if let Some(w) = args.gripper_width_m {
+        crate::run::steps::check_grip(
+            "--gripper-width-m",
+            "--gripper-effort-nm",
+            &cfg,
+            w,
+            args.gripper_effort_nm,
+        )?;
     }
     if args.tolerance_m == Some(0.0) {
         bail!("--tolerance-m must be positive (leave it out for the planner's task.tolerance_m)");
@@ -166,9 +192,17 @@ fn send(args: &SendArgs, config: Option<&std::path::Path>) -> Result<()> {
         duration_s: args.duration,
         kind: if target.is_some() {
             TaskKind::Reach
+        } else if args.gripper_width_m.is_some() {
+            TaskKind::Grip
         } else {
             TaskKind::Stand
         } as u32,
+        gripper_width_m: args.gripper_width_m.unwrap_or(0.0),
+        gripper_effort_nm: if args.gripper_width_m.is_some() {
+            args.gripper_effort_nm
+        } else {
+            0.0
+        },
         mode: mode as u32,
         start_state_seq: 0,
         tolerance_m: args.tolerance_m.unwrap_or(0.0),
@@ -185,9 +219,14 @@ fn send(args: &SendArgs, config: Option<&std::path::Path>) -> Result<()> {
     println!(
         "task {task_id} sent to domain {} ({})",
         args.domain,
-        match target {
-            Some(t) => format!("reach to {:.3}, {:.3}, {:.3} m", t[0], t[1], t[2]),
-            None => "stand".to_owned(),
+        match (target, args.gripper_width_m) {
+            (Some(t), _) => format!("reach to {:.3}, {:.3}, {:.3} m", t[0], t[1], t[2]),
+            (None, Some(w)) => format!(
+                "grip to {:.1} mm at {} N m",
+                w * 1e3,
+                args.gripper_effort_nm
+            ),
+            (None, None) => "stand".to_owned(),
         }
     );
 
@@ -255,6 +294,12 @@ fn send(args: &SendArgs, config: Option<&std::path::Path>) -> Result<()> {
         println!("  took effect {:.2} ms after it was sent", n as f64 * 1e-6);
     }
     match end {
+        // A grip blocked on its way open is not where it was sent.
+        TaskState::Settled if record.reason == TaskReason::Blocked.text() => Err(TaskEnd {
+            message: format!("task {task_id} {}", record.outcome()),
+            code: 1,
+        }
+        .into()),
         TaskState::Settled | TaskState::Accepted => Ok(()),
         TaskState::None => Err(TaskEnd {
             message: format!(
