@@ -49,7 +49,8 @@ fn bench(c: &mut Criterion) {
             for f in &feedback {
                 arm.on_frame(now, f);
             }
-            arm.command(black_box([0.01, 1.05, -1.05])).expect("valid");
+            arm.command(black_box([0.01, 1.05, -1.05, 0.0, 0.0, 0.0]))
+                .expect("valid");
             let out = arm.poll(now);
             assert_eq!(out.as_slice().len(), 3);
             black_box(out)

@@ -77,7 +77,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         if arm.phase() == Phase::Running {
             let s = (now * 0.5).sin() * 0.3;
-            arm.command([s, 1.0 + s, -1.0 - s])?;
+            arm.command([s, 1.0 + s, -1.0 - s, 0.0, 0.0, 0.0])?;
         }
         let out = arm.poll(now);
         let dt = c0.elapsed().as_nanos() as u64;

@@ -17,9 +17,10 @@
 //! * **Running**: 0x151 (CAN control, MOVE J, position-velocity mode, `speed_percent`) once on
 //!   entry and again only while the arm's status reports another mode (at most every
 //!   `enable_retry_s`); every period of `command_rate_hz` the three joint-target frames
-//!   0x155..0x157: J1..J3 from the last command (the measured angles until the first one),
-//!   J4..J6 at their configured hold values. A target that has no bus representation (NaN,
-//!   out of range) is rejected and counted; the previous one stays.
+//!   0x155..0x157: J1..J6 from the last command (until the first one: J1..J3 where the arm
+//!   measures them, J4..J6 at their configured hold values); the gripper's command 0x159 after
+//!   them whenever it changed, and again after each enable sequence. A target that has no bus
+//!   representation (NaN, out of range) is rejected and counted; the previous one stays.
 //! * **Faulted**: the arm's status errors (e-stop, target over limit, joint communication
 //!   error, collision, any other non-normal status), a driver's fault bits, a motor that
 //!   reports disabled, or no joint feedback for `feedback_timeout_s` latch [`ArmFaults`];
@@ -33,8 +34,8 @@
 use std::fmt;
 
 use crate::codec::{
-    self, ArmStatus, ArmStatusCode, CtrlMode, Message, MotionControl1, MotionMode, MotorEnable,
-    MotorSelect, MoveMode,
+    self, ArmStatus, ArmStatusCode, CtrlMode, GripperCommand, GripperError, Message,
+    MotionControl1, MotionMode, MotorEnable, MotorSelect, MoveMode,
 };
 use crate::frame::CanFrame;
 
@@ -274,10 +275,10 @@ pub enum Phase {
     Stopped,
 }
 
-/// Up to four frames to send now, in order.
+/// Up to five frames to send now, in order (a mode, three joint-target and a gripper frame).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ArmFrames {
-    frames: [CanFrame; 4],
+    frames: [CanFrame; 5],
     len: usize,
 }
 
@@ -286,7 +287,7 @@ impl ArmFrames {
         // Placeholder contents past `len` are never exposed.
         let blank = codec::encode(&Message::MotionControl1(MotionControl1::resume()));
         Self {
-            frames: [blank; 4],
+            frames: [blank; 5],
             len: 0,
         }
     }
@@ -359,6 +360,10 @@ pub struct ArmCounters {
     pub late_periods: u64,
     /// Joint-target frame sets produced.
     pub target_sets: u64,
+    /// Gripper commands with no bus representation, rejected.
+    pub rejected_gripper_targets: u64,
+    /// Gripper (0x159) frames produced.
+    pub gripper_frames: u64,
     /// Motion-mode (0x151) frames produced.
     pub mode_frames: u64,
     /// Enable (0x471) frames produced.
@@ -381,9 +386,14 @@ pub struct Arm {
     low_speed_since_enable: u8,
     /// Resume (0x150) to send before the next enable sequence.
     resume_pending: bool,
-    /// J1..J3 targets on the bus; `None` until seeded from the measurement or commanded.
-    target_millideg: Option<[i32; 3]>,
+    /// J1..J6 targets on the bus; `None` until seeded (J1..J3 from the measurement, J4..J6
+    /// at the hold angles) or commanded.
+    target_millideg: Option<[i32; 6]>,
     commanded: bool,
+    /// The gripper's last command, and whether it is still to be sent (a new one, or after an
+    /// enable sequence).
+    gripper: Option<GripperCommand>,
+    gripper_pending: bool,
     /// Motors with a driver fault bit, and motors that reported disabled while running.
     driver_fault_mask: u8,
     feedback: ArmFeedback,
@@ -413,6 +423,8 @@ impl Arm {
             resume_pending: false,
             target_millideg: None,
             commanded: false,
+            gripper: None,
+            gripper_pending: false,
             driver_fault_mask: 0,
             feedback: ArmFeedback {
                 q_rad: [0.0; 6],
@@ -455,17 +467,14 @@ impl Arm {
     pub fn target_rad(&self) -> Option<[f64; 6]> {
         let t = self.target_millideg?;
         let c = &self.settings.calibration;
-        let bus = [
-            t[0],
-            t[1],
-            t[2],
-            self.hold_millideg[0],
-            self.hold_millideg[1],
-            self.hold_millideg[2],
-        ];
         Some(std::array::from_fn(|j| {
-            c.to_model(j, codec::millideg_to_rad(bus[j]))
+            c.to_model(j, codec::millideg_to_rad(t[j]))
         }))
+    }
+
+    /// The gripper's last command (as sent, or to be sent), if any.
+    pub fn gripper_target(&self) -> Option<&GripperCommand> {
+        self.gripper.as_ref()
     }
 
     /// Begins the enable sequence (from `Idle` or `Stopped`).
@@ -499,13 +508,13 @@ impl Arm {
         out
     }
 
-    /// Sets the J1..J3 targets (model angles, rad) from the planner's command. Rejected (and
+    /// Sets the J1..J6 targets (model angles, rad) from the planner's command. Rejected (and
     /// counted, the previous targets kept) when one has no bus representation.
-    pub fn command(&mut self, j123_rad: [f64; 3]) -> Result<(), codec::AngleError> {
+    pub fn command(&mut self, q_rad: [f64; 6]) -> Result<(), codec::AngleError> {
         let c = &self.settings.calibration;
-        let mut t = [0; 3];
-        for j in 0..3 {
-            match codec::rad_to_millideg(c.to_arm(j, j123_rad[j])) {
+        let mut t = [0; 6];
+        for j in 0..6 {
+            match codec::rad_to_millideg(c.to_arm(j, q_rad[j])) {
                 Ok(v) => t[j] = v,
                 Err(e) => {
                     self.counters.rejected_targets += 1;
@@ -515,6 +524,20 @@ impl Arm {
         }
         self.target_millideg = Some(t);
         self.commanded = true;
+        Ok(())
+    }
+
+    /// Sets the gripper's target: an opening (m) and an effort (N·m), the motor enabled. Sent
+    /// (0x159) with the next joint targets when it differs from the last one, and again after
+    /// every enable sequence. Rejected (and counted, the previous one kept) when it has no bus
+    /// representation.
+    pub fn command_gripper(&mut self, width_m: f64, effort_nm: f64) -> Result<(), GripperError> {
+        let command = GripperCommand::from_si(width_m, effort_nm, GripperCommand::ENABLE, false)
+            .inspect_err(|_| self.counters.rejected_gripper_targets += 1)?;
+        if self.gripper != Some(command) {
+            self.gripper = Some(command);
+            self.gripper_pending = true;
+        }
         Ok(())
     }
 
@@ -630,6 +653,7 @@ impl Arm {
         self.feedback.status = None;
         self.target_millideg = None;
         self.commanded = false;
+        self.gripper_pending = self.gripper.is_some();
     }
 
     fn latch(&mut self, f: ArmFaults) {
@@ -669,8 +693,9 @@ impl Arm {
                 // Hold where the arm is until the first command.
                 let c = self.settings.calibration;
                 let q = self.feedback.q_rad;
-                let mut seed = [0; 3];
-                for (j, s) in seed.iter_mut().enumerate() {
+                let h = self.hold_millideg;
+                let mut seed = [0, 0, 0, h[0], h[1], h[2]];
+                for (j, s) in seed.iter_mut().take(3).enumerate() {
                     // The measurement came from millidegrees: always representable.
                     *s = codec::rad_to_millideg(c.to_arm(j, q[j])).unwrap_or(0);
                 }
@@ -735,11 +760,15 @@ impl Arm {
         let Some(t) = self.target_millideg else {
             return;
         };
-        let h = self.hold_millideg;
-        for m in codec::joint_targets([t[0], t[1], t[2], h[0], h[1], h[2]]) {
+        for m in codec::joint_targets(t) {
             out.push(&m);
         }
         self.counters.target_sets += 1;
+        if let Some(g) = self.gripper.filter(|_| self.gripper_pending) {
+            out.push(&Message::Gripper(g));
+            self.counters.gripper_frames += 1;
+            self.gripper_pending = false;
+        }
     }
 
     /// Whether a command has arrived since the current enable sequence began.

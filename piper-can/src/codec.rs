@@ -352,6 +352,58 @@ pub struct GripperCommand {
 impl GripperCommand {
     pub const EFFORT_MAX_MNM: u16 = 5000;
     const SET_ZERO: u8 = 0xAE;
+    /// Code byte: enable the gripper's motor.
+    pub const ENABLE: u8 = 0x01;
+
+    /// The command for an opening `width_m` (m) and an effort `effort_nm` (N·m) in SI units,
+    /// rounded to the bus's 0.001 mm and 0.001 N·m; an error names the value that has no bus
+    /// representation.
+    pub fn from_si(
+        width_m: f64,
+        effort_nm: f64,
+        code: u8,
+        set_zero: bool,
+    ) -> Result<Self, GripperError> {
+        let stroke_um = (width_m * 1e6).round();
+        if !(width_m >= 0.0 && stroke_um <= f64::from(i32::MAX)) {
+            return Err(GripperError::Width { width_m });
+        }
+        let max_nm = f64::from(Self::EFFORT_MAX_MNM) * 1e-3;
+        if !(0.0..=max_nm).contains(&effort_nm) {
+            return Err(GripperError::Effort { effort_nm, max_nm });
+        }
+        // Both in range, checked above.
+        Ok(Self {
+            stroke_um: stroke_um as i32,
+            effort_mnm: (effort_nm * 1e3).round() as u16,
+            code,
+            set_zero,
+        })
+    }
+
+    /// The opening, m.
+    pub fn width_m(&self) -> f64 {
+        f64::from(self.stroke_um) / 1e6
+    }
+
+    /// The effort, N·m.
+    pub fn effort_nm(&self) -> f64 {
+        f64::from(self.effort_mnm) / 1e3
+    }
+
+    /// The code enables the motor (0x01, or 0x03 with the error cleared).
+    pub fn enables(&self) -> bool {
+        self.code & 0x01 != 0
+    }
+}
+
+/// A gripper command value the bus cannot carry (the caller names the value).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum GripperError {
+    #[error("must be a finite, non-negative opening the frame can carry (up to 2147.483 m), m")]
+    Width { width_m: f64 },
+    #[error("must be within 0..={max_nm} N·m")]
+    Effort { effort_nm: f64, max_nm: f64 },
 }
 
 /// Status byte of the gripper's feedback (0x2A8 byte 6).

@@ -36,7 +36,7 @@ fn arm_periods_do_not_allocate() {
             for f in frames {
                 arm.on_frame(now, f);
             }
-            arm.command([0.01, 1.05, -1.05]).unwrap();
+            arm.command([0.01, 1.05, -1.05, 0.0, 0.0, 0.0]).unwrap();
             for f in arm.poll(now).as_slice() {
                 fw.on_frame(f);
                 sent += 1;

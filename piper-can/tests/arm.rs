@@ -136,23 +136,17 @@ fn enable_sequence_then_move_j_streaming() {
 }
 
 #[test]
-fn commands_drive_j1_to_j3_and_bad_targets_are_rejected() {
+fn commands_drive_all_six_joints_and_bad_targets_are_rejected() {
     let mut sim = running_sim();
-    sim.arm.command([0.5, 1.2, -1.0]).expect("representable");
+    let q = [0.5, 1.2, -1.0, 0.3, -0.4, 0.6];
+    sim.arm.command(q).expect("representable");
     sim.run_ms(20);
     let t = sim.last_targets();
-    assert_eq!(
-        &t[..3],
-        &[
-            codec::rad_to_millideg(0.5).unwrap(),
-            codec::rad_to_millideg(1.2).unwrap(),
-            codec::rad_to_millideg(-1.0).unwrap()
-        ]
-    );
+    assert_eq!(t, q.map(|r| codec::rad_to_millideg(r).unwrap()));
     for bad in [
-        [f64::NAN, 0.0, 0.0],
-        [0.0, f64::INFINITY, 0.0],
-        [0.0, 0.0, 1e9],
+        [f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [0.0, f64::INFINITY, 0.0, 0.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 0.0, 0.0, 1e9],
     ] {
         assert!(sim.arm.command(bad).is_err());
     }
@@ -160,12 +154,70 @@ fn commands_drive_j1_to_j3_and_bad_targets_are_rejected() {
     sim.run_ms(20);
     assert_eq!(sim.last_targets(), t, "the previous targets stay");
     sim.run_ms(2000);
-    let q = sim.arm.feedback().q_rad;
-    assert!(
-        (q[0] - 0.5).abs() < 1e-4 && (q[2] + 1.0).abs() < 1e-4,
-        "{q:?}"
-    );
+    let fb = sim.arm.feedback().q_rad;
+    for (j, (got, want)) in fb.iter().zip(q).enumerate() {
+        assert!((got - want).abs() < 1e-4, "J{}: {fb:?}", j + 1);
+    }
     assert!(sim.arm.faults().is_empty());
+}
+
+/// The gripper's command goes out once per change, after the joint targets of its period, and
+/// again after an enable sequence; one the frame cannot carry is refused and counted.
+#[test]
+fn a_gripper_command_is_sent_once_per_change_and_after_re_enabling() {
+    let mut sim = running_sim();
+    let gripper_frames = |sim: &Sim| {
+        sim.sent
+            .iter()
+            .filter_map(|(t, f)| match codec::decode(f) {
+                Ok(Message::Gripper(g)) => Some((*t, g)),
+                _ => None,
+            })
+            .collect::<Vec<_>>()
+    };
+    assert!(
+        gripper_frames(&sim).is_empty(),
+        "no gripper command before one is given"
+    );
+    sim.arm.command_gripper(0.035, 1.5).expect("representable");
+    sim.run_ms(50);
+    sim.arm.command_gripper(0.035, 1.5).expect("the same again");
+    sim.run_ms(50);
+    let sent = gripper_frames(&sim);
+    assert_eq!(sent.len(), 1, "{sent:?}");
+    let (t, g) = sent[0];
+    assert_eq!(
+        (g.stroke_um, g.effort_mnm, g.code, g.set_zero),
+        (35_000, 1500, 0x01, false)
+    );
+    // In the period's burst, after its three joint-target frames.
+    let burst: Vec<u32> = sim
+        .sent
+        .iter()
+        .filter(|(at, _)| *at == t)
+        .map(|(_, f)| f.id())
+        .collect();
+    assert_eq!(burst[burst.len() - 4..], [0x155, 0x156, 0x157, 0x159]);
+    assert_eq!(sim.arm.gripper_target().map(|g| g.width_m()), Some(0.035));
+    for (w, e) in [(-0.001, 1.0), (f64::NAN, 1.0), (0.02, 5.5)] {
+        assert!(sim.arm.command_gripper(w, e).is_err(), "{w} {e}");
+    }
+    assert_eq!(sim.arm.counters().rejected_gripper_targets, 3);
+    sim.arm.command_gripper(0.01, 4.0).expect("representable");
+    sim.run_ms(20);
+    assert_eq!(gripper_frames(&sim).len(), 2);
+    assert_eq!(sim.arm.counters().gripper_frames, 2);
+    // A fault and a reset: the enable sequence sends the last command again.
+    sim.feedback_on = false;
+    sim.run_ms(300);
+    assert_eq!(sim.arm.phase(), Phase::Faulted);
+    sim.feedback_on = true;
+    sim.arm.reset(sim.now_s());
+    sim.run_ms(500);
+    assert_eq!(sim.arm.phase(), Phase::Running, "{:?}", sim.arm.faults());
+    let sent = gripper_frames(&sim);
+    assert_eq!(sent.len(), 3, "{sent:?}");
+    assert_eq!(sent[2].1.stroke_um, 10_000);
 }
 
 #[test]
@@ -190,7 +242,9 @@ fn enable_timeout_is_a_fault_and_nothing_more_is_sent() {
 fn a_target_over_the_limit_faults_and_stops_sending() {
     let mut sim = running_sim();
     // J2's lower limit is 0 rad: the firmware reports "target over limit" with J2's bit.
-    sim.arm.command([0.0, -0.2, -1.0]).expect("representable");
+    sim.arm
+        .command([0.0, -0.2, -1.0, 0.0, 0.0, 0.0])
+        .expect("representable");
     sim.run_ms(50);
     assert_eq!(sim.arm.phase(), Phase::Faulted);
     let f = sim.arm.faults();
@@ -198,7 +252,9 @@ fn a_target_over_the_limit_faults_and_stops_sending() {
     let (status, _) = sim.arm.feedback().status.expect("status");
     assert_eq!(status.errors.angle_limit_mask(), 0b10);
     let n = sim.sent.len();
-    sim.arm.command([0.0, 1.0, -1.0]).expect("representable");
+    sim.arm
+        .command([0.0, 1.0, -1.0, 0.0, 0.0, 0.0])
+        .expect("representable");
     sim.run_ms(500);
     assert_eq!(sim.sent.len(), n, "nothing is sent until reset");
 
@@ -321,7 +377,7 @@ fn calibration_maps_model_angles_to_the_arm() {
     let q = sim.arm.feedback().q_rad;
     assert!((q[0] + (codec::millideg_to_rad(100_000) - 0.1)).abs() < 1e-9);
     assert!((q[2] - (codec::millideg_to_rad(-70_000) + 0.05)).abs() < 1e-9);
-    sim.arm.command([0.2, 1.0, -1.0]).unwrap();
+    sim.arm.command([0.2, 1.0, -1.0, 0.3, 0.0, 0.1]).unwrap();
     sim.run_ms(10);
     let t = sim.last_targets();
     let md = |r: f64| codec::rad_to_millideg(r).unwrap();

@@ -60,7 +60,7 @@ fn bridge_side_drives_an_arm_over_udp() {
     let mut log = CandumpWriter::create(&log_path, "can0", 4096).unwrap();
 
     let mut arm = Arm::new(ArmSettings::from_config(&Config::default()).unwrap()).unwrap();
-    let target = [0.3, 1.0, -1.0];
+    let target = [0.3, 1.0, -1.0, 0.0, 0.0, 0.0];
     let t0 = Instant::now();
     arm.start(0.0);
     let mut reached = false;

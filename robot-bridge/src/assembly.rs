@@ -16,11 +16,14 @@
 //! | `torso_position_m` | x, y from the odometry; z = wheel radius + body height from the legs ([`crate::legs`]) |
 //! | `torso_velocity_mps`, `torso_angular_velocity_radps` | odometry's body-frame twist and the IMU's rate, rotated into the world by the torso attitude |
 //! | `imu_*` | the IMU as it reports them (torso frame, specific force) |
+//! | `gripper_width_m`, `gripper_effort_nm`, `gripper_status` | the gripper's feedback (0x2A8: stroke, effort, its enabled and fault bits); stalled from [`robot_side::gripper::StallWatch`] |
+//! | `gripper_target_width_m` | the gripper's last command (0x159) |
 //! | `tcp_position_m` | the URDF's forward kinematics of the torso pose and the measured arm angles: the measured EE of the contract (`shared_types::contract`), computed as the planner computes it |
 
 use nalgebra::{UnitQuaternion, Vector3};
 use piper_can::arm::ArmFaults;
-use shared_types::msg::{feedback_stream, robot_flags, RobotState};
+use piper_can::codec::{GripperFeedback, GripperStatus};
+use shared_types::msg::{feedback_stream, gripper_flags, robot_flags, RobotState};
 use shared_types::{N_ARM, N_LEG};
 use tita_model::{Legs, RobotModel};
 use tita_ros::feedback::{ImuSample, JointSample, OdometrySample};
@@ -40,6 +43,12 @@ pub struct ArmReading {
     pub qd_radps: [f64; N_ARM],
     /// The arm state machine's latched faults.
     pub faults: ArmFaults,
+    /// The gripper's newest feedback (0x2A8), if any came.
+    pub gripper: Option<GripperFeedback>,
+    /// The opening the gripper was last commanded to (0x159), m.
+    pub gripper_target_width_m: Option<f64>,
+    /// The gripper stalled on its way to that target.
+    pub gripper_stalled: bool,
 }
 
 /// Everything one period's state is assembled from.
@@ -146,6 +155,21 @@ impl Assembler {
         out.leg_qd_radps = joints.velocity_radps;
         out.arm_q_rad = arm.q_rad;
         out.arm_qd_radps = arm.qd_radps;
+        out.gripper_target_width_m = arm.gripper_target_width_m.unwrap_or(0.0);
+        out.gripper_status = 0;
+        if let Some(g) = &arm.gripper {
+            out.gripper_width_m = g.width_m();
+            out.gripper_effort_nm = g.effort_nm();
+            if g.status.0 & GripperStatus::ENABLED != 0 {
+                out.gripper_status |= gripper_flags::ENABLED;
+            }
+            if g.status.0 & GripperStatus::FAULT_BITS != 0 {
+                out.gripper_status |= gripper_flags::FAULT;
+            }
+            if arm.gripper_stalled {
+                out.gripper_status |= gripper_flags::STALLED;
+            }
+        }
 
         let (roll, pitch, yaw) = (imu.roll_rad, imu.pitch_rad, odom.yaw_rad);
         out.torso_rpy_rad = [roll, pitch, yaw];
@@ -213,6 +237,9 @@ mod tests {
                     q_rad: HOME,
                     qd_radps: [0.1, 0.0, 0.0, 0.0, 0.0, 0.0],
                     faults: ArmFaults::NONE,
+                    gripper: None,
+                    gripper_target_width_m: None,
+                    gripper_stalled: false,
                 },
                 age_s: fresh,
             },
@@ -374,5 +401,38 @@ mod tests {
         a.assemble(&f, &mut s);
         assert_eq!(s.flags, robot_flags::BASE_FAULT);
         assert_ne!(robot_flags::FAULTS & robot_flags::BASE_FAULT, 0);
+    }
+
+    /// The gripper's fields come from its feedback (0x2A8) and its last command: the opening,
+    /// the effort, enabled and fault bits, the stall the bridge told.
+    #[test]
+    fn the_gripper_is_reported_from_its_feedback_and_its_command() {
+        let a = assembler();
+        let mut f = feeds();
+        let mut s = RobotState::default();
+        a.assemble(&f, &mut s);
+        assert_eq!((s.gripper_status, s.gripper_target_width_m), (0, 0.0));
+        f.arm.value.gripper = Some(GripperFeedback {
+            stroke_um: 21_500,
+            effort_mnm: -1_800,
+            status: GripperStatus(GripperStatus::ENABLED | GripperStatus::ZEROED),
+        });
+        f.arm.value.gripper_target_width_m = Some(0.0);
+        f.arm.value.gripper_stalled = true;
+        a.assemble(&f, &mut s);
+        assert!((s.gripper_width_m - 0.0215).abs() < 1e-12);
+        assert!((s.gripper_effort_nm + 1.8).abs() < 1e-12);
+        assert_eq!(s.gripper_target_width_m, 0.0);
+        assert_eq!(
+            s.gripper_status,
+            gripper_flags::ENABLED | gripper_flags::STALLED
+        );
+        f.arm.value.gripper = f.arm.value.gripper.map(|g| GripperFeedback {
+            status: GripperStatus(GripperStatus::SENSOR_FAULT),
+            ..g
+        });
+        f.arm.value.gripper_stalled = false;
+        a.assemble(&f, &mut s);
+        assert_eq!(s.gripper_status, gripper_flags::FAULT);
     }
 }

@@ -3,8 +3,9 @@
 //! 1. takes in every CAN frame that arrived (the arm's feedback) and reads the base link's
 //!    newest feedback snapshot (both wait-free: no lock, no allocation);
 //! 2. asks the robot-side supervisor what is in force (validation, continuity and watchdog are
-//!    `robot_side`'s, as in the simulator) and passes it on: the arm's J1..J3 targets to the arm
-//!    state machine, forward speed, yaw rate and body height to the base link; a watchdog hold
+//!    `robot_side`'s, as in the simulator) and passes it on: the arm's J1..J6 targets and the
+//!    gripper's (when the command drives it) to the arm state machine, forward speed, yaw rate
+//!    and body height to the base link; a watchdog hold
 //!    or any fault sends the base zero twist at the held height and keeps the arm at its last
 //!    target;
 //! 3. sends the frames the arm state machine asks for (targets at `bridge.arm.command_rate_hz`,
@@ -24,8 +25,10 @@ use std::time::{Duration, Instant};
 use piper_can::arm::{Arm, ArmSettings, Phase, SettingsError};
 use piper_can::codec;
 use piper_can::transport::{CanTransport, RecvError, TransportStats};
+use robot_side::gripper::{StallRule, StallWatch};
 use robot_side::{CommandLimits, CommandRejection, Directive, RobotSide, Supervisor};
 use shared_types::config::Config;
+use shared_types::contract::GripperTarget;
 use shared_types::msg::{CycleMode, RobotState, WholeBodyCommand};
 use tita_model::{Legs, RobotModel};
 use tita_ros::supervision::CommandError;
@@ -273,6 +276,7 @@ pub struct BridgeRobot<T: CanTransport, B: BaseLink, C: BridgeClock> {
     last_publish_seen: Option<Instant>,
     latency: ChainLatency,
     counters: BridgeCounters,
+    gripper_stall: StallWatch,
 }
 
 impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
@@ -329,6 +333,11 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
             last_publish_seen: None,
             latency: ChainLatency::default(),
             counters: BridgeCounters::default(),
+            gripper_stall: StallWatch::new(StallRule {
+                speed_mps: cfg.bridge.arm.gripper_stall_speed_mps,
+                time_s: cfg.bridge.arm.gripper_stall_time_s,
+                tolerance_m: cfg.task.gripper_tolerance_m,
+            }),
         })
     }
 
@@ -465,6 +474,17 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
         };
         let a = self.arm.feedback();
         let arm_age = a.q_oldest_s().map_or(since_start, |t| (t_s - t).max(0.0));
+        let gripper_target = self.arm.gripper_target().map(|g| GripperTarget {
+            width_m: g.width_m(),
+            effort_nm: g.effort_nm(),
+        });
+        let gripper_stalled = match (a.gripper, gripper_target) {
+            (Some((g, at_s)), Some(target)) => {
+                self.gripper_stall
+                    .update(at_s, g.width_m(), g.effort_nm(), &target)
+            }
+            _ => false,
+        };
         Feeds {
             time_s: t_s,
             arm: Aged {
@@ -472,6 +492,9 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
                     q_rad: a.q_rad,
                     qd_radps: a.motor_speed_radps,
                     faults: self.arm.faults(),
+                    gripper: a.gripper.map(|(g, _)| g),
+                    gripper_target_width_m: gripper_target.map(|g| g.width_m),
+                    gripper_stalled,
                 },
                 age_s: arm_age,
             },
@@ -605,10 +628,14 @@ impl<T: CanTransport, B: BaseLink, C: BridgeClock> BridgeRobot<T, B, C> {
             }
             Directive::Track(cmd) => {
                 self.in_force_stamp_ns = Some(cmd.header.stamp_ns);
-                let j123 = [cmd.arm_q_rad[0], cmd.arm_q_rad[1], cmd.arm_q_rad[2]];
                 let base = self.lead.base_command(cmd);
-                if self.arm.command(j123).is_err() {
+                if self.arm.command(cmd.arm_q_rad).is_err() {
                     self.counters.arm_targets_rejected += 1;
+                }
+                if let Some(g) = GripperTarget::of(cmd) {
+                    if self.arm.command_gripper(g.width_m, g.effort_nm).is_err() {
+                        self.counters.arm_targets_rejected += 1;
+                    }
                 }
                 Some(base)
             }

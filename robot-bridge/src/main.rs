@@ -41,8 +41,9 @@ enum PaceArg {
              the TITA base over ROS 2",
     long_about = "The real TITA-PiPER behind the stack's iceoryx2 services, in place of sim-svc: \
         subscribes to WholeBodyCommand and publishes RobotState every control period \
-        (timing.dt_s). The PiPER arm's J1..J3 targets go over CAN (MOVE J at \
-        bridge.arm.command_rate_hz, J4..J6 held at robot.arm_hold_j456_rad); the TITA base's \
+        (timing.dt_s). The PiPER arm's J1..J6 targets go over CAN (MOVE J at \
+        bridge.arm.command_rate_hz; J4..J6 at robot.arm_hold_j456_rad until the first \
+        command), and the gripper's opening and effort (0x159) whenever they change; the TITA base's \
         forward speed, yaw rate and body height go out as LocomotionCmd over ROS 2 (DDS, no ROS \
         installation needed).\n\n\
         At start it enables the arm's motors and waits for the base's feedback and a ready fsm \

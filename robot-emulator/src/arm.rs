@@ -16,15 +16,18 @@
 
 use nalgebra::Isometry3;
 use piper_can::arm::Calibration;
-use piper_can::codec::{self, ArmErrorBits, ArmStatusCode, Message};
+use piper_can::codec::{
+    self, ArmErrorBits, ArmStatusCode, GripperCommand, GripperFeedback, GripperStatus, Message,
+};
 use piper_can::emulated::EmulatedArm;
 use piper_can::frame::CanFrame;
+use shared_types::contract::GripperTarget;
 use shared_types::N_ARM;
 use sim_svc::arm::JointRef;
 
-/// Frames of the largest feedback burst: status, 3 end-pose and 3 joint frames, 6 high- and 6
-/// low-speed.
-pub const MAX_FEEDBACK_FRAMES: usize = 19;
+/// Frames of the largest feedback burst: status, 3 end-pose and 3 joint frames, the gripper's,
+/// 6 high- and 6 low-speed.
+pub const MAX_FEEDBACK_FRAMES: usize = 20;
 
 /// What the emulated firmware needs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -130,6 +133,8 @@ pub struct FirmwareCounters {
     pub targets_received: u64,
     /// Target frames with a joint beyond its limit (status 0x04 "target over limit").
     pub targets_over_limit: u64,
+    /// Gripper commands (0x159) taken.
+    pub gripper_commands_received: u64,
     pub frames_sent: u64,
 }
 
@@ -141,6 +146,8 @@ pub struct ArmFirmware {
     /// The MOVE J setpoint, model angles, rad, and its velocity, rad/s.
     setpoint_rad: [f64; N_ARM],
     setpoint_radps: [f64; N_ARM],
+    /// The gripper's last command (0x159), `None` before the first.
+    gripper: Option<GripperCommand>,
     periods: u64,
     counters: FirmwareCounters,
 }
@@ -160,6 +167,7 @@ impl ArmFirmware {
             settings,
             setpoint_rad: q_model_rad,
             setpoint_radps: [0.0; N_ARM],
+            gripper: None,
             periods: 0,
             counters: FirmwareCounters::default(),
         })
@@ -190,6 +198,10 @@ impl ArmFirmware {
                     self.counters.targets_over_limit += 1;
                 }
             }
+            Some(Message::Gripper(g)) => {
+                self.counters.gripper_commands_received += 1;
+                self.gripper = Some(g);
+            }
             Some(_) => {}
             None => self.counters.frames_ignored += 1,
         }
@@ -204,6 +216,15 @@ impl ArmFirmware {
     fn target_rad(&self, j: usize) -> f64 {
         let arm = codec::millideg_to_rad(self.protocol.target_millideg[j]);
         self.settings.calibration.to_model(j, arm)
+    }
+
+    /// What the gripper is driven to: the last command's opening and effort while it enables
+    /// the motor, a limp gripper (no effort) after a disabling one; `None` before any.
+    pub fn gripper_target(&self) -> Option<GripperTarget> {
+        self.gripper.map(|g| GripperTarget {
+            width_m: g.width_m(),
+            effort_nm: if g.enables() { g.effort_nm() } else { 0.0 },
+        })
     }
 
     /// Injects the firmware's reaction to a target beyond joint `j`'s limit (status 0x04 and
@@ -249,6 +270,7 @@ impl ArmFirmware {
         q_model_rad: &[f64; N_ARM],
         qd_radps: &[f64; N_ARM],
         flange: &Isometry3<f64>,
+        gripper: &GripperMeasured,
     ) -> FeedbackBatch {
         let end_pose = end_pose_messages(flange);
         let s = &self.settings;
@@ -270,6 +292,7 @@ impl ArmFirmware {
             batch.extend(&[self.protocol.status_frame()]);
             batch.extend(&end_pose.map(|m| codec::encode(&m)));
             batch.extend(&self.protocol.joint_frames(&q));
+            batch.extend(&[self.gripper_frame(gripper)]);
             batch.extend(&self.protocol.high_speed_frames(&speed));
         }
         if self.periods.is_multiple_of(s.motor_state_every) {
@@ -278,6 +301,38 @@ impl ArmFirmware {
         self.periods += 1;
         self.counters.frames_sent += batch.len as u64;
         batch
+    }
+}
+
+/// What the simulated gripper measures, for its feedback frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct GripperMeasured {
+    /// Opening, m.
+    pub width_m: f64,
+    /// Effort, positive closing, N m.
+    pub effort_nm: f64,
+}
+
+impl ArmFirmware {
+    /// The gripper's feedback (0x2A8): the measured opening in 0.001 mm and effort in
+    /// 0.001 N·m (saturated at the fields' ranges), enabled once a command enabled it, zeroed
+    /// (the emulated gripper's zero is its closed stop).
+    fn gripper_frame(&self, g: &GripperMeasured) -> CanFrame {
+        let mut status = GripperStatus::ZEROED;
+        if self.gripper.is_some_and(|c| c.enables()) {
+            status |= GripperStatus::ENABLED;
+        }
+        let stroke_um = (g.width_m * 1e6)
+            .round()
+            .clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32;
+        let effort_mnm = (g.effort_nm * 1e3)
+            .round()
+            .clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16;
+        codec::encode(&Message::GripperFeedback(GripperFeedback {
+            stroke_um,
+            effort_mnm,
+            status: GripperStatus(status),
+        }))
     }
 }
 
@@ -405,6 +460,35 @@ mod tests {
         assert_eq!(fw.step(0.001)[0].qd_radps, 0.0);
     }
 
+    /// A gripper command (0x159) becomes the simulated gripper's target; a disabling one
+    /// leaves the gripper limp; its feedback says enabled once a command enabled it.
+    #[test]
+    fn a_gripper_command_sets_the_gripper_target_and_its_feedback_says_enabled() {
+        let mut fw = firmware();
+        assert_eq!(fw.gripper_target(), None);
+        let command = |code: u8| {
+            codec::encode(&Message::Gripper(
+                GripperCommand::from_si(0.04, 2.0, code, false).expect("representable"),
+            ))
+        };
+        fw.on_frame(&command(GripperCommand::ENABLE));
+        assert_eq!(
+            fw.gripper_target(),
+            Some(GripperTarget {
+                width_m: 0.04,
+                effort_nm: 2.0
+            })
+        );
+        let frame = fw.gripper_frame(&GripperMeasured::default());
+        let Ok(Message::GripperFeedback(g)) = codec::decode(&frame) else {
+            panic!("a gripper feedback frame");
+        };
+        assert_eq!(g.status.0, GripperStatus::ZEROED | GripperStatus::ENABLED);
+        fw.on_frame(&command(0x00));
+        assert_eq!(fw.gripper_target().map(|t| t.effort_nm), Some(0.0));
+        assert_eq!(fw.counters().gripper_commands_received, 2);
+    }
+
     #[test]
     fn feedback_comes_at_the_configured_rates_and_reports_the_measured_joints() {
         let mut fw = firmware();
@@ -412,10 +496,15 @@ mod tests {
         let mut ids = std::collections::BTreeMap::<u32, u32>::new();
         let mut joints = None;
         let mut z_rx = None;
+        let mut gripper = None;
+        let measured = GripperMeasured {
+            width_m: 0.0321,
+            effort_nm: 1.25,
+        };
         for _ in 0..1000 {
             let flange = Isometry3::translation(0.05613, 0.0, 0.21327);
             for f in fw
-                .feedback(&q, &[0.25, 0.0, 0.0, 0.0, 0.0, 0.0], &flange)
+                .feedback(&q, &[0.25, 0.0, 0.0, 0.0, 0.0, 0.0], &flange, &measured)
                 .as_slice()
             {
                 *ids.entry(f.id()).or_default() += 1;
@@ -426,18 +515,24 @@ mod tests {
                     Ok(Message::EndPose(e)) if e.part == codec::EndPosePart::ZRx => {
                         z_rx = Some(e.values);
                     }
+                    Ok(Message::GripperFeedback(g)) => gripper = Some(g),
                     _ => {}
                 }
             }
         }
-        // 1 s at 1 kHz: 200 status, end-pose, joint and high-speed sets, 40 low-speed sets:
-        // 2840 frames/s (the vendor's ~3040 with the gripper's 0x2A8 at 200 Hz).
+        // 1 s at 1 kHz: 200 status, end-pose, joint, gripper and high-speed sets, 40 low-speed
+        // sets: 3040 frames/s, the vendor's figure.
         assert_eq!(ids[&0x2A1], 200);
         assert_eq!(ids[&0x2A2], 200);
         assert_eq!(ids[&0x2A5], 200);
+        assert_eq!(ids[&0x2A8], 200);
         assert_eq!(ids[&0x251], 200);
         assert_eq!(ids[&0x261], 40);
-        assert_eq!(ids.values().sum::<u32>(), 200 * 13 + 40 * 6);
+        assert_eq!(ids.values().sum::<u32>(), 3040);
+        // The gripper as measured, not yet enabled (no 0x159 came).
+        let g = gripper.expect("gripper frames");
+        assert_eq!((g.stroke_um, g.effort_mnm), (32_100, 1250));
+        assert_eq!(g.status.0, GripperStatus::ZEROED);
         let j = joints.expect("joint frames");
         assert_eq!(j, [5730, 57296], "0.1 and 1.0 rad in 0.001 degree");
         assert_eq!(z_rx, Some([213_270, 0]), "Z 213.27 mm, RX 0");

@@ -86,6 +86,8 @@ struct Report {
     can_garbage_sent: u64,
     arm_targets_received: u64,
     arm_targets_over_limit: u64,
+    /// Gripper commands (0x159) the emulated arm took.
+    gripper_commands_received: u64,
     locomotion_cmds_received: u64,
     locomotion_cmds_rejected: u64,
     base_commanded_periods: u64,
@@ -227,6 +229,7 @@ fn run(cli: Cli) -> Result<()> {
         can_garbage_sent: junk.sent(),
         arm_targets_received: arm.targets_received,
         arm_targets_over_limit: arm.targets_over_limit,
+        gripper_commands_received: arm.gripper_commands_received,
         locomotion_cmds_received: inbox.received,
         locomotion_cmds_rejected: inbox.rejected,
         dds_samples_lost: inbox.lost.iter().sum(),

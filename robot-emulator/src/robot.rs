@@ -29,6 +29,7 @@ use tita_ros::{FsmMode, ReceivedCommand, RobotFeedback, Stream};
 
 use crate::arm::{
     ArmFirmware, ArmFirmwareError, ArmFirmwareSettings, FeedbackBatch, FirmwareCounters,
+    GripperMeasured,
 };
 use crate::base::{BaseCounters, BaseFirmware};
 use crate::imperfections::{ImperfectionError, ImperfectionReport, Imperfections};
@@ -172,6 +173,11 @@ impl EmulatedRobot {
         }
         let drive = self.base.update(command);
         let arm = self.arm.step(self.dt_s);
+        if let Some(g) = self.arm.gripper_target() {
+            if self.sim.gripper().0 != &g {
+                self.sim.set_gripper_target(g);
+            }
+        }
         self.sim
             .step_with(&drive.target, drive.accel_max_mps2, &arm);
         self.sim.fill_state(&mut self.state);
@@ -196,7 +202,13 @@ impl EmulatedRobot {
             .model
             .flange_in_arm_base(&s.arm_q_rad)
             .unwrap_or_else(Isometry3::identity);
-        let batch = self.arm.feedback(&s.arm_q_rad, &s.arm_qd_radps, &flange);
+        let gripper = GripperMeasured {
+            width_m: s.gripper_width_m,
+            effort_nm: s.gripper_effort_nm,
+        };
+        let batch = self
+            .arm
+            .feedback(&s.arm_q_rad, &s.arm_qd_radps, &flange, &gripper);
         let imperfect = &mut self.imperfect;
         self.arm_feedback_on
             .then(|| batch.passed_through(|sent, out| imperfect.bus(sent, out)))

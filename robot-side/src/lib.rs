@@ -14,10 +14,12 @@
 //! * [`driver`]: the loop that runs a [`RobotSide`] against its ports, in lockstep or on
 //!   real-time deadlines, and detects a silent planner.
 //! * [`kinematic`]: [`KinematicRobot`], a robot side that follows its commands exactly.
+//! * [`gripper`]: a gripper's stall told from its feedback (the real PiPER reports none).
 #![forbid(unsafe_code)]
 
 pub mod cli;
 pub mod driver;
+pub mod gripper;
 pub mod ipc;
 pub mod kinematic;
 pub mod service;

@@ -103,6 +103,99 @@ fn the_papers_reach_through_the_bridge_meets_the_papers_numbers() {
     assert!((1.3..1.6).contains(&travel), "travel {travel} m");
 }
 
+/// A scenario's grips through the real robot's interfaces: the planner's gripper target goes
+/// to the arm as 0x159, the emulated arm drives the simulated fingers and answers 0x2A8, and
+/// the bridge's state settles each grip on the opening it reports.
+#[test]
+fn grips_through_the_bridge_open_and_close_the_emulated_gripper() {
+    let _one = serial();
+    let Some(ns) = NetNs::create("chain-grip") else {
+        return;
+    };
+    let dir = scratch("chain-grip-file");
+    let file = dir.join("grip.toml");
+    std::fs::write(
+        &file,
+        "[[step]]\ngrip = { width_m = 0.05, effort_nm = 2.0, timeout_s = 5 }\n\
+         [[step]]\nhold = { seconds = 0.5 }\n\
+         [[step]]\ngrip = { width_m = 0.01, timeout_s = 5 }\n",
+    )
+    .expect("scenario");
+    let run = tita_run_in(
+        Some(&ns),
+        "chain-grip",
+        &["scenario", &file.display().to_string(), "--robot", "bridge"],
+    );
+    assert!(run.success, "{}\n{}", run.stdout, run.stderr);
+    let v = &run.result;
+    assert_eq!(v["verdict"], "pass");
+    let steps = v["steps"].as_array().expect("steps");
+    for s in steps {
+        assert_eq!(s["verdict"], "pass", "{s}");
+    }
+    // 50 mm and 40 mm of opening at 0.2 m/s: 0.25 s and 0.2 s on the simulated fingers, plus
+    // the chain's latency (the 200 Hz command and feedback frames, the MOVE J arm).
+    for (k, nominal_s) in [(0, 0.25), (2, 0.2)] {
+        let took = num(&steps[k], &["settled_s"]) - num(&steps[k], &["start_s"]);
+        println!(
+            "grip step {} through the bridge: settled {took:.3} s after it started",
+            k + 1
+        );
+        assert!(
+            took >= nominal_s - 0.02 && took <= nominal_s + 0.25,
+            "{took}: {}",
+            steps[k]
+        );
+    }
+    // Two gripper commands on the bus (one per grip; a lossy bus may drop a frame and the
+    // next change resends: at least the last one arrived).
+    let e = emulator_report(v);
+    let g = num(e, &["gripper_commands_received"]);
+    assert!((1.0..=2.0).contains(&g), "{e}");
+    let cols = run_columns(v);
+    let last = cols["gripper_width_m"].last().copied().unwrap_or(f64::NAN);
+    println!("the emulated gripper ended at {:.3} mm (0x2A8)", last * 1e3);
+    assert!((last - 0.01).abs() <= 1e-3, "{last}");
+}
+
+/// The whole arm through the real robot's interfaces: J4..J6 go to the arm with J1..J3 (0x156,
+/// 0x157), and the tool turns to point down through the emulated arm's MOVE J.
+#[test]
+fn a_tool_down_reach_of_the_whole_arm_through_the_bridge() {
+    let _one = serial();
+    let Some(ns) = NetNs::create("chain-tool-down") else {
+        return;
+    };
+    let config = tests::whole_arm_config("chain-tool-down-config");
+    let mut args = vec!["reach", "--robot", "bridge", "--config", &config];
+    args.extend(tests::TOOL_DOWN_REACH);
+    args.push("8");
+    let run = tita_run_in(Some(&ns), "chain-tool-down", &args);
+    let v = &run.result;
+    let o = &v["ee"]["orientation"];
+    let rad = |key: &str| o[key].as_f64().unwrap_or(f64::NAN);
+    let steady = tests::vec3(v, &["ee", "steady_error_max_m"]);
+    println!(
+        "tool down through the bridge: steady {:?} mm, {:.4} mrad; tracking {:.3} mm, {:.3} mrad",
+        steady.map(|e| e * 1e3),
+        rad("steady_error_max_rad") * 1e3,
+        num(v, &["ee", "tracking_error_max_m"]) * 1e3,
+        rad("tracking_error_max_rad") * 1e3
+    );
+    assert!(run.success, "{}\n{}", run.stdout, run.stderr);
+    assert_eq!(v["verdict"], "pass");
+    // The run's verdict holds the tool within verdict.steady_orientation_error_max_rad
+    // (5 mrad). Measured through the emulated robot (its MOVE J smoother, lossy bus, drifting
+    // odometry): steady 0.18 / 0.08 / 0.27 mm and 0.82 mrad, tracking 15.4 mm and 49.3 mrad
+    // (the simulator directly: 0.98 mm, 1.24 mrad). Regression bounds at about 3x the steady
+    // figures.
+    assert!(rad("steady_error_max_rad") <= 2.5e-3, "{o}");
+    assert!(steady.iter().all(|e| *e <= 1e-3), "steady {steady:?}");
+    assert_eq!(num(v, &["robot", "commands_rejected"]), 0.0);
+    let e = emulator_report(v);
+    assert_eq!(num(e, &["arm_targets_over_limit"]), 0.0);
+}
+
 /// The run's time of its first faulted cycle, checked against the injection's time (on the
 /// robot's clock, which starts before the run's first cycle).
 fn first_fault_s(v: &Value, injected_at_s: f64) -> f64 {

@@ -19,7 +19,8 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use piper_can::codec::{
-    self, ArmStatus, DecodeError, GripperCommand, GripperFeedback, JointAngles, Message,
+    self, ArmStatus, DecodeError, GripperCommand, GripperError, GripperFeedback, JointAngles,
+    Message,
 };
 use piper_can::transport::candump::{self, Timestamp};
 use serde::Serialize;
@@ -196,24 +197,13 @@ fn encode_gripper(
     set_zero: bool,
     line: &LineArgs,
 ) -> Result<()> {
-    let stroke_um = (width_m * 1e6).round();
-    if !(width_m >= 0.0 && stroke_um <= f64::from(i32::MAX)) {
-        bail!(
-            "--width-m {width_m} must be a finite, non-negative opening the frame can carry \
-             (up to {:.3} m)",
-            f64::from(i32::MAX) * 1e-6
-        );
-    }
-    let max_nm = f64::from(GripperCommand::EFFORT_MAX_MNM) * 1e-3;
-    if !(0.0..=max_nm).contains(&effort_nm) {
-        bail!("--effort-nm {effort_nm} must be within 0..={max_nm} N·m");
-    }
-    let m = Message::Gripper(GripperCommand {
-        stroke_um: stroke_um as i32,
-        effort_mnm: (effort_nm * 1e3).round() as u16,
-        code: code.byte(),
-        set_zero,
-    });
+    let command = GripperCommand::from_si(width_m, effort_nm, code.byte(), set_zero).map_err(
+        |e| match e {
+            GripperError::Width { .. } => anyhow::anyhow!("--width-m {width_m} {e}"),
+            GripperError::Effort { .. } => anyhow::anyhow!("--effort-nm {effort_nm} {e}"),
+        },
+    )?;
+    let m = Message::Gripper(command);
     let ts = line_time(line.time, &line.interface)?;
     let stdout = std::io::stdout();
     let mut out = stdout.lock();

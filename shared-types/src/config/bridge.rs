@@ -63,6 +63,11 @@ pub struct ArmBusConfig {
     pub joint_offset_rad: [f64; 6],
     /// On exit, disable the motors (the arm drops) instead of holding the last position.
     pub disable_on_exit: bool,
+    /// The gripper's opening (0x2A8) changing slower than this counts as stopped, m/s.
+    pub gripper_stall_speed_mps: f64,
+    /// Stopped short of its target this long while pushing at 90 % of the commanded effort or
+    /// more, the gripper has stalled (it holds something, or is blocked), s.
+    pub gripper_stall_time_s: f64,
     /// The emulated arm: the firmware's joint speed cap at 100 % MOVE J speed, rad/s.
     pub robot_max_joint_speed_radps: f64,
     /// The emulated arm: natural frequency of the firmware's setpoint smoother (critically
@@ -124,6 +129,11 @@ impl ArmBusConfig {
             );
         }
         positive("bridge.arm.feedback_timeout_s", a.feedback_timeout_s)?;
+        positive(
+            "bridge.arm.gripper_stall_speed_mps",
+            a.gripper_stall_speed_mps,
+        )?;
+        positive("bridge.arm.gripper_stall_time_s", a.gripper_stall_time_s)?;
         if let Some(s) = a.joint_sign.iter().find(|s| s.abs() != 1) {
             return invalid("bridge.arm.joint_sign", s, "each must be 1 or -1");
         }
