@@ -161,11 +161,21 @@ impl TaskLife {
             }
         {
             Some(TaskState::Settled)
-        } else if self.spec.timeout_s > 0.0 && elapsed >= self.spec.timeout_s {
+        } else if self.timed_out(time_s) {
             Some(TaskState::TimedOut)
         } else {
             None
         };
+        self.enter(next)
+    }
+
+    /// Not settled within `spec.timeout_s` (0: never) of becoming active, at `time_s`.
+    fn timed_out(&self, time_s: f64) -> bool {
+        self.spec.timeout_s > 0.0 && time_s - self.start_time_s >= self.spec.timeout_s
+    }
+
+    /// Enters `next`, if any; returns it.
+    fn enter(&mut self, next: Option<TaskState>) -> Option<TaskState> {
         if let Some(s) = next {
             self.state = s;
         }
@@ -194,15 +204,12 @@ impl TaskLife {
                 TaskReason::Blocked
             };
             Some(TaskState::Settled)
-        } else if self.spec.timeout_s > 0.0 && time_s - self.start_time_s >= self.spec.timeout_s {
+        } else if self.timed_out(time_s) {
             Some(TaskState::TimedOut)
         } else {
             None
         };
-        if let Some(s) = next {
-            self.state = s;
-        }
-        next
+        self.enter(next)
     }
 
     /// A stream held silent has a new target: active again. Returns whether it was held.

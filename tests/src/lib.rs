@@ -99,6 +99,22 @@ pub const TOOL_DOWN_REACH: [&str; 7] = [
     "--duration",
 ];
 
+/// A scenario file in the test's scratch folder: the gripper opened to 50 mm at 2 N m, held
+/// 0.5 s, then closed to `close_to_m` at the default effort; each grip times out after 5 s.
+pub fn grip_scenario(test: &str, close_to_m: f64) -> PathBuf {
+    let file = scratch(test).join("grip.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "[[step]]\ngrip = {{ width_m = 0.05, effort_nm = 2.0, timeout_s = 5 }}\n\
+             [[step]]\nhold = {{ seconds = 0.5 }}\n\
+             [[step]]\ngrip = {{ width_m = {close_to_m:?}, timeout_s = 5 }}\n"
+        ),
+    )
+    .expect("scenario");
+    file
+}
+
 /// The `result.json` a run wrote into `dir`.
 pub fn result_json(dir: &Path) -> Value {
     let text = std::fs::read_to_string(dir.join("result.json")).expect("result.json");

@@ -112,15 +112,7 @@ fn grips_through_the_bridge_open_and_close_the_emulated_gripper() {
     let Some(ns) = NetNs::create("chain-grip") else {
         return;
     };
-    let dir = scratch("chain-grip-file");
-    let file = dir.join("grip.toml");
-    std::fs::write(
-        &file,
-        "[[step]]\ngrip = { width_m = 0.05, effort_nm = 2.0, timeout_s = 5 }\n\
-         [[step]]\nhold = { seconds = 0.5 }\n\
-         [[step]]\ngrip = { width_m = 0.01, timeout_s = 5 }\n",
-    )
-    .expect("scenario");
+    let file = tests::grip_scenario("chain-grip-file", 0.01);
     let run = tita_run_in(
         Some(&ns),
         "chain-grip",

@@ -182,15 +182,7 @@ fn a_live_grip_opens_the_simulated_gripper() {
 /// the time the fingers' speed gives, the EE held.
 #[test]
 fn a_scenarios_grips_open_and_close_the_simulated_gripper() {
-    let dir = scratch("grip-scenario-file");
-    let file = dir.join("grip.toml");
-    std::fs::write(
-        &file,
-        "[[step]]\ngrip = { width_m = 0.05, effort_nm = 2.0, timeout_s = 5 }\n\
-         [[step]]\nhold = { seconds = 0.5 }\n\
-         [[step]]\ngrip = { width_m = 0.0, timeout_s = 5 }\n",
-    )
-    .expect("scenario");
+    let file = tests::grip_scenario("grip-scenario-file", 0.0);
     let run = tita_run_in(
         None,
         "scenario-grip",

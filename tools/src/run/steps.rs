@@ -219,11 +219,7 @@ fn step(entry: StepEntry, limits: &StepLimits, from: &mut [f64; 3]) -> Result<St
         finite_point(&format!("{key}.target"), target)?;
         non_negative(&format!("{key}.duration_s"), duration_s)?;
         non_negative(&format!("{key}.timeout_s"), timeout_s)?;
-        if let Some(t) = tolerance_m {
-            if !(t.is_finite() && t > 0.0) {
-                bail!("{key}.tolerance_m = {t} must be a positive distance, m");
-            }
-        }
+        positive_tolerance(key, tolerance_m)?;
         let d = distance(*from, target);
         if d > limits.max_target_distance_m {
             bail!(
@@ -300,11 +296,7 @@ fn step(entry: StepEntry, limits: &StepLimits, from: &mut [f64; 3]) -> Result<St
             effort_nm,
         )?;
         non_negative("grip.timeout_s", g.timeout_s)?;
-        if let Some(t) = g.tolerance_m {
-            if !(t.is_finite() && t > 0.0) {
-                bail!("grip.tolerance_m = {t} must be a positive distance, m");
-            }
-        }
+        positive_tolerance("grip", g.tolerance_m)?;
         return Ok(Step {
             kind: "grip",
             tasks: vec![Task {
@@ -370,6 +362,16 @@ fn finite_point(key: &str, p: [f64; 3]) -> Result<()> {
         bail!("{key} = {p:?} must be three finite numbers, m");
     }
     Ok(())
+}
+
+/// A step's `tolerance_m`, when given, is a positive distance.
+fn positive_tolerance(key: &str, tolerance_m: Option<f64>) -> Result<()> {
+    match tolerance_m {
+        Some(t) if !(t.is_finite() && t > 0.0) => {
+            bail!("{key}.tolerance_m = {t} must be a positive distance, m")
+        }
+        _ => Ok(()),
+    }
 }
 
 fn non_negative(key: &str, v: f64) -> Result<()> {
