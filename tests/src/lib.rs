@@ -79,12 +79,10 @@ pub fn scratch(test: &str) -> PathBuf {
     d
 }
 
-/// A configuration overlay for the whole arm's problem (`planner.problem = "whole-arm"`),
-/// written into `test`'s scratch folder; its path.
-pub fn whole_arm_config(test: &str) -> String {
-    let path = scratch(test).join("whole-arm.toml");
-    std::fs::write(&path, "[planner]\nproblem = \"whole-arm\"\n").expect("config");
-    path.display().to_string()
+/// The whole arm's preset, `config/whole-arm.toml` (the problem `"whole-arm"` and the base's
+/// lateral bleed), as users pass it to `--config`; its path.
+pub fn whole_arm_config() -> String {
+    concat!(env!("CARGO_MANIFEST_DIR"), "/../config/whole-arm.toml").to_owned()
 }
 
 /// `tita run` arguments after `--config`: a reach ahead and down with the tool pointing down,

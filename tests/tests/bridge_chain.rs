@@ -158,7 +158,7 @@ fn a_tool_down_reach_of_the_whole_arm_through_the_bridge() {
     let Some(ns) = NetNs::create("chain-tool-down") else {
         return;
     };
-    let config = tests::whole_arm_config("chain-tool-down-config");
+    let config = tests::whole_arm_config();
     let mut args = vec!["reach", "--robot", "bridge", "--config", &config];
     args.extend(tests::TOOL_DOWN_REACH);
     args.push("8");

@@ -124,7 +124,7 @@ fn dumped_qps_re_solve_to_the_same_solution_with_an_independent_solver() {
     // The whole arm's problem through the service (`planner.problem = "whole-arm"`): a
     // tool-down reach, 10 variables, the roll's zero row.
     let test = "dump-whole-arm-service";
-    let config = whole_arm_config(test);
+    let config = whole_arm_config();
     let mut args = vec!["reach", "--config", &config];
     args.extend(TOOL_DOWN_REACH);
     args.push("3");

@@ -71,7 +71,7 @@ fn paper_reach_meets_the_papers_numbers() {
 /// the simulator's own ground truth of the tool (`result.json`'s `ee.orientation`).
 #[test]
 fn a_tool_down_reach_of_the_whole_arm_runs_through_the_services() {
-    let config = whole_arm_config("whole-arm-config");
+    let config = whole_arm_config();
     let mut args = vec!["reach", "--config", &config];
     args.extend(TOOL_DOWN_REACH);
     args.push("8");

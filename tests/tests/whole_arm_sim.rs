@@ -1,5 +1,5 @@
-//! The whole arm's planner node (`planner.problem = "whole-arm"`) driving the Rapier robot in
-//! lockstep, in one process (`lockstep::OneProcess`: the planner-svc's node, the robot side's
+//! The whole arm's planner node (its preset, `config/whole-arm.toml`) driving the Rapier robot
+//! in lockstep, in one process (`lockstep::OneProcess`: the planner-svc's node, the robot side's
 //! driver and the simulator, with in-process ports instead of iceoryx2): 6-D reaches over the
 //! workspace, tool down and tool level. Every correction of the service acts as it does there:
 //! the integrated references, the base's pose feedback, the arm correction of J1..J6 toward the
@@ -41,9 +41,10 @@ fn xyzw(r: &Rotation3<f64>) -> [f64; 4] {
     [q.i, q.j, q.k, q.w]
 }
 
+/// The whole arm's preset, `config/whole-arm.toml`.
 fn whole_arm_config() -> Config {
-    let mut cfg = Config::default();
-    cfg.planner.problem = PlannerProblem::WholeArm;
+    let cfg = Config::from_toml_str(include_str!("../../config/whole-arm.toml")).expect("preset");
+    assert_eq!(cfg.planner.problem, PlannerProblem::WholeArm);
     cfg
 }
 
@@ -184,18 +185,11 @@ fn six_d_reaches_on_the_simulated_robot() {
             "{name}: the arm touched the robot or the ground"
         );
         assert_eq!((m.rejected, m.failed), (0, 0), "{name}: {m:?}");
-        // The whole arm's targets: steady 0.1 mm and 1 mrad, tracking 5 mm and 10 mrad. Beside
-        // the robot the base's lateral error against its reference (16 mm, which it cannot
-        // drive sideways) outgrows the arm correction's clip, and the integral through the
-        // planner's target leaves 0.47 mm in the last second: held at about 2x that. Measured:
-        // steady 0.0006-0.09 mm (beside 0.47) and 0.0016-0.47 mrad, tracking 0.47-4.8 mm and
-        // 0.58-2.7 mrad.
-        let steady_bound_m = if name.starts_with("beside") {
-            1e-3
-        } else {
-            1e-4
-        };
-        assert!(m.steady_max_m < steady_bound_m, "{name}: {m:?}");
+        // The whole arm's targets: steady 0.1 mm and 1 mrad, tracking 5 mm and 10 mrad. Measured
+        // with the preset: steady 0.0008-0.079 mm (beside the robot, where the base's lateral
+        // error is bled off: 0.47 mm without) and 0.0016-0.39 mrad, tracking 0.47-4.8 mm and
+        // 0.57-2.7 mrad.
+        assert!(m.steady_max_m < 1e-4, "{name}: {m:?}");
         assert!(m.steady_max_rad < 1e-3, "{name}: {m:?}");
         assert!(m.tracking_max_m < 5e-3, "{name}: {m:?}");
         assert!(m.tracking_max_rad < 1e-2, "{name}: {m:?}");

@@ -975,6 +975,16 @@ mod tests {
     }
 
     #[test]
+    fn the_whole_arm_preset_is_an_overlay_of_its_problem_and_the_lateral_bleed() {
+        let text = include_str!("../../../config/whole-arm.toml");
+        let cfg = Config::from_toml_str(text).expect("config/whole-arm.toml is valid");
+        assert_eq!(cfg.planner.problem, PlannerProblem::WholeArm);
+        assert!(cfg.planner.reference.lateral_bleed_mps > 0.0);
+        let def = Config::default();
+        assert_eq!((cfg.planner.mode, cfg.robot), (def.planner.mode, def.robot));
+    }
+
+    #[test]
     fn overlay_changes_only_given_keys() {
         let cfg = Config::from_toml_str("[planner]\nmode = \"hard\"\n[timing]\ndt_s = 0.0005\n")
             .expect("valid overlay");

@@ -90,7 +90,8 @@ pub fn check_problem(cfg: &Config, what: &str) -> Result<()> {
     if cfg.planner.problem == PlannerProblem::Paper {
         bail!(
             "{what}: the paper's problem (planner.problem = \"paper\") plans the tool's position \
-             only; set planner.problem = \"whole-arm\" in the configuration"
+             only; set planner.problem = \"whole-arm\" in the configuration (the preset \
+             config/whole-arm.toml does)"
         );
     }
     Ok(())
