@@ -764,7 +764,8 @@ impl<const N: usize, const D: usize> Planner<N, D> {
 
     /// The orientation reference of a task starting at `time_s`: toward the task's orientation
     /// from the running task's orientation reference (continuous) or, without one, from the
-    /// measured `rotation`; a stand keeps the running task's. Lasts `duration_s` when the task
+    /// measured `rotation`; a stand or a grip keeps the running task's (a grip holds the tool as
+    /// it is, and what it grasps with it). Lasts `duration_s` when the task
     /// gave its duration; otherwise at least that, and long enough to turn at
     /// `planner.orientation.mean_speed_radps` (the move is then lengthened to match).
     fn plan_turn(
@@ -776,7 +777,7 @@ impl<const N: usize, const D: usize> Planner<N, D> {
     ) -> Option<Turn> {
         let running = self.task.and_then(|t| t.turn);
         let Some(asked) = req.orientation else {
-            return if req.kind == TaskKind::Stand {
+            return if matches!(req.kind, TaskKind::Stand | TaskKind::Grip) {
                 running
             } else {
                 None
@@ -872,9 +873,11 @@ impl<const N: usize, const D: usize> Planner<N, D> {
         let mut trajectory = self.plan_from(&from, goal, duration);
         let turn = self.plan_turn(&req, rotation, time_s, trajectory.duration_s());
         if let Some(t) = &turn {
-            // A turn longer than the move: the move takes as long.
-            if t.trajectory.duration_s() > trajectory.duration_s() && req.duration_s <= 0.0 {
-                trajectory = self.plan_from(&from, goal, t.trajectory.duration_s());
+            // A turn that lasts longer than the move: the move takes as long. A stand or a grip
+            // keeps the running turn, which may have ended long before it.
+            let turn_left_s = t.start_time_s + t.trajectory.duration_s() - time_s;
+            if turn_left_s > trajectory.duration_s() && req.duration_s <= 0.0 {
+                trajectory = self.plan_from(&from, goal, turn_left_s);
             }
         }
         self.task = Some(ActiveTask {

@@ -369,3 +369,74 @@ fn an_orientation_offset_turns_the_reference() {
     assert!(orientation_error(&rotation, &turned, OrientationMask::ALL).norm() < 1e-6);
     assert!((reported - offset.norm()).abs() < 1e-6, "{reported}");
 }
+
+/// A grip and a stand after a 6-D reach hold the tool as the reach left it: they keep its
+/// orientation task (the posture task would otherwise turn the wrist home, and a grasped object
+/// with it), the status names the orientation held, and they do not wait for the reach's turn,
+/// which has ended.
+#[test]
+fn a_grip_and_a_stand_keep_the_reachs_orientation() {
+    let cfg = Config::default();
+    let model = RobotModel::from_urdf_str(BUILTIN_URDF).expect("urdf");
+    let kin = PoseKinematics::new(model);
+    let mut planner = Planner::whole_arm(&cfg, BUILTIN_URDF).expect("planner");
+    let mut plant = KinematicPlant::at_rest(home(), cfg.timing.dt_s);
+    let down = Rotation3::from_euler_angles(0.0, std::f64::consts::PI, 0.0);
+    let start = kin
+        .evaluate(&plant.q, &plant.qd, Tilt::default())
+        .position_m;
+    let goal_m = start + Vector3::new(0.3, 0.0, -0.4);
+    // The reach lasts 2 s; a grip and a stand give no duration.
+    let request = |id: u64, kind: TaskKind, orientation: Option<ToolOrientation>| TaskRequest {
+        id,
+        kind,
+        target_m: goal_m.into(),
+        duration_s: if kind == TaskKind::Reach { 2.0 } else { 0.0 },
+        mode: None,
+        sent_s: None,
+        orientation,
+    };
+    let reach = ToolOrientation {
+        rotation: down,
+        mask: OrientationMask::ALL,
+    };
+    planner
+        .set_task(request(1, TaskKind::Reach, Some(reach)))
+        .expect("reach");
+    let mut steps = |planner: &mut Planner<NQ_ARM, N_DIR_ARM>, s: f64| {
+        let mut worst = (0.0_f64, 0.0_f64);
+        for _ in 0..(s / cfg.timing.dt_s).round() as usize {
+            let out = planner.step(&plant.input()).expect("cycle");
+            plant.apply(&out);
+            let pose = kin.evaluate(&plant.q, &plant.qd, Tilt::default());
+            let e = orientation_error(&pose.rotation, &down, OrientationMask::ALL).norm();
+            worst = (
+                worst.0.max((goal_m - pose.position_m).norm()),
+                worst.1.max(e),
+            );
+        }
+        worst
+    };
+    steps(&mut planner, 3.0);
+    for (id, kind) in [(2, TaskKind::Grip), (3, TaskKind::Stand)] {
+        planner.set_task(request(id, kind, None)).expect("task");
+        // The reach's turn ended long ago: nothing left to wait for (it lengthened the stand to
+        // the reach's whole turn).
+        steps(&mut planner, 0.001);
+        assert_eq!(planner.task_duration_s(), 0.0, "{kind:?}");
+        let (off_m, off_rad) = steps(&mut planner, 3.0);
+        println!(
+            "{kind:?} after the reach: {:.2e} m, {:.2e} rad",
+            off_m, off_rad
+        );
+        // Measured: 2.5e-8 m and 2.9e-12 rad through the grip, less through the stand (before
+        // the grip kept the orientation, the wrist turned 0.89 rad).
+        assert!(
+            off_m < 1e-7 && off_rad < 1e-9,
+            "{kind:?}: {off_m} m, {off_rad} rad"
+        );
+        let (held, mask) = planner.task_orientation().expect("the orientation held");
+        assert_eq!(mask, OrientationMask::ALL);
+        assert!(orientation_error(&held, &down, mask).norm() < 1e-12);
+    }
+}
