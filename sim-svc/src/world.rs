@@ -193,6 +193,11 @@ impl World {
         ip.num_solver_iterations = cfg.sim.solver_substeps;
         ip.num_internal_pgs_iterations = cfg.sim.solver_pgs_iterations;
         ip.friction_model = FrictionModel::Coulomb;
+        // Rapier keeps a contact pair's points while the pair's relative pose drifts less than
+        // 50 mm (`contact_recycling`, a speed-up for quasi-static scenes): a finger closing on
+        // an object came to rest on points frozen when the pair began, 2.2 mm short of the
+        // surface. A gripper's millimetres need every pair updated every step.
+        ip.contact_recycling = false;
 
         let handles = urdf_robot.insert_using_multibody_joints(
             &mut physics.bodies,
