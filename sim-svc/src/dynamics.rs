@@ -312,7 +312,7 @@ impl Probe {
             nu[d] = qd;
         }
 
-        let World { physics, model } = &mut self.world;
+        let World { physics, model, .. } = &mut self.world;
         let mut mass_matrix = vec![0.0; ndofs * ndofs];
         let mut damping = vec![0.0; ndofs];
         let com_velocity_before;
@@ -340,7 +340,7 @@ impl Probe {
         let com = self.com_m();
         self.step_with_torques(&state.tau_nm);
 
-        let World { physics, model } = &self.world;
+        let World { physics, model, .. } = &self.world;
         let mut qdd = vec![0.0; ndofs];
         let mut com_velocity_after = DVec3::ZERO;
         if let Some(mb) = physics.multibody_joints.get_multibody(model.multibody) {
@@ -446,7 +446,7 @@ impl Probe {
             let ProbeJoint::Finger(f) = j else {
                 continue;
             };
-            let World { physics, model } = &mut self.world;
+            let World { physics, model, .. } = &mut self.world;
             let Some(mb) = physics.multibody_joints.get_multibody_mut(model.multibody) else {
                 continue;
             };
@@ -485,7 +485,7 @@ impl Probe {
     /// no other applied force: the world carries none over from a previous evaluation.
     fn step_with_torques(&mut self, tau_nm: &[f64]) {
         self.world.clear_forces();
-        let World { physics, model } = &mut self.world;
+        let World { physics, model, .. } = &mut self.world;
         for (j, &tau) in self.joints.iter().zip(tau_nm) {
             j.apply(&mut physics.bodies, model, tau);
         }
@@ -508,7 +508,7 @@ impl Probe {
             .world
             .place(DVec3::from_array(state.base_position_m), rotation, &angles);
         debug_assert!(placed.is_ok());
-        let World { physics, model } = &mut self.world;
+        let World { physics, model, .. } = &mut self.world;
         if let Some(mb) = physics.multibody_joints.get_multibody_mut(model.multibody) {
             let dofs: Vec<usize> = self
                 .joints

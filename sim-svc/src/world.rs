@@ -8,11 +8,11 @@
 
 use std::path::Path;
 
-use rapier3d::glamx::{DMat3, DQuat, DVec3};
+use rapier3d::glamx::{DMat3, DQuat, DVec3, EulerRot};
 use rapier3d::prelude::*;
 use rapier3d_urdf::urdf_rs::{self, JointType};
 use rapier3d_urdf::{UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
-use shared_types::config::Config;
+use shared_types::config::{Config, ObjectShape, SceneObject};
 use shared_types::joints::{ARM_JOINTS, GRIPPER_JOINTS, LEG_JOINTS};
 use tita_model::{TCP_LINK, TORSO_LINK};
 
@@ -140,6 +140,15 @@ pub struct SimRobot {
 pub struct World {
     pub physics: PhysicsWorld,
     pub model: SimRobot,
+    /// The scene's objects (`sim.objects`), in the configuration's order.
+    pub objects: Vec<SceneBody>,
+}
+
+/// A scene object as inserted into the world.
+#[derive(Debug, Clone)]
+pub struct SceneBody {
+    pub name: String,
+    pub body: RigidBodyHandle,
 }
 
 fn vec3(v: &urdf_rs::Vec3) -> DVec3 {
@@ -207,6 +216,7 @@ impl World {
         );
 
         let ground_collider = insert_ground(&mut physics, friction);
+        let objects = insert_objects(&mut physics, &cfg.sim.objects, friction);
 
         let find_link = |name: &str| -> Result<usize, SimError> {
             link_names
@@ -519,7 +529,11 @@ impl World {
             total_mass_kg,
             bodies,
         };
-        let mut world = World { physics, model };
+        let mut world = World {
+            physics,
+            model,
+            objects,
+        };
         world.set_damping(cfg.sim.joint_damping_nms, cfg.sim.wheel_damping_nms)?;
         Ok(world)
     }
@@ -677,6 +691,53 @@ pub fn insert_ground(physics: &mut PhysicsWorld, friction: f32) -> ColliderHandl
         ground_body,
         &mut physics.bodies,
     )
+}
+
+/// Inserts the scene's objects, each a body with one collider of Coulomb `friction`: fixed, or
+/// free with its mass spread uniformly.
+pub fn insert_objects(
+    physics: &mut PhysicsWorld,
+    objects: &[SceneObject],
+    friction: f32,
+) -> Vec<SceneBody> {
+    objects
+        .iter()
+        .map(|o| {
+            let [x, y, z] = o.position_m.map(|v| v as f32);
+            let [roll, pitch, yaw] = o.rpy_rad.map(|v| v as f32);
+            let pose = Pose::from_parts(
+                Vector::new(x, y, z),
+                Rotation::from_euler(EulerRot::ZYX, yaw, pitch, roll),
+            );
+            let builder = if o.mass_kg > 0.0 {
+                RigidBodyBuilder::dynamic()
+            } else {
+                RigidBodyBuilder::fixed()
+            };
+            let body = physics.bodies.insert(builder.pose(pose));
+            let [sx, sy, sz] = o.size_m.map(|v| v as f32 / 2.0);
+            let collider =
+                match o.shape {
+                    ObjectShape::Box => ColliderBuilder::cuboid(sx, sy, sz),
+                    // Rapier's cylinder stands along its y: turned a quarter about x onto the z.
+                    ObjectShape::Cylinder => ColliderBuilder::cylinder(sz, sx)
+                        .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0)),
+                };
+            let collider = collider.friction(friction);
+            let collider = if o.mass_kg > 0.0 {
+                collider.mass(o.mass_kg as f32)
+            } else {
+                collider
+            };
+            physics
+                .colliders
+                .insert_with_parent(collider, body, &mut physics.bodies);
+            SceneBody {
+                name: o.name.clone(),
+                body,
+            }
+        })
+        .collect()
 }
 
 /// The centre-of-mass velocity and the angular velocity (world) of the multibody's link

@@ -113,6 +113,87 @@ pub fn grip_scenario(test: &str, close_to_m: f64) -> PathBuf {
     file
 }
 
+/// The post of [`grasp_scene`]: 20 mm across, m.
+pub const POST_DIAMETER_M: f64 = 0.02;
+
+/// A post to grasp and the scenario that grasps it, in `test`'s scratch folder: the whole arm's
+/// preset with a fixed upright cylinder ([`POST_DIAMETER_M`] across, on the ground, its top
+/// 10 mm above the tool point's target (1.0, 0, 0.5)); the gripper opened to 50 mm, the tool
+/// brought down over the post with the fingers opening across the robot's path, then closed at
+/// 2.5 N m and held; `extra` is appended to the configuration. The configuration's and the
+/// scenario's paths.
+pub fn grasp_scene(test: &str, extra: &str) -> (String, PathBuf) {
+    let dir = scratch(test);
+    let config = dir.join("post.toml");
+    let preset = std::fs::read_to_string(whole_arm_config()).expect("the preset");
+    let top_m = 0.51;
+    std::fs::write(
+        &config,
+        format!(
+            "{preset}\n[[sim.objects]]\nname = \"post\"\nshape = \"cylinder\"\n\
+             size_m = [{d:?}, {d:?}, {top_m:?}]\nposition_m = [1.0, 0.0, {z:?}]\n{extra}",
+            d = POST_DIAMETER_M,
+            z = top_m / 2.0
+        ),
+    )
+    .expect("config");
+    let scenario = dir.join("grasp.toml");
+    std::fs::write(
+        &scenario,
+        "[[step]]\ngrip = { width_m = 0.05, effort_nm = 2.0, timeout_s = 5 }\n\
+         [[step]]\nreach = { target = [1.0, 0.0, 0.5], orientation = [0.0, 3.14159265358979, 0.0], \
+         duration_s = 3, timeout_s = 10 }\n\
+         [[step]]\ngrip = { width_m = 0.0, effort_nm = 2.5, timeout_s = 5 }\n\
+         [[step]]\nhold = { seconds = 0.5 }\n",
+    )
+    .expect("scenario");
+    (config.display().to_string(), scenario)
+}
+
+/// The run of [`grasp_scene`] grasped the post: every step passed, the closing grip settled
+/// on a stall ("holding something") after the fingers ran from 50 mm onto the post, and the
+/// opening stayed at the post's width to the end; `what` names the gripper measured.
+pub fn assert_grasped(run: &TitaRun, what: &str) {
+    assert!(run.success, "{}\n{}", run.stdout, run.stderr);
+    let r = &run.result;
+    assert_eq!(r["verdict"], "pass", "{}", run.stdout);
+    let steps = r["steps"].as_array().expect("steps");
+    for s in steps {
+        assert_eq!(s["verdict"], "pass", "{s}");
+    }
+    let grasp = &steps[2];
+    let reason = grasp["reason"].as_str().unwrap_or_default();
+    assert!(reason.contains("holding something"), "{grasp}");
+    let took = num(grasp, &["settled_s"]) - num(grasp, &["start_s"]);
+    let cols = run_columns(r);
+    let (t, width) = (&cols["time_s"], &cols["gripper_width_m"]);
+    let settled = num(grasp, &["settled_s"]);
+    let held: Vec<f64> = t
+        .iter()
+        .zip(width)
+        .filter(|(&t, _)| t >= settled)
+        .map(|(_, &w)| w)
+        .collect();
+    let (lo, hi) = held
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &w| {
+            (a.min(w), b.max(w))
+        });
+    println!(
+        "{what}: grasped {took:.3} s after closing; held at {:.2}..{:.2} mm on the {:.0} mm post",
+        lo * 1e3,
+        hi * 1e3,
+        POST_DIAMETER_M * 1e3
+    );
+    // 50 mm down to about 20 mm at 0.2 m/s of opening: 0.15 s, then the stall time.
+    assert!((0.15..=0.6).contains(&took), "{took}: {grasp}");
+    assert!(!held.is_empty());
+    assert!(
+        lo >= POST_DIAMETER_M - 4e-3 && hi <= POST_DIAMETER_M + 1e-3,
+        "held at {lo}..{hi}"
+    );
+}
+
 /// The `result.json` a run wrote into `dir`.
 pub fn result_json(dir: &Path) -> Value {
     let text = std::fs::read_to_string(dir.join("result.json")).expect("result.json");

@@ -150,6 +150,39 @@ fn grips_through_the_bridge_open_and_close_the_emulated_gripper() {
     assert!((last - 0.01).abs() <= 1e-3, "{last}");
 }
 
+/// The same grasp through the real robot's interfaces: the emulated arm's fingers close on the
+/// simulated post, 0x2A8 reports them stopped at the effort, and the bridge tells the stall
+/// (`bridge.arm.gripper_stall_*`: the PiPER reports none), so the grip settles as grasped.
+#[test]
+fn a_grasp_through_the_bridge_is_told_from_the_gripper_feedback() {
+    let _one = serial();
+    let Some(ns) = NetNs::create("chain-grasp") else {
+        return;
+    };
+    // Held on the post, the tool is pulled off its orientation: after the grasp the planner's
+    // base reference creeps forward (up to 0.09 m/s planned, 0 measured: the post holds the
+    // gripper) and the emulated arm's stiff MOVE J passes the pull on to the wrist, 11-13 mrad
+    // over the last 2 s (measured; 0.68 mrad on the simulator's servos, the same 11 mrad with
+    // exact odometry). This run's verdict allows 30 mrad; the 1 mm of the position stands.
+    let (config, file) = tests::grasp_scene(
+        "chain-grasp-scene",
+        "[verdict]\nsteady_orientation_error_max_rad = 0.03\n",
+    );
+    let run = tita_run_in(
+        Some(&ns),
+        "chain-grasp",
+        &[
+            "scenario",
+            &file.display().to_string(),
+            "--config",
+            &config,
+            "--robot",
+            "bridge",
+        ],
+    );
+    tests::assert_grasped(&run, "the emulated gripper (0x2A8)");
+}
+
 /// The whole arm through the real robot's interfaces: J4..J6 go to the arm with J1..J3 (0x156,
 /// 0x157), and the tool turns to point down through the emulated arm's MOVE J.
 #[test]

@@ -227,6 +227,20 @@ fn a_scenarios_grips_open_and_close_the_simulated_gripper() {
     assert!(last.abs() <= 1e-3, "closed on nothing, at its stop: {last}");
 }
 
+/// A grasp in the simulated scene: the tool brought down over a fixed post between the open
+/// fingers, the gripper closed on it. The fingers stall on the post, the grip settles as
+/// grasped, and the measured opening is the post's, less what Rapier's soft contacts let in.
+#[test]
+fn a_scenario_grasps_a_post_in_the_simulated_scene() {
+    let (config, file) = tests::grasp_scene("grasp-scene", "");
+    let run = tita_run_in(
+        None,
+        "grasp",
+        &["scenario", &file.display().to_string(), "--config", &config],
+    );
+    tests::assert_grasped(&run, "the simulated gripper");
+}
+
 /// A task the planner itself refuses (an unknown kind, sent raw over the task service) fails the
 /// run that received it, by name.
 #[test]

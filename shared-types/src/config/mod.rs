@@ -16,7 +16,7 @@ use serde::Deserialize;
 
 pub use bridge::{ArmBusConfig, BaseLinkConfig, BridgeConfig, MAX_DOMAIN_ID, MAX_FSM_MODE_LEN};
 pub use emulator::EmulatorConfig;
-pub use sim::SimConfig;
+pub use sim::{ObjectShape, SceneObject, SimConfig, OBJECT_MASS_MAX_KG, OBJECT_SIZE_MAX_M};
 pub use verdict::VerdictConfig;
 
 /// The defaults, `config/default.toml`.
@@ -1070,6 +1070,46 @@ mod tests {
             let err = Config::from_toml_str(text).unwrap_err();
             assert!(err.to_string().contains(key), "{text}: {err}");
         }
+    }
+
+    #[test]
+    fn scene_objects_are_read_and_bad_ones_named() {
+        let post = "[[sim.objects]]\nname = \"post\"\nshape = \"cylinder\"\n\
+                    size_m = [0.02, 0.02, 0.5]\nposition_m = [1.0, 0.0, 0.25]\n";
+        let cfg = Config::from_toml_str(post).expect("a fixed post");
+        assert_eq!(cfg.sim.objects.len(), 1);
+        let o = &cfg.sim.objects[0];
+        assert_eq!(
+            (o.shape, o.mass_kg, o.rpy_rad),
+            (ObjectShape::Cylinder, 0.0, [0.0; 3])
+        );
+        assert!(Config::default().sim.objects.is_empty());
+        let with = |extra: &str| format!("{post}{extra}");
+        assert_refused(&[
+            (
+                &with("mass_kg = -1.0\n"),
+                &["sim.objects.mass_kg", "\"post\""],
+            ),
+            (
+                &with("rpy_rad = [0.0, nan, 0.0]\n"),
+                &["sim.objects.rpy_rad", "\"post\""],
+            ),
+            (
+                &post.replace("0.02, 0.02", "0.02, 0.03"),
+                &["sim.objects.size_m", "diameter"],
+            ),
+            (
+                &post.replace("0.5]", "0.0]"),
+                &["sim.objects.size_m", "positive"],
+            ),
+            (&post.replace("\"cylinder\"", "\"cone\""), &["cone"]),
+            (
+                &post.replace("\"post\"", "\" \""),
+                &["sim.objects.name", "empty"],
+            ),
+            (&format!("{post}{post}"), &["sim.objects.name", "unique"]),
+            (&with("colour = \"red\"\n"), &["colour"]),
+        ]);
     }
 
     /// Each overlay is refused, and its message names every key listed with it.

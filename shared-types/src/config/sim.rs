@@ -95,6 +95,96 @@ pub struct SimConfig {
     pub gripper_stall_speed_mps: f64,
     /// Stopped this long while pushing at the effort, the gripper stalls, s.
     pub gripper_stall_time_s: f64,
+
+    /// The scene's objects besides the ground and the robot: something to grasp or to avoid.
+    pub objects: Vec<SceneObject>,
+}
+
+/// `[[sim.objects]]`: a rigid object in the simulator's scene, fixed in the world or free.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneObject {
+    /// Names the object in errors.
+    pub name: String,
+    pub shape: ObjectShape,
+    /// A box's edges along its own x, y and z; a cylinder's diameter (twice) and its length
+    /// along its own z, m.
+    pub size_m: [f64; 3],
+    /// Its centre in the world, m.
+    pub position_m: [f64; 3],
+    /// Its orientation in the world: roll, pitch, yaw about the fixed axes (the URDF's
+    /// convention), rad. Default level.
+    #[serde(default)]
+    pub rpy_rad: [f64; 3],
+    /// 0 (the default): fixed in the world; otherwise a free body of this mass, kg.
+    #[serde(default)]
+    pub mass_kg: f64,
+}
+
+/// The shape of a [`SceneObject`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ObjectShape {
+    Box,
+    /// Upright along its own z.
+    Cylinder,
+}
+
+/// The largest edge of a scene object, m.
+pub const OBJECT_SIZE_MAX_M: f64 = 10.0;
+/// The largest mass of a free scene object, kg.
+pub const OBJECT_MASS_MAX_KG: f64 = 1000.0;
+
+impl SceneObject {
+    /// Checks one object; `others` are the objects listed before it (names are unique).
+    fn validate(&self, others: &[SceneObject]) -> Result<(), ConfigError> {
+        let named = |reason: &str| format!("object {:?}: {reason}", self.name);
+        if self.name.trim().is_empty() {
+            return invalid(
+                "sim.objects.name",
+                format!("{:?}", self.name),
+                "must not be empty",
+            );
+        }
+        if others.iter().any(|o| o.name == self.name) {
+            return invalid("sim.objects.name", &self.name, "must be unique");
+        }
+        let size_ok = |s: f64| s.is_finite() && s > 0.0 && s <= OBJECT_SIZE_MAX_M;
+        if !self.size_m.iter().all(|&s| size_ok(s)) {
+            return invalid(
+                "sim.objects.size_m",
+                format!("{:?}", self.size_m),
+                named(&format!(
+                    "each must be finite, positive and at most {OBJECT_SIZE_MAX_M}"
+                )),
+            );
+        }
+        if self.shape == ObjectShape::Cylinder && self.size_m[0] != self.size_m[1] {
+            return invalid(
+                "sim.objects.size_m",
+                format!("{:?}", self.size_m),
+                named("a cylinder's is [diameter, diameter, length]"),
+            );
+        }
+        for (key, v) in [
+            ("sim.objects.position_m", &self.position_m),
+            ("sim.objects.rpy_rad", &self.rpy_rad),
+        ] {
+            if v.iter().any(|x| !x.is_finite()) {
+                return invalid(key, format!("{v:?}"), named("must be finite"));
+            }
+        }
+        if !(self.mass_kg.is_finite() && (0.0..=OBJECT_MASS_MAX_KG).contains(&self.mass_kg)) {
+            return invalid(
+                "sim.objects.mass_kg",
+                self.mass_kg,
+                named(&format!(
+                    "must be 0 (fixed) or a free body's mass up to {OBJECT_MASS_MAX_KG}"
+                )),
+            );
+        }
+        Ok(())
+    }
 }
 
 impl SimConfig {
@@ -273,6 +363,9 @@ impl SimConfig {
                 self.gripper_stall_time_s,
                 "must be at least one control period (timing.dt_s)",
             );
+        }
+        for (i, object) in self.objects.iter().enumerate() {
+            object.validate(&self.objects[..i])?;
         }
         Ok(())
     }

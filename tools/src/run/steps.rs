@@ -414,7 +414,8 @@ pub struct StepReport {
     /// `pass` (every task settled), `fail` (one was rejected, timed out or preempted, or a
     /// grip was blocked), or `incomplete` (the run ended first).
     pub verdict: &'static str,
-    /// Why, when not `pass`.
+    /// Why, when not `pass`; for a pass, what its last task settled on when that says more than
+    /// `settled` (a grip that grasped something).
     pub reason: String,
 }
 
@@ -443,7 +444,13 @@ pub fn report(steps: &[Step], tasks: &[TaskRecord]) -> Vec<StepReport> {
                 .all(|r| r.is_some_and(|r| r.state == TaskState::Settled));
             let (verdict, reason) = match (failed, all_settled) {
                 (Some(r), _) => ("fail", format!("task {} {}", r.task_id, r.outcome())),
-                (None, true) => ("pass", String::new()),
+                (None, true) => (
+                    "pass",
+                    last.filter(|r| !r.reason.is_empty())
+                        .map_or(String::new(), |r| {
+                            format!("task {} {}", r.task_id, r.outcome())
+                        }),
+                ),
                 (None, false) => (
                     "incomplete",
                     "the run ended before the step settled".to_owned(),
@@ -553,6 +560,7 @@ mod tests {
             ],
         );
         assert_eq!((r[0].verdict, r[1].verdict), ("pass", "fail"));
+        assert!(r[0].reason.contains("holding something"), "{}", r[0].reason);
         assert!(r[1].reason.contains("blocked"), "{}", r[1].reason);
     }
 
