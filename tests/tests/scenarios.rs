@@ -54,7 +54,7 @@ fn paper_reach_meets_the_papers_numbers() {
     };
     bound(&["ee", "tracking_error_max_m"], 1.5e-3, 0.585e-3);
     bound(&["ee", "tracking_error_rms_m"], 0.6e-3, 0.229e-3);
-    bound(&["torso", "velocity_error_max_mps"], 0.035, 0.0140);
+    bound(&["torso", "velocity_error_max_mps"], 0.025, 0.0093);
     bound(&["torso", "pitch_max_rad"], 5e-5, 1.6e-5);
     bound(&["torso", "roll_max_rad"], 5e-5, 1.6e-7);
     for (axis, e) in steady.iter().enumerate() {
