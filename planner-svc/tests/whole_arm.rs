@@ -57,6 +57,25 @@ fn home() -> [f64; NQ_ARM] {
     q
 }
 
+/// The whole arm's planner and a kinematic plant at rest at home; the tool point there.
+fn at_home(
+    cfg: &Config,
+) -> (
+    PoseKinematics,
+    Planner<NQ_ARM, N_DIR_ARM>,
+    KinematicPlant<NQ_ARM>,
+    Vector3<f64>,
+) {
+    let model = RobotModel::from_urdf_str(BUILTIN_URDF).expect("urdf");
+    let kin = PoseKinematics::new(model);
+    let planner = Planner::whole_arm(cfg, BUILTIN_URDF).expect("planner");
+    let plant = KinematicPlant::at_rest(home(), cfg.timing.dt_s);
+    let start_m = kin
+        .evaluate(&plant.q, &plant.qd, Tilt::default())
+        .position_m;
+    (kin, planner, plant, start_m)
+}
+
 /// Drives the robot from home to `target` in `duration_s`, then holds for 2 s.
 fn run(cfg: &Config, target: &Target, duration_s: f64) -> Measured {
     let model = RobotModel::from_urdf_str(BUILTIN_URDF).expect("urdf");
@@ -334,14 +353,8 @@ fn an_orientation_out_of_reach_gives_way_to_the_position() {
 #[test]
 fn an_orientation_offset_turns_the_reference() {
     let cfg = Config::default();
-    let model = RobotModel::from_urdf_str(BUILTIN_URDF).expect("urdf");
-    let kin = PoseKinematics::new(model);
-    let mut planner = Planner::whole_arm(&cfg, BUILTIN_URDF).expect("planner");
-    let mut plant = KinematicPlant::at_rest(home(), cfg.timing.dt_s);
+    let (kin, mut planner, mut plant, start) = at_home(&cfg);
     let target = Rotation3::from_euler_angles(0.0, std::f64::consts::FRAC_PI_2, 0.0);
-    let start = kin
-        .evaluate(&plant.q, &plant.qd, Tilt::default())
-        .position_m;
     planner
         .set_task(TaskRequest {
             id: 1,
@@ -377,14 +390,8 @@ fn an_orientation_offset_turns_the_reference() {
 #[test]
 fn a_grip_and_a_stand_keep_the_reachs_orientation() {
     let cfg = Config::default();
-    let model = RobotModel::from_urdf_str(BUILTIN_URDF).expect("urdf");
-    let kin = PoseKinematics::new(model);
-    let mut planner = Planner::whole_arm(&cfg, BUILTIN_URDF).expect("planner");
-    let mut plant = KinematicPlant::at_rest(home(), cfg.timing.dt_s);
+    let (kin, mut planner, mut plant, start) = at_home(&cfg);
     let down = Rotation3::from_euler_angles(0.0, std::f64::consts::PI, 0.0);
-    let start = kin
-        .evaluate(&plant.q, &plant.qd, Tilt::default())
-        .position_m;
     let goal_m = start + Vector3::new(0.3, 0.0, -0.4);
     // The reach lasts 2 s; a grip and a stand give no duration.
     let request = |id: u64, kind: TaskKind, orientation: Option<ToolOrientation>| TaskRequest {

@@ -709,7 +709,8 @@ pub fn insert_objects(
                 Vector::new(x, y, z),
                 Rotation::from_euler(EulerRot::ZYX, yaw, pitch, roll),
             );
-            let builder = if o.mass_kg > 0.0 {
+            let free = o.mass_kg > 0.0;
+            let builder = if free {
                 RigidBodyBuilder::dynamic()
             } else {
                 RigidBodyBuilder::fixed()
@@ -724,7 +725,7 @@ pub fn insert_objects(
                         .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0)),
                 };
             let collider = collider.friction(friction);
-            let collider = if o.mass_kg > 0.0 {
+            let collider = if free {
                 collider.mass(o.mass_kg as f32)
             } else {
                 collider

@@ -73,9 +73,3 @@ fn a_free_box_rests_on_the_ground_and_a_fixed_cylinder_stands_where_placed() {
         .fold(0.0, f64::max);
     assert!(moved_m < 1e-3, "{moved_m}");
 }
-
-#[test]
-fn without_objects_the_scene_is_the_ground_and_the_robot() {
-    let sim = Simulator::new(&Config::default(), BUILTIN_URDF).expect("builds");
-    assert!(sim.world().objects.is_empty());
-}

@@ -126,25 +126,28 @@ pub fn grasp_scene(test: &str, extra: &str) -> (String, PathBuf) {
     let dir = scratch(test);
     let config = dir.join("post.toml");
     let preset = std::fs::read_to_string(whole_arm_config()).expect("the preset");
-    let top_m = 0.51;
+    let [x, y, z] = [1.0, 0.0, 0.5];
+    let top_m: f64 = z + 0.01;
     std::fs::write(
         &config,
         format!(
             "{preset}\n[[sim.objects]]\nname = \"post\"\nshape = \"cylinder\"\n\
-             size_m = [{d:?}, {d:?}, {top_m:?}]\nposition_m = [1.0, 0.0, {z:?}]\n{extra}",
+             size_m = [{d:?}, {d:?}, {top_m:?}]\nposition_m = [{x:?}, {y:?}, {c:?}]\n{extra}",
             d = POST_DIAMETER_M,
-            z = top_m / 2.0
+            c = top_m / 2.0
         ),
     )
     .expect("config");
     let scenario = dir.join("grasp.toml");
     std::fs::write(
         &scenario,
-        "[[step]]\ngrip = { width_m = 0.05, effort_nm = 2.0, timeout_s = 5 }\n\
-         [[step]]\nreach = { target = [1.0, 0.0, 0.5], orientation = [0.0, 3.14159265358979, 0.0], \
-         duration_s = 3, timeout_s = 10 }\n\
-         [[step]]\ngrip = { width_m = 0.0, effort_nm = 2.5, timeout_s = 5 }\n\
-         [[step]]\nhold = { seconds = 0.5 }\n",
+        format!(
+            "[[step]]\ngrip = {{ width_m = 0.05, effort_nm = 2.0, timeout_s = 5 }}\n\
+             [[step]]\nreach = {{ target = [{x:?}, {y:?}, {z:?}], \
+             orientation = [0.0, 3.14159265358979, 0.0], duration_s = 3, timeout_s = 10 }}\n\
+             [[step]]\ngrip = {{ width_m = 0.0, effort_nm = 2.5, timeout_s = 5 }}\n\
+             [[step]]\nhold = {{ seconds = 0.5 }}\n"
+        ),
     )
     .expect("scenario");
     (config.display().to_string(), scenario)
@@ -164,16 +167,17 @@ pub fn assert_grasped(run: &TitaRun, what: &str) {
     let grasp = &steps[2];
     let reason = grasp["reason"].as_str().unwrap_or_default();
     assert!(reason.contains("holding something"), "{grasp}");
-    let took = num(grasp, &["settled_s"]) - num(grasp, &["start_s"]);
+    let settled = num(grasp, &["settled_s"]);
+    let took = settled - num(grasp, &["start_s"]);
     let cols = run_columns(r);
     let (t, width) = (&cols["time_s"], &cols["gripper_width_m"]);
-    let settled = num(grasp, &["settled_s"]);
     let held: Vec<f64> = t
         .iter()
         .zip(width)
         .filter(|(&t, _)| t >= settled)
         .map(|(_, &w)| w)
         .collect();
+    assert!(!held.is_empty(), "no opening measured after the grasp");
     let (lo, hi) = held
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &w| {
@@ -187,7 +191,6 @@ pub fn assert_grasped(run: &TitaRun, what: &str) {
     );
     // 50 mm down to about 20 mm at 0.2 m/s of opening: 0.15 s, then the stall time.
     assert!((0.15..=0.6).contains(&took), "{took}: {grasp}");
-    assert!(!held.is_empty());
     assert!(
         lo >= POST_DIAMETER_M - 4e-3 && hi <= POST_DIAMETER_M + 1e-3,
         "held at {lo}..{hi}"
